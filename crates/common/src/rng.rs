@@ -1,0 +1,78 @@
+//! A small deterministic random number generator (SplitMix64).
+//!
+//! The simulator and the tests draw every random quantity from a seed, so a run replays bit
+//! for bit. SplitMix64 is tiny, fast, passes BigCrush, and has no platform-dependent parts.
+
+/// SplitMix64 (Steele, Lea, Flood 2014).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SplitMix64 {
+    state: u64,
+}
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> SplitMix64 {
+        SplitMix64 { state: seed }
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next_f64()
+    }
+
+    /// Standard normal (Box-Muller).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.next_f64().max(1e-300);
+        let u2 = self.next_f64();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+
+    /// An independent stream derived from this one (for per-subsystem noise).
+    pub fn fork(&mut self) -> SplitMix64 {
+        SplitMix64::new(self.next_u64())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn same_seed_same_stream() {
+        let mut a = SplitMix64::new(42);
+        let mut b = SplitMix64::new(42);
+        for _ in 0..100 {
+            assert_eq!(a.next_u64(), b.next_u64());
+        }
+    }
+
+    #[test]
+    fn uniform_and_normal_have_the_right_moments() {
+        let mut r = SplitMix64::new(1);
+        let n = 100_000;
+        let (mut su, mut sn, mut snn) = (0.0, 0.0, 0.0);
+        for _ in 0..n {
+            let u = r.uniform(-1.0, 3.0);
+            assert!((-1.0..3.0).contains(&u));
+            su += u;
+            let g = r.normal();
+            sn += g;
+            snn += g * g;
+        }
+        assert!((su / n as f64 - 1.0).abs() < 0.02);
+        assert!((sn / n as f64).abs() < 0.02);
+        assert!((snn / n as f64 - 1.0).abs() < 0.02);
+    }
+}
