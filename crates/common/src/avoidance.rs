@@ -43,11 +43,7 @@ fn default_roi_bottom() -> f64 {
 
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams {
-            threshold: Threshold::Normalized(0.7),
-            roi_top: 0.0,
-            roi_bottom: default_roi_bottom(),
-        }
+        MaskParams { threshold: Threshold::Normalized(0.7), roi_top: 0.0, roi_bottom: default_roi_bottom() }
     }
 }
 
@@ -76,11 +72,7 @@ fn raw_cut(map: &[f32], width: usize, rows: (usize, usize), t: Threshold) -> f32
         Threshold::Raw(tau) => tau,
         Threshold::Normalized(level) => {
             let roi = &map[rows.0 * width..rows.1 * width];
-            let (lo, hi) = roi
-                .iter()
-                .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
-                    (lo.min(v), hi.max(v))
-                });
+            let (lo, hi) = roi.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
             if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
                 // A flat map has no near region.
                 return f32::INFINITY;
@@ -94,19 +86,12 @@ fn raw_cut(map: &[f32], width: usize, rows: (usize, usize), t: Threshold) -> f32
 pub fn obstacle_mask(map: &[f32], width: usize, height: usize, p: &MaskParams) -> Vec<bool> {
     let rows = roi_rows(height, p);
     let cut = raw_cut(map, width, rows, p.threshold);
-    map.iter()
-        .enumerate()
-        .map(|(i, &v)| (rows.0..rows.1).contains(&(i / width)) && v > cut)
-        .collect()
+    map.iter().enumerate().map(|(i, &v)| (rows.0..rows.1).contains(&(i / width)) && v > cut).collect()
 }
 
 /// Thresholds and measures the map in one pass, without building the mask.
 pub fn analyze(map: &[f32], width: usize, height: usize, p: &MaskParams) -> MaskAnalysis {
-    let mut out = MaskAnalysis {
-        width,
-        height,
-        ..MaskAnalysis::default()
-    };
+    let mut out = MaskAnalysis { width, height, ..MaskAnalysis::default() };
     if width == 0 || height == 0 || map.len() < width * height {
         return out;
     }
@@ -279,13 +264,7 @@ pub struct ManoeuvreParams {
 
 impl Default for ManoeuvreParams {
     fn default() -> Self {
-        ManoeuvreParams {
-            turn_rate_rad_s: 0.5,
-            turn_s: 1.0,
-            forward_m_s: 0.4,
-            forward_s: 2.5,
-            hold_s: 1.5,
-        }
+        ManoeuvreParams { turn_rate_rad_s: 0.5, turn_s: 1.0, forward_m_s: 0.4, forward_s: 2.5, hold_s: 1.5 }
     }
 }
 
@@ -326,15 +305,9 @@ impl Manoeuvre {
             Manoeuvre::Hold => return BodyVelocitySetpoint::HOLD,
         };
         if elapsed_s < p.turn_s {
-            BodyVelocitySetpoint {
-                yaw_rate_rad_s: turn_sign * p.turn_rate_rad_s,
-                ..BodyVelocitySetpoint::HOLD
-            }
+            BodyVelocitySetpoint { yaw_rate_rad_s: turn_sign * p.turn_rate_rad_s, ..BodyVelocitySetpoint::HOLD }
         } else {
-            BodyVelocitySetpoint {
-                forward_m_s: p.forward_m_s,
-                ..BodyVelocitySetpoint::HOLD
-            }
+            BodyVelocitySetpoint { forward_m_s: p.forward_m_s, ..BodyVelocitySetpoint::HOLD }
         }
     }
 }
@@ -358,10 +331,7 @@ pub enum AvoidanceCommand {
     /// No manoeuvre: the mission flies.
     Free,
     /// A manoeuvre is running: fly this.
-    Manoeuvre {
-        manoeuvre: Manoeuvre,
-        setpoint: BodyVelocitySetpoint,
-    },
+    Manoeuvre { manoeuvre: Manoeuvre, setpoint: BodyVelocitySetpoint },
     /// The manoeuvre ended this step: UNLOCKED, the mission resumes.
     Completed { manoeuvre: Manoeuvre },
 }
@@ -408,10 +378,7 @@ impl AvoidancePolicy {
         }
         let decided = self.filter.update(report.side);
         let manoeuvre = Manoeuvre::for_side(decided)?;
-        self.lock = LockState::Locked {
-            manoeuvre,
-            since_s: now_s,
-        };
+        self.lock = LockState::Locked { manoeuvre, since_s: now_s };
         Some(manoeuvre)
     }
 
@@ -427,10 +394,7 @@ impl AvoidancePolicy {
             self.filter.reset();
             AvoidanceCommand::Completed { manoeuvre }
         } else {
-            AvoidanceCommand::Manoeuvre {
-                manoeuvre,
-                setpoint: manoeuvre.setpoint(elapsed, &self.manoeuvre),
-            }
+            AvoidanceCommand::Manoeuvre { manoeuvre, setpoint: manoeuvre.setpoint(elapsed, &self.manoeuvre) }
         }
     }
 
@@ -461,10 +425,7 @@ mod tests {
     }
 
     fn side_of(map: &[f32]) -> ObstacleSide {
-        classify(
-            &analyze(map, W, H, &MaskParams::default()),
-            &DecisionParams::default(),
-        )
+        classify(&analyze(map, W, H, &MaskParams::default()), &DecisionParams::default())
     }
 
     #[test]
@@ -475,16 +436,8 @@ mod tests {
             ("left post", blob(4..16, 0..38), ObstacleSide::Left),
             ("right post", blob(48..60, 0..38), ObstacleSide::Right),
             ("centre post", blob(26..38, 0..38), ObstacleSide::Center),
-            (
-                "wall filling the view",
-                blob(0..60, 0..38),
-                ObstacleSide::Center,
-            ),
-            (
-                "only in the ignored floor band",
-                blob(0..64, 40..48),
-                ObstacleSide::Clear,
-            ),
+            ("wall filling the view", blob(0..60, 0..38), ObstacleSide::Center),
+            ("only in the ignored floor band", blob(0..64, 40..48), ObstacleSide::Clear),
         ];
         for (name, map, want) in cases {
             assert_eq!(side_of(map), *want, "{name}");
@@ -513,10 +466,7 @@ mod tests {
                 map[v * W + u] = 950.0;
             }
         }
-        let p = MaskParams {
-            threshold: Threshold::Raw(900.0),
-            ..MaskParams::default()
-        };
+        let p = MaskParams { threshold: Threshold::Raw(900.0), ..MaskParams::default() };
         let a = analyze(&map, W, H, &p);
         assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Left);
         map.iter_mut().for_each(|v| *v = v.min(899.0));
@@ -541,32 +491,15 @@ mod tests {
     }
 
     fn report(t: f64, side: ObstacleSide) -> ObstacleReport {
-        ObstacleReport {
-            frame_time_s: t,
-            side,
-            analysis: MaskAnalysis::default(),
-        }
+        ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() }
     }
 
     #[test]
     fn lock_holds_off_new_decisions_until_the_manoeuvre_ends() {
         let mp = ManoeuvreParams::default();
-        let mut p = AvoidancePolicy::new(
-            DecisionParams {
-                persistence: 2,
-                ..DecisionParams::default()
-            },
-            mp,
-        );
-        assert_eq!(
-            p.on_report(0.0, &report(0.0, ObstacleSide::Left)),
-            None,
-            "one frame is not enough"
-        );
-        assert_eq!(
-            p.on_report(0.1, &report(0.1, ObstacleSide::Left)),
-            Some(Manoeuvre::TurnRightThenForward)
-        );
+        let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, mp);
+        assert_eq!(p.on_report(0.0, &report(0.0, ObstacleSide::Left)), None, "one frame is not enough");
+        assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
         assert!(p.lock_state().is_locked());
         // Turning right first.
         match p.command(0.2) {
@@ -589,19 +522,11 @@ mod tests {
             other => panic!("expected a manoeuvre, got {other:?}"),
         }
         let end = 0.1 + mp.turn_s + mp.forward_s;
-        assert_eq!(
-            p.command(end),
-            AvoidanceCommand::Completed {
-                manoeuvre: Manoeuvre::TurnRightThenForward
-            }
-        );
+        assert_eq!(p.command(end), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::TurnRightThenForward });
         assert_eq!(p.lock_state(), LockState::Unlocked);
         assert_eq!(p.command(end + 0.1), AvoidanceCommand::Free);
         // After UNLOCK a new decision needs its own persistence again.
-        assert_eq!(
-            p.on_report(end + 0.1, &report(end + 0.1, ObstacleSide::Right)),
-            None
-        );
+        assert_eq!(p.on_report(end + 0.1, &report(end + 0.1, ObstacleSide::Right)), None);
         assert_eq!(
             p.on_report(end + 0.2, &report(end + 0.2, ObstacleSide::Right)),
             Some(Manoeuvre::TurnLeftThenForward)
@@ -611,35 +536,14 @@ mod tests {
     #[test]
     fn centre_holds_and_stale_reports_are_dropped() {
         let mp = ManoeuvreParams::default();
-        let mut p = AvoidancePolicy::new(
-            DecisionParams {
-                persistence: 1,
-                ..DecisionParams::default()
-            },
-            mp,
-        );
-        assert_eq!(
-            p.on_report(5.0, &report(1.0, ObstacleSide::Center)),
-            None,
-            "4 s old"
-        );
+        let mut p = AvoidancePolicy::new(DecisionParams { persistence: 1, ..DecisionParams::default() }, mp);
+        assert_eq!(p.on_report(5.0, &report(1.0, ObstacleSide::Center)), None, "4 s old");
         assert_eq!(p.stale_reports, 1);
-        assert_eq!(
-            p.on_report(5.0, &report(4.9, ObstacleSide::Center)),
-            Some(Manoeuvre::Hold)
-        );
+        assert_eq!(p.on_report(5.0, &report(4.9, ObstacleSide::Center)), Some(Manoeuvre::Hold));
         assert_eq!(
             p.command(5.5),
-            AvoidanceCommand::Manoeuvre {
-                manoeuvre: Manoeuvre::Hold,
-                setpoint: BodyVelocitySetpoint::HOLD
-            }
+            AvoidanceCommand::Manoeuvre { manoeuvre: Manoeuvre::Hold, setpoint: BodyVelocitySetpoint::HOLD }
         );
-        assert_eq!(
-            p.command(5.0 + mp.hold_s),
-            AvoidanceCommand::Completed {
-                manoeuvre: Manoeuvre::Hold
-            }
-        );
+        assert_eq!(p.command(5.0 + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
     }
 }

@@ -39,13 +39,7 @@ pub struct Distortion {
 
 impl Distortion {
     /// No distortion.
-    pub const NONE: Distortion = Distortion {
-        k1: 0.0,
-        k2: 0.0,
-        p1: 0.0,
-        p2: 0.0,
-        k3: 0.0,
-    };
+    pub const NONE: Distortion = Distortion { k1: 0.0, k2: 0.0, p1: 0.0, p2: 0.0, k3: 0.0 };
 
     /// Coefficients in OpenCV order `[k1, k2, p1, p2, k3]`.
     pub fn to_array(self) -> [f64; 5] {
@@ -55,13 +49,7 @@ impl Distortion {
     /// From OpenCV order; 4 coefficients (k3 = 0) are accepted too.
     pub fn from_slice(d: &[f64]) -> Option<Distortion> {
         match d.len() {
-            4 | 5 => Some(Distortion {
-                k1: d[0],
-                k2: d[1],
-                p1: d[2],
-                p2: d[3],
-                k3: d.get(4).copied().unwrap_or(0.0),
-            }),
+            4 | 5 => Some(Distortion { k1: d[0], k2: d[1], p1: d[2], p2: d[3], k3: d.get(4).copied().unwrap_or(0.0) }),
             _ => None,
         }
     }
@@ -119,44 +107,24 @@ impl CameraIntrinsics {
             fy: 615.0,
             cx: 320.0,
             cy: 240.0,
-            distortion: Distortion {
-                k1: 0.08,
-                k2: -0.16,
-                p1: 0.0005,
-                p2: -0.0004,
-                k3: 0.05,
-            },
+            distortion: Distortion { k1: 0.08, k2: -0.16, p1: 0.0005, p2: -0.0004, k3: 0.05 },
         }
     }
 
     /// Checks what a calibration file can get wrong.
     pub fn validate(&self) -> Result<(), CameraError> {
-        let bad = |field, reason: &str| {
-            Err(CameraError::BadField {
-                field,
-                reason: reason.into(),
-            })
-        };
+        let bad = |field, reason: &str| Err(CameraError::BadField { field, reason: reason.into() });
         if self.width == 0 || self.height == 0 {
             return bad("image_width", "image size must be positive");
         }
         if !(self.fx.is_finite() && self.fy.is_finite() && self.fx > 0.0 && self.fy > 0.0) {
-            return bad(
-                "camera_matrix",
-                "fx and fy (entries 0 and 4) must be positive pixels",
-            );
+            return bad("camera_matrix", "fx and fy (entries 0 and 4) must be positive pixels");
         }
         if !(self.cx.is_finite() && self.cy.is_finite()) {
-            return bad(
-                "camera_matrix",
-                "cx and cy (entries 2 and 5) must be finite",
-            );
+            return bad("camera_matrix", "cx and cy (entries 2 and 5) must be finite");
         }
         if self.distortion.to_array().iter().any(|c| !c.is_finite()) {
-            return bad(
-                "distortion_coefficients",
-                "coefficients must be finite numbers",
-            );
+            return bad("distortion_coefficients", "coefficients must be finite numbers");
         }
         Ok(())
     }
@@ -190,24 +158,14 @@ impl CameraIntrinsics {
     /// Reads OpenCV FileStorage YAML or ROS camera_info YAML.
     pub fn from_yaml_str(text: &str) -> Result<CameraIntrinsics, CameraError> {
         // OpenCV writes "%YAML:1.0", which YAML 1.2 parsers reject as a directive.
-        let cleaned: String = text
-            .lines()
-            .filter(|l| !l.trim_start().starts_with("%YAML"))
-            .collect::<Vec<_>>()
-            .join("\n");
-        let docs =
-            YamlLoader::load_from_str(&cleaned).map_err(|e| CameraError::Yaml(e.to_string()))?;
-        let doc = docs.first().ok_or(CameraError::MissingField {
-            field: "image_width",
-        })?;
+        let cleaned: String =
+            text.lines().filter(|l| !l.trim_start().starts_with("%YAML")).collect::<Vec<_>>().join("\n");
+        let docs = YamlLoader::load_from_str(&cleaned).map_err(|e| CameraError::Yaml(e.to_string()))?;
+        let doc = docs.first().ok_or(CameraError::MissingField { field: "image_width" })?;
 
         let width = read_size(doc, "image_width")?;
         let height = read_size(doc, "image_height")?;
-        let k = read_matrix(
-            doc,
-            &["camera_matrix", "K", "cameraMatrix"],
-            "camera_matrix",
-        )?;
+        let k = read_matrix(doc, &["camera_matrix", "K", "cameraMatrix"], "camera_matrix")?;
         if k.len() != 9 {
             return Err(CameraError::BadField {
                 field: "camera_matrix",
@@ -223,33 +181,14 @@ impl CameraIntrinsics {
                 reason: format!("`{model}` is not supported; use plumb_bob (k1 k2 p1 p2 k3)"),
             });
         }
-        let d = read_matrix(
-            doc,
-            &["distortion_coefficients", "D", "distCoeffs"],
-            "distortion_coefficients",
-        )?;
+        let d = read_matrix(doc, &["distortion_coefficients", "D", "distCoeffs"], "distortion_coefficients")?;
         // rational_polynomial has 8 coefficients; only its first five are plumb_bob's.
-        let d5: Vec<f64> = if d.len() > 5 && d[5..].iter().all(|c| *c == 0.0) {
-            d[..5].to_vec()
-        } else {
-            d
-        };
+        let d5: Vec<f64> = if d.len() > 5 && d[5..].iter().all(|c| *c == 0.0) { d[..5].to_vec() } else { d };
         let distortion = Distortion::from_slice(&d5).ok_or_else(|| CameraError::BadField {
             field: "distortion_coefficients",
-            reason: format!(
-                "needs 4 or 5 numbers (k1 k2 p1 p2 [k3]), found {}",
-                d5.len()
-            ),
+            reason: format!("needs 4 or 5 numbers (k1 k2 p1 p2 [k3]), found {}", d5.len()),
         })?;
-        let cam = CameraIntrinsics {
-            width,
-            height,
-            fx: k[0],
-            fy: k[4],
-            cx: k[2],
-            cy: k[5],
-            distortion,
-        };
+        let cam = CameraIntrinsics { width, height, fx: k[0], fy: k[4], cx: k[2], cy: k[5], distortion };
         cam.validate()?;
         Ok(cam)
     }
@@ -267,9 +206,7 @@ impl CameraIntrinsics {
 
     /// ROS `camera_info` YAML (as camera_calibration_parsers writes it).
     pub fn to_ros_yaml(&self, camera_name: &str) -> String {
-        let p = [
-            self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
-        ];
+        let p = [self.fx, 0.0, self.cx, 0.0, 0.0, self.fy, self.cy, 0.0, 0.0, 0.0, 1.0, 0.0];
         format!(
             "image_width: {}\nimage_height: {}\ncamera_name: {}\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
             self.width,
@@ -284,10 +221,7 @@ impl CameraIntrinsics {
 
 fn join_floats(v: &[f64]) -> String {
     // `{:?}` prints the shortest string that round-trips, always with a decimal point.
-    v.iter()
-        .map(|x| format!("{x:?}"))
-        .collect::<Vec<_>>()
-        .join(", ")
+    v.iter().map(|x| format!("{x:?}")).collect::<Vec<_>>().join(", ")
 }
 
 fn number(y: &Yaml) -> Option<f64> {
@@ -305,35 +239,24 @@ fn read_size(doc: &Yaml, field: &'static str) -> Result<u32, CameraError> {
     }
     match number(y) {
         Some(v) if v >= 1.0 && v.fract() == 0.0 && v <= 65535.0 => Ok(v as u32),
-        _ => Err(CameraError::BadField {
-            field,
-            reason: "must be a positive whole number of pixels".into(),
-        }),
+        _ => Err(CameraError::BadField { field, reason: "must be a positive whole number of pixels".into() }),
     }
 }
 
 fn read_matrix(doc: &Yaml, names: &[&str], field: &'static str) -> Result<Vec<f64>, CameraError> {
-    let node = names
-        .iter()
-        .map(|n| &doc[*n])
-        .find(|y| !y.is_badvalue())
-        .ok_or(CameraError::MissingField { field })?;
+    let node = names.iter().map(|n| &doc[*n]).find(|y| !y.is_badvalue()).ok_or(CameraError::MissingField { field })?;
     let data = match node {
         Yaml::Array(_) => node,
         _ => &node["data"],
     };
-    let items = data.as_vec().ok_or_else(|| CameraError::BadField {
-        field,
-        reason: "expected a `data: [...]` list of numbers".into(),
-    })?;
+    let items = data
+        .as_vec()
+        .ok_or_else(|| CameraError::BadField { field, reason: "expected a `data: [...]` list of numbers".into() })?;
     items
         .iter()
         .enumerate()
         .map(|(i, y)| {
-            number(y).ok_or_else(|| CameraError::BadField {
-                field,
-                reason: format!("entry {i} is not a number"),
-            })
+            number(y).ok_or_else(|| CameraError::BadField { field, reason: format!("entry {i} is not a number") })
         })
         .collect()
 }
@@ -351,10 +274,7 @@ mod tests {
                 let v = j as f64 * 24.0;
                 let (x, y) = cam.pixel_to_normalized(u, v);
                 let (u2, v2) = cam.normalized_to_pixel(x, y);
-                assert!(
-                    (u - u2).abs() < 1e-6 && (v - v2).abs() < 1e-6,
-                    "({u},{v}) -> ({u2},{v2})"
-                );
+                assert!((u - u2).abs() < 1e-6 && (v - v2).abs() < 1e-6, "({u},{v}) -> ({u2},{v2})");
             }
         }
     }
@@ -393,22 +313,13 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        let e =
-            CameraIntrinsics::from_yaml_str("image_width: 640\nimage_height: 480\n").unwrap_err();
-        assert_eq!(
-            e,
-            CameraError::MissingField {
-                field: "camera_matrix"
-            }
-        );
+        let e = CameraIntrinsics::from_yaml_str("image_width: 640\nimage_height: 480\n").unwrap_err();
+        assert_eq!(e, CameraError::MissingField { field: "camera_matrix" });
         let e = CameraIntrinsics::from_yaml_str(
             "image_width: 640\nimage_height: 480\ncamera_matrix: {data: [1, 0, 2]}\ndistortion_coefficients: {data: [0,0,0,0,0]}\n",
         )
         .unwrap_err();
-        assert!(
-            e.to_string().contains("camera_matrix") && e.to_string().contains("9 numbers"),
-            "{e}"
-        );
+        assert!(e.to_string().contains("camera_matrix") && e.to_string().contains("9 numbers"), "{e}");
         let e = CameraIntrinsics::from_yaml_str(
             "image_width: 640\nimage_height: 480\ncamera_matrix: {data: [-5, 0, 320, 0, 600, 240, 0, 0, 1]}\ndistortion_coefficients: {data: [0,0,0,0,0]}\n",
         )

@@ -14,19 +14,9 @@ use crate::mission::{GatePlan, MissionParams, SearchHint};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
     #[error("{file}:{line}: {message}{context}")]
-    Parse {
-        file: String,
-        line: usize,
-        message: String,
-        context: String,
-    },
+    Parse { file: String, line: usize, message: String, context: String },
     #[error("{file}: `{field}` {reason}; fix: {fix}")]
-    Invalid {
-        file: String,
-        field: String,
-        reason: String,
-        fix: String,
-    },
+    Invalid { file: String, field: String, reason: String, fix: String },
 }
 
 /// The camera section: where the intrinsics are and how the camera is mounted.
@@ -42,18 +32,13 @@ pub struct CameraSection {
 
 impl Default for CameraSection {
     fn default() -> Self {
-        CameraSection {
-            intrinsics: String::new(),
-            tilt_up_rad: 0.0,
-        }
+        CameraSection { intrinsics: String::new(), tilt_up_rad: 0.0 }
     }
 }
 
 impl CameraSection {
     pub fn mount(&self) -> CameraMount {
-        CameraMount {
-            tilt_up_rad: self.tilt_up_rad,
-        }
+        CameraMount { tilt_up_rad: self.tilt_up_rad }
     }
 }
 
@@ -124,13 +109,7 @@ struct Check<'a> {
 }
 
 impl Check<'_> {
-    fn that(
-        &self,
-        ok: bool,
-        field: impl Into<String>,
-        reason: &str,
-        fix: &str,
-    ) -> Result<(), ConfigError> {
+    fn that(&self, ok: bool, field: impl Into<String>, reason: &str, fix: &str) -> Result<(), ConfigError> {
         if ok {
             Ok(())
         } else {
@@ -143,14 +122,7 @@ impl Check<'_> {
         }
     }
 
-    fn range(
-        &self,
-        v: f64,
-        lo: f64,
-        hi: f64,
-        field: impl Into<String>,
-        unit: &str,
-    ) -> Result<(), ConfigError> {
+    fn range(&self, v: f64, lo: f64, hi: f64, field: impl Into<String>, unit: &str) -> Result<(), ConfigError> {
         let field = field.into();
         self.that(
             v.is_finite() && v >= lo && v <= hi,
@@ -160,13 +132,7 @@ impl Check<'_> {
         )
     }
 
-    fn positive(
-        &self,
-        v: f64,
-        hi: f64,
-        field: impl Into<String>,
-        unit: &str,
-    ) -> Result<(), ConfigError> {
+    fn positive(&self, v: f64, hi: f64, field: impl Into<String>, unit: &str) -> Result<(), ConfigError> {
         let field = field.into();
         self.that(
             v.is_finite() && v > 0.0 && v <= hi,
@@ -183,23 +149,11 @@ fn parse_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
         Some(span) => {
             let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
             let snippet = text.lines().nth(line - 1).unwrap_or("").trim();
-            (
-                line,
-                if snippet.is_empty() {
-                    String::new()
-                } else {
-                    format!(" (in `{snippet}`)")
-                },
-            )
+            (line, if snippet.is_empty() { String::new() } else { format!(" (in `{snippet}`)") })
         }
         None => (1, String::new()),
     };
-    ConfigError::Parse {
-        file: file.into(),
-        line,
-        message: e.message().trim().replace('\n', " "),
-        context,
-    }
+    ConfigError::Parse { file: file.into(), line, message: e.message().trim().replace('\n', " "), context }
 }
 
 impl Config {
@@ -218,97 +172,36 @@ impl Config {
     /// Checks every range; the first problem found is reported.
     pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
         let c = Check { file };
-        c.range(
-            self.camera.tilt_up_rad,
-            -0.8,
-            0.8,
-            "camera.tilt_up_rad",
-            "rad",
-        )?;
+        c.range(self.camera.tilt_up_rad, -0.8, 0.8, "camera.tilt_up_rad", "rad")?;
 
         match self.ibvs.gain {
-            Gain::Constant { lambda } => {
-                c.positive(lambda, 10.0, "ibvs.gain.constant.lambda", "1/s")?
-            }
-            Gain::Adaptive {
-                at_zero,
-                at_infinity,
-                slope_at_zero,
-            } => {
+            Gain::Constant { lambda } => c.positive(lambda, 10.0, "ibvs.gain.constant.lambda", "1/s")?,
+            Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
                 c.positive(at_zero, 10.0, "ibvs.gain.adaptive.at_zero", "1/s")?;
                 c.positive(at_infinity, 10.0, "ibvs.gain.adaptive.at_infinity", "1/s")?;
-                c.range(
-                    slope_at_zero,
-                    0.0,
-                    1000.0,
-                    "ibvs.gain.adaptive.slope_at_zero",
-                    "1/s",
-                )?;
+                c.range(slope_at_zero, 0.0, 1000.0, "ibvs.gain.adaptive.slope_at_zero", "1/s")?;
             }
         }
         let s = &self.ibvs.saturation;
         c.positive(s.lateral_m_s, 5.0, "ibvs.saturation.lateral_m_s", "m/s")?;
         c.positive(s.vertical_m_s, 3.0, "ibvs.saturation.vertical_m_s", "m/s")?;
         c.positive(s.forward_m_s, 5.0, "ibvs.saturation.forward_m_s", "m/s")?;
-        c.positive(
-            s.yaw_rate_rad_s,
-            3.0,
-            "ibvs.saturation.yaw_rate_rad_s",
-            "rad/s",
-        )?;
+        c.positive(s.yaw_rate_rad_s, 3.0, "ibvs.saturation.yaw_rate_rad_s", "rad/s")?;
 
         let m = &self.mission;
-        c.range(
-            m.takeoff_altitude_m,
-            0.3,
-            20.0,
-            "mission.takeoff_altitude_m",
-            "m",
-        )?;
-        c.positive(
-            m.vertical_speed_m_s,
-            3.0,
-            "mission.vertical_speed_m_s",
-            "m/s",
-        )?;
+        c.range(m.takeoff_altitude_m, 0.3, 20.0, "mission.takeoff_altitude_m", "m")?;
+        c.positive(m.vertical_speed_m_s, 3.0, "mission.vertical_speed_m_s", "m/s")?;
         c.positive(m.pass_speed_m_s, 5.0, "mission.pass_speed_m_s", "m/s")?;
-        c.positive(
-            m.search_yaw_rate_rad_s,
-            3.0,
-            "mission.search_yaw_rate_rad_s",
-            "rad/s",
-        )?;
-        c.range(
-            m.hint_turn_rad,
-            0.0,
-            std::f64::consts::TAU,
-            "mission.hint_turn_rad",
-            "rad",
-        )?;
+        c.positive(m.search_yaw_rate_rad_s, 3.0, "mission.search_yaw_rate_rad_s", "rad/s")?;
+        c.range(m.hint_turn_rad, 0.0, std::f64::consts::TAU, "mission.hint_turn_rad", "rad")?;
         c.range(m.hint_vertical_m, 0.0, 10.0, "mission.hint_vertical_m", "m")?;
         c.positive(m.search_timeout_s, 600.0, "mission.search_timeout_s", "s")?;
         c.positive(m.lost_target_s, 30.0, "mission.lost_target_s", "s")?;
-        c.positive(
-            m.converge_threshold,
-            10.0,
-            "mission.converge_threshold",
-            "(feature units)",
-        )?;
+        c.positive(m.converge_threshold, 10.0, "mission.converge_threshold", "(feature units)")?;
         c.range(m.converge_hold_s, 0.0, 60.0, "mission.converge_hold_s", "s")?;
         c.positive(m.arming_timeout_s, 120.0, "mission.arming_timeout_s", "s")?;
-        c.range(
-            m.avoid_beyond_tag_m,
-            0.0,
-            50.0,
-            "mission.avoid_beyond_tag_m",
-            "m",
-        )?;
-        c.that(
-            !m.gates.is_empty(),
-            "mission.gates",
-            "is empty",
-            "add at least one [[mission.gates]] table",
-        )?;
+        c.range(m.avoid_beyond_tag_m, 0.0, 50.0, "mission.avoid_beyond_tag_m", "m")?;
+        c.that(!m.gates.is_empty(), "mission.gates", "is empty", "add at least one [[mission.gates]] table")?;
         let mut seen = std::collections::BTreeSet::new();
         for (i, g) in m.gates.iter().enumerate() {
             let f = |name: &str| format!("mission.gates[{i}].{name}");
@@ -324,12 +217,7 @@ impl Config {
                 &format!("= {} repeats an earlier gate's tag", g.tag_id),
                 "give each gate its own tag",
             )?;
-            c.positive(
-                g.tag_size_m,
-                5.0,
-                f("tag_size_m"),
-                "m (the black square's edge)",
-            )?;
+            c.positive(g.tag_size_m, 5.0, f("tag_size_m"), "m (the black square's edge)")?;
             c.range(g.z_star_m, 0.2, 20.0, f("z_star_m"), "m")?;
             if let Some(a) = g.a_star {
                 c.positive(a, 4.0, f("a_star"), "(normalized area)")?;
@@ -342,27 +230,14 @@ impl Config {
 
         let a = &self.avoidance;
         match a.mask.threshold {
-            Threshold::Raw(t) => c.that(
-                t.is_finite(),
-                "avoidance.mask.threshold.raw",
-                "must be a finite number",
-                "use e.g. 900",
-            )?,
-            Threshold::Normalized(t) => c.range(
-                f64::from(t),
-                0.0,
-                1.0,
-                "avoidance.mask.threshold.normalized",
-                "(fraction of the map's range)",
-            )?,
+            Threshold::Raw(t) => {
+                c.that(t.is_finite(), "avoidance.mask.threshold.raw", "must be a finite number", "use e.g. 900")?
+            }
+            Threshold::Normalized(t) => {
+                c.range(f64::from(t), 0.0, 1.0, "avoidance.mask.threshold.normalized", "(fraction of the map's range)")?
+            }
         }
-        c.range(
-            a.mask.roi_top,
-            0.0,
-            0.99,
-            "avoidance.mask.roi_top",
-            "(fraction of the height)",
-        )?;
+        c.range(a.mask.roi_top, 0.0, 0.99, "avoidance.mask.roi_top", "(fraction of the height)")?;
         c.that(
             a.mask.roi_bottom > a.mask.roi_top && a.mask.roi_bottom <= 1.0,
             "avoidance.mask.roi_bottom",
@@ -370,29 +245,14 @@ impl Config {
             "set roi_bottom above roi_top, e.g. 0.8",
         )?;
         let d = &a.decision;
-        c.range(
-            d.min_white_fraction,
-            0.0,
-            1.0,
-            "avoidance.decision.min_white_fraction",
-            "",
-        )?;
+        c.range(d.min_white_fraction, 0.0, 1.0, "avoidance.decision.min_white_fraction", "")?;
         c.that(
             d.too_close_fraction > d.min_white_fraction && d.too_close_fraction <= 1.0,
             "avoidance.decision.too_close_fraction",
-            &format!(
-                "= {} must lie in (min_white_fraction, 1]",
-                d.too_close_fraction
-            ),
+            &format!("= {} must lie in (min_white_fraction, 1]", d.too_close_fraction),
             "set it above min_white_fraction, e.g. 0.5",
         )?;
-        c.range(
-            d.centre_band,
-            0.0,
-            1.0,
-            "avoidance.decision.centre_band",
-            "(fraction of the width)",
-        )?;
+        c.range(d.centre_band, 0.0, 1.0, "avoidance.decision.centre_band", "(fraction of the width)")?;
         c.that(
             d.persistence >= 1 && d.persistence <= 100,
             "avoidance.decision.persistence",
@@ -401,27 +261,10 @@ impl Config {
         )?;
         c.positive(d.max_age_s, 10.0, "avoidance.decision.max_age_s", "s")?;
         let mv = &a.manoeuvre;
-        c.positive(
-            mv.turn_rate_rad_s,
-            3.0,
-            "avoidance.manoeuvre.turn_rate_rad_s",
-            "rad/s",
-        )?;
+        c.positive(mv.turn_rate_rad_s, 3.0, "avoidance.manoeuvre.turn_rate_rad_s", "rad/s")?;
         c.range(mv.turn_s, 0.0, 30.0, "avoidance.manoeuvre.turn_s", "s")?;
-        c.range(
-            mv.forward_m_s,
-            0.0,
-            5.0,
-            "avoidance.manoeuvre.forward_m_s",
-            "m/s",
-        )?;
-        c.range(
-            mv.forward_s,
-            0.0,
-            30.0,
-            "avoidance.manoeuvre.forward_s",
-            "s",
-        )?;
+        c.range(mv.forward_m_s, 0.0, 5.0, "avoidance.manoeuvre.forward_m_s", "m/s")?;
+        c.range(mv.forward_s, 0.0, 30.0, "avoidance.manoeuvre.forward_s", "s")?;
         c.range(mv.hold_s, 0.0, 30.0, "avoidance.manoeuvre.hold_s", "s")?;
         Ok(())
     }
@@ -448,7 +291,8 @@ mod tests {
 
     #[test]
     fn minimal_file_takes_defaults() {
-        let text = "[[mission.gates]]\ntag_id = 3\ntag_size_m = 0.2\nz_star_m = 1.5\nclimb_m = 0.0\npass_distance_m = 2.0\n";
+        let text =
+            "[[mission.gates]]\ntag_id = 3\ntag_size_m = 0.2\nz_star_m = 1.5\nclimb_m = 0.0\npass_distance_m = 2.0\n";
         let cfg = Config::from_toml_str(text, "m.toml").expect("minimal");
         assert_eq!(cfg.mission.gates[0].search, SearchHint::Unknown);
         assert_eq!(cfg.ibvs, IbvsParams::default());
@@ -457,7 +301,8 @@ mod tests {
 
     #[test]
     fn errors_are_one_line_naming_file_field_and_fix() {
-        let gates = "[[mission.gates]]\ntag_id = 3\ntag_size_m = 0.2\nz_star_m = 1.5\nclimb_m = 0.0\npass_distance_m = 2.0\n";
+        let gates =
+            "[[mission.gates]]\ntag_id = 3\ntag_size_m = 0.2\nz_star_m = 1.5\nclimb_m = 0.0\npass_distance_m = 2.0\n";
         let cases = [
             (
                 format!("[ibvs.gain.constant]\nlambda = -1.0\n{gates}"),
@@ -467,44 +312,24 @@ mod tests {
                 format!("[mission]\ntakeoff_altitude_m = 100.0\n{gates}"),
                 "`mission.takeoff_altitude_m` = 100 is out of range",
             ),
-            (
-                gates.replace("tag_id = 3", "tag_id = 900"),
-                "`mission.gates[0].tag_id` = 900 is not a tag36h11 id",
-            ),
-            (
-                format!("{gates}{}", gates),
-                "`mission.gates[1].tag_id` = 3 repeats",
-            ),
-            (
-                "[mission]\ngates = []\n".to_string(),
-                "`mission.gates` is empty; fix: add at least one",
-            ),
+            (gates.replace("tag_id = 3", "tag_id = 900"), "`mission.gates[0].tag_id` = 900 is not a tag36h11 id"),
+            (format!("{gates}{}", gates), "`mission.gates[1].tag_id` = 3 repeats"),
+            ("[mission]\ngates = []\n".to_string(), "`mission.gates` is empty; fix: add at least one"),
             (
                 format!("[avoidance.mask]\nthreshold = {{ normalized = 1.5 }}\n{gates}"),
                 "`avoidance.mask.threshold.normalized` = 1.5",
             ),
-            (
-                format!("[avoidance.decision]\npersistence = 0\n{gates}"),
-                "`avoidance.decision.persistence` = 0",
-            ),
-            (
-                format!("[ibvs]\nlamda = 1.0\n{gates}"),
-                "m.toml:2: unknown field `lamda`",
-            ),
+            (format!("[avoidance.decision]\npersistence = 0\n{gates}"), "`avoidance.decision.persistence` = 0"),
+            (format!("[ibvs]\nlamda = 1.0\n{gates}"), "m.toml:2: unknown field `lamda`"),
             (
                 gates.replace("z_star_m = 1.5", "z_star_m = \"far\""),
                 "m.toml:4: invalid type: string \"far\", expected f64 (in `z_star_m = \"far\"`)",
             ),
             ("[mission\n".to_string(), "m.toml:1:"),
-            (
-                "[camera]\nintrinsics = \"c.yaml\"\n".to_string(),
-                "missing field `mission`",
-            ),
+            ("[camera]\nintrinsics = \"c.yaml\"\n".to_string(), "missing field `mission`"),
         ];
         for (text, want) in cases {
-            let err = Config::from_toml_str(&text, "m.toml")
-                .expect_err(want)
-                .to_string();
+            let err = Config::from_toml_str(&text, "m.toml").expect_err(want).to_string();
             assert!(err.contains(want), "got: {err}\nwant: {want}");
             assert!(!err.contains('\n'), "one line: {err}");
         }

@@ -71,9 +71,7 @@ impl Derotation {
     pub fn new(mount: &CameraMount, tilt: Tilt) -> Derotation {
         // vcam <- level <- body <- cam; vcam is the untilted camera on a level body.
         let r_vcam_level = r_body_cam_untilted().transpose();
-        Derotation {
-            r_vcam_cam: r_vcam_level * tilt.r_level_body() * mount.r_body_cam(),
-        }
+        Derotation { r_vcam_cam: r_vcam_level * tilt.r_level_body() * mount.r_body_cam() }
     }
 
     /// A normalized point (x, y) seen by the real camera, as the virtual camera sees it;
@@ -110,12 +108,8 @@ pub struct BodyVelocitySetpoint {
 
 impl BodyVelocitySetpoint {
     /// Zero velocity and zero yaw rate: hover.
-    pub const HOLD: BodyVelocitySetpoint = BodyVelocitySetpoint {
-        forward_m_s: 0.0,
-        right_m_s: 0.0,
-        down_m_s: 0.0,
-        yaw_rate_rad_s: 0.0,
-    };
+    pub const HOLD: BodyVelocitySetpoint =
+        BodyVelocitySetpoint { forward_m_s: 0.0, right_m_s: 0.0, down_m_s: 0.0, yaw_rate_rad_s: 0.0 };
 }
 
 impl From<VirtualCameraTwist> for BodyVelocitySetpoint {
@@ -157,10 +151,7 @@ mod tests {
     fn pitch_down_moves_the_horizon_up_in_the_real_image_and_back() {
         // Nose down by 10 deg: a point on the horizon (virtual y = 0) appears above the image
         // centre of the real camera (y < 0). De-rotation must bring it back to y = 0.
-        let tilt = Tilt {
-            roll_rad: 0.0,
-            pitch_rad: -10f64.to_radians(),
-        };
+        let tilt = Tilt { roll_rad: 0.0, pitch_rad: -10f64.to_radians() };
         let d = Derotation::new(&CameraMount::default(), tilt);
         let y_real = -(10f64.to_radians()).tan();
         let (x, y) = d.apply(0.0, y_real).expect("front");
@@ -170,13 +161,7 @@ mod tests {
     #[test]
     fn camera_tilt_up_is_undone_by_pitching_down() {
         let mount = CameraMount { tilt_up_rad: 0.3 };
-        let d = Derotation::new(
-            &mount,
-            Tilt {
-                roll_rad: 0.0,
-                pitch_rad: -0.3,
-            },
-        );
+        let d = Derotation::new(&mount, Tilt { roll_rad: 0.0, pitch_rad: -0.3 });
         assert!(close(d.apply(0.05, 0.07).expect("front"), (0.05, 0.07)));
     }
 
@@ -184,34 +169,16 @@ mod tests {
     fn roll_right_rotates_the_image() {
         // Rolled right by 90 deg the camera's x axis points down: a point straight below the
         // centre of the virtual image appears on the real camera's +x side.
-        let d = Derotation::new(
-            &CameraMount::default(),
-            Tilt {
-                roll_rad: std::f64::consts::FRAC_PI_2,
-                pitch_rad: 0.0,
-            },
-        );
+        let d =
+            Derotation::new(&CameraMount::default(), Tilt { roll_rad: std::f64::consts::FRAC_PI_2, pitch_rad: 0.0 });
         let (x, y) = d.apply(0.2, 0.0).expect("front");
         assert!(x.abs() < 1e-12 && (y - 0.2).abs() < 1e-12, "({x}, {y})");
     }
 
     #[test]
     fn twist_maps_to_body_ned() {
-        let sp: BodyVelocitySetpoint = VirtualCameraTwist {
-            vx_m_s: 1.0,
-            vy_m_s: 2.0,
-            vz_m_s: 3.0,
-            wy_rad_s: 0.4,
-        }
-        .into();
-        assert_eq!(
-            sp,
-            BodyVelocitySetpoint {
-                forward_m_s: 3.0,
-                right_m_s: 1.0,
-                down_m_s: 2.0,
-                yaw_rate_rad_s: 0.4
-            }
-        );
+        let sp: BodyVelocitySetpoint =
+            VirtualCameraTwist { vx_m_s: 1.0, vy_m_s: 2.0, vz_m_s: 3.0, wy_rad_s: 0.4 }.into();
+        assert_eq!(sp, BodyVelocitySetpoint { forward_m_s: 3.0, right_m_s: 1.0, down_m_s: 2.0, yaw_rate_rad_s: 0.4 });
     }
 }

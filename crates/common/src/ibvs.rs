@@ -56,34 +56,19 @@ impl DesiredFeatures {
     /// The goal for a square tag of edge `tag_size_m` faced squarely at `z_star_m`, centred.
     pub fn facing(tag_size_m: f64, z_star_m: f64) -> DesiredFeatures {
         let side = tag_size_m / z_star_m;
-        DesiredFeatures {
-            z_star_m,
-            a_star: side * side,
-            xg_star: 0.0,
-            yg_star: 0.0,
-        }
+        DesiredFeatures { z_star_m, a_star: side * side, xg_star: 0.0, yg_star: 0.0 }
     }
 
     /// `q* = [z*·xg*, z*·yg*, z*, 0]`.
     pub fn q_star(&self) -> Vector4<f64> {
-        Vector4::new(
-            self.z_star_m * self.xg_star,
-            self.z_star_m * self.yg_star,
-            self.z_star_m,
-            0.0,
-        )
+        Vector4::new(self.z_star_m * self.xg_star, self.z_star_m * self.yg_star, self.z_star_m, 0.0)
     }
 
     /// The image of the goal: a square of area a* around (xg*, yg*), at depth z*.
     pub fn corners(&self) -> Corners {
         let h = 0.5 * self.a_star.sqrt();
         let (x, y) = (self.xg_star, self.yg_star);
-        [
-            (x - h, y + h),
-            (x + h, y + h),
-            (x + h, y - h),
-            (x - h, y - h),
-        ]
+        [(x - h, y + h), (x + h, y + h), (x + h, y - h), (x - h, y - h)]
     }
 }
 
@@ -108,13 +93,7 @@ pub fn features(corners: &Corners, desired: &DesiredFeatures) -> Result<FeatureS
     let (xg, yg) = (m.m10 / m.m00, m.m01 / m.m00);
     let an = desired.z_star_m * (desired.a_star / m.m00).sqrt();
     let (yaw, alpha_rad) = vanishing_yaw(corners);
-    Ok(FeatureState {
-        q: Vector4::new(an * xg, an * yg, an, yaw),
-        area: m.m00,
-        xg,
-        yg,
-        alpha_rad,
-    })
+    Ok(FeatureState { q: Vector4::new(an * xg, an * yg, an, yaw), area: m.m00, xg, yg, alpha_rad })
 }
 
 /// The signed `atan(1/ρ)` feature and `α` from the bottom (0→1) and top (3→2) edges.
@@ -203,22 +182,14 @@ pub enum Gain {
     /// λ in 1/s.
     Constant { lambda: f64 },
     /// λ0 (at zero error), λ∞ (at large error), both 1/s, and the slope λ'0 at zero.
-    Adaptive {
-        at_zero: f64,
-        at_infinity: f64,
-        slope_at_zero: f64,
-    },
+    Adaptive { at_zero: f64, at_infinity: f64, slope_at_zero: f64 },
 }
 
 impl Gain {
     pub fn lambda(&self, error_inf_norm: f64) -> f64 {
         match *self {
             Gain::Constant { lambda } => lambda,
-            Gain::Adaptive {
-                at_zero,
-                at_infinity,
-                slope_at_zero,
-            } => {
+            Gain::Adaptive { at_zero, at_infinity, slope_at_zero } => {
                 let span = at_zero - at_infinity;
                 if span.abs() < 1e-12 {
                     at_zero
@@ -246,23 +217,13 @@ pub struct Saturation {
 
 impl Default for Saturation {
     fn default() -> Self {
-        Saturation {
-            lateral_m_s: 0.5,
-            vertical_m_s: 0.3,
-            forward_m_s: 0.5,
-            yaw_rate_rad_s: 0.5,
-        }
+        Saturation { lateral_m_s: 0.5, vertical_m_s: 0.3, forward_m_s: 0.5, yaw_rate_rad_s: 0.5 }
     }
 }
 
 impl Saturation {
     fn limits(&self) -> [f64; 4] {
-        [
-            self.lateral_m_s,
-            self.vertical_m_s,
-            self.forward_m_s,
-            self.yaw_rate_rad_s,
-        ]
+        [self.lateral_m_s, self.vertical_m_s, self.forward_m_s, self.yaw_rate_rad_s]
     }
 }
 
@@ -314,11 +275,7 @@ impl IbvsController {
     pub fn new(params: IbvsParams, desired: DesiredFeatures) -> Result<IbvsController, IbvsError> {
         let depths = [desired.z_star_m; 4];
         let l_star = interaction_matrix(&desired.corners(), &depths, &desired)?;
-        Ok(IbvsController {
-            params,
-            desired,
-            l_star,
-        })
+        Ok(IbvsController { params, desired, l_star })
     }
 
     pub fn desired(&self) -> &DesiredFeatures {
@@ -333,11 +290,7 @@ impl IbvsController {
             InteractionModel::Desired => self.l_star,
             InteractionModel::Current | InteractionModel::Mean => {
                 let l = interaction_matrix(corners, &[s.q[2]; 4], &self.desired)?;
-                if self.params.interaction == InteractionModel::Mean {
-                    (l + self.l_star) * 0.5
-                } else {
-                    l
-                }
+                if self.params.interaction == InteractionModel::Mean { (l + self.l_star) * 0.5 } else { l }
             }
         };
         let l4 = Matrix4::from_fn(|r, c| l_hat[(r, [0, 1, 2, 4][c])]);
@@ -352,12 +305,7 @@ impl IbvsController {
             saturated |= u[i] != raw[i];
         }
         Ok(IbvsOutput {
-            twist: VirtualCameraTwist {
-                vx_m_s: u[0],
-                vy_m_s: u[1],
-                vz_m_s: u[2],
-                wy_rad_s: u[3],
-            },
+            twist: VirtualCameraTwist { vx_m_s: u[0], vy_m_s: u[1], vz_m_s: u[2], wy_rad_s: u[3] },
             features: s,
             error,
             error_norm: error.norm(),
@@ -377,11 +325,7 @@ pub struct ConvergenceMonitor {
 
 impl ConvergenceMonitor {
     pub fn new(threshold: f64, hold_s: f64) -> ConvergenceMonitor {
-        ConvergenceMonitor {
-            threshold,
-            hold_s,
-            below_since: None,
-        }
+        ConvergenceMonitor { threshold, hold_s, below_since: None }
     }
 
     /// Feeds one error norm at time `now_s`; true once converged.
@@ -403,28 +347,15 @@ impl ConvergenceMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematic::{KinematicCamera, fly, tag_corners};
     use crate::rng::SplitMix64;
     use nalgebra::{Rotation3, Vector3};
 
     const TAG_M: f64 = 0.16;
 
-    /// Tag corners in its own frame (x right, y down, z into the tag), AprilTag order.
-    fn tag_corners_3d() -> [Vector3<f64>; 4] {
-        let h = TAG_M / 2.0;
-        [
-            Vector3::new(-h, h, 0.0),
-            Vector3::new(h, h, 0.0),
-            Vector3::new(h, -h, 0.0),
-            Vector3::new(-h, -h, 0.0),
-        ]
-    }
-
     /// A camera pose relative to the tag: the tag's corners in the camera frame.
-    fn corners_in_camera(
-        r_cam_tag: &Rotation3<f64>,
-        t_cam_tag: &Vector3<f64>,
-    ) -> [Vector3<f64>; 4] {
-        tag_corners_3d().map(|p| r_cam_tag * p + t_cam_tag)
+    fn corners_in_camera(r_cam_tag: &Rotation3<f64>, t_cam_tag: &Vector3<f64>) -> [Vector3<f64>; 4] {
+        tag_corners(TAG_M).map(|p| r_cam_tag * p + t_cam_tag)
     }
 
     fn project(p: &[Vector3<f64>; 4]) -> Corners {
@@ -433,16 +364,9 @@ mod tests {
 
     fn random_pose(rng: &mut SplitMix64) -> (Rotation3<f64>, Vector3<f64>) {
         loop {
-            let r = Rotation3::from_euler_angles(
-                rng.uniform(-0.4, 0.4),
-                rng.uniform(-0.7, 0.7),
-                rng.uniform(-0.4, 0.4),
-            );
-            let t = Vector3::new(
-                rng.uniform(-0.5, 0.5),
-                rng.uniform(-0.4, 0.4),
-                rng.uniform(0.7, 4.0),
-            );
+            let r =
+                Rotation3::from_euler_angles(rng.uniform(-0.4, 0.4), rng.uniform(-0.7, 0.7), rng.uniform(-0.4, 0.4));
+            let t = Vector3::new(rng.uniform(-0.5, 0.5), rng.uniform(-0.4, 0.4), rng.uniform(0.7, 4.0));
             let pts = corners_in_camera(&r, &t);
             if pts.iter().all(|p| p.z > 0.3) {
                 return (r, t);
@@ -471,12 +395,7 @@ mod tests {
                 let numeric = (fp - fm) / (2.0 * eps);
                 for row in 0..4 {
                     let diff = (numeric[row] - l[(row, axis)]).abs();
-                    assert!(
-                        diff < 1e-4,
-                        "row {row} axis {axis}: numeric {} analytic {}",
-                        numeric[row],
-                        l[(row, axis)]
-                    );
+                    assert!(diff < 1e-4, "row {row} axis {axis}: numeric {} analytic {}", numeric[row], l[(row, axis)]);
                 }
             }
         }
@@ -489,11 +408,7 @@ mod tests {
         for r in 0..3 {
             for c in 0..3 {
                 let want = if r == c { -1.0 } else { 0.0 };
-                assert!(
-                    (l[(r, c)] - want).abs() < 1e-12,
-                    "L[{r},{c}] = {}",
-                    l[(r, c)]
-                );
+                assert!((l[(r, c)] - want).abs() < 1e-12, "L[{r},{c}] = {}", l[(r, c)]);
             }
         }
         assert!((l[(3, 4)] - 1.0).abs() < 1e-12, "yaw row responds to ωy");
@@ -506,11 +421,7 @@ mod tests {
         assert!(facing.q[3].abs() < 1e-12 && facing.alpha_rad.abs() < 1e-12);
         // Right side farther: rotate the tag about its vertical axis so +x recedes.
         let r = Rotation3::from_axis_angle(&Vector3::y_axis(), -0.3);
-        let s = features(
-            &project(&corners_in_camera(&r, &Vector3::new(0.0, 0.0, 2.0))),
-            &desired,
-        )
-        .expect("f");
+        let s = features(&project(&corners_in_camera(&r, &Vector3::new(0.0, 0.0, 2.0))), &desired).expect("f");
         let pts = corners_in_camera(&r, &Vector3::new(0.0, 0.0, 2.0));
         assert!(pts[1].z > pts[0].z, "right corner is farther");
         assert!((s.q[3] - 0.3).abs() < 1e-9, "yaw feature {}", s.q[3]);
@@ -518,11 +429,7 @@ mod tests {
 
     #[test]
     fn adaptive_gain_goes_from_zero_to_infinity_values() {
-        let g = Gain::Adaptive {
-            at_zero: 2.0,
-            at_infinity: 0.5,
-            slope_at_zero: 30.0,
-        };
+        let g = Gain::Adaptive { at_zero: 2.0, at_infinity: 0.5, slope_at_zero: 30.0 };
         assert!((g.lambda(0.0) - 2.0).abs() < 1e-12);
         assert!((g.lambda(10.0) - 0.5).abs() < 1e-9);
         assert!(g.lambda(0.05) < 2.0 && g.lambda(0.05) > 0.5);
@@ -539,46 +446,17 @@ mod tests {
         assert!(m.update(2.0, 0.01));
     }
 
-    /// A level camera that moves exactly as commanded, flying toward a tag.
-    pub(crate) struct KinematicCamera {
-        /// Camera position in the tag frame (x right, y down, z into the tag).
-        pub position: Vector3<f64>,
-        /// Heading about the tag frame's y (down) axis.
-        pub yaw_rad: f64,
-    }
-
-    impl KinematicCamera {
-        pub fn corners(&self) -> Corners {
-            let r_tag_cam = Rotation3::from_axis_angle(&Vector3::y_axis(), self.yaw_rad);
-            project(&tag_corners_3d().map(|p| r_tag_cam.inverse() * (p - self.position)))
-        }
-
-        pub fn apply(&mut self, t: &VirtualCameraTwist, dt_s: f64) {
-            let r_tag_cam = Rotation3::from_axis_angle(&Vector3::y_axis(), self.yaw_rad);
-            self.position += r_tag_cam * Vector3::new(t.vx_m_s, t.vy_m_s, t.vz_m_s) * dt_s;
-            self.yaw_rad += t.wy_rad_s * dt_s;
-        }
-    }
-
-    pub(crate) fn random_start(rng: &mut SplitMix64) -> KinematicCamera {
+    fn random_start(rng: &mut SplitMix64) -> KinematicCamera {
         loop {
-            let distance = rng.uniform(1.0, 4.0);
-            let bearing = rng.uniform(-40f64, 40.0).to_radians();
-            // Stand on the bearing line, look back at the tag with a small heading error.
-            let position = Vector3::new(
-                distance * bearing.sin(),
+            let cam = KinematicCamera::on_bearing(
+                rng.uniform(1.0, 4.0),
+                rng.uniform(-40f64, 40.0).to_radians(),
                 rng.uniform(-0.3, 0.3),
-                -distance * bearing.cos(),
+                rng.uniform(-0.1, 0.1),
+                TAG_M,
             );
-            let cam = KinematicCamera {
-                position,
-                yaw_rad: -bearing + rng.uniform(-0.1, 0.1),
-            };
-            if cam
-                .corners()
-                .iter()
-                .all(|(x, y)| x.abs() < 0.5 && y.abs() < 0.37)
-            {
+            let in_view = cam.corners().is_some_and(|c| c.iter().all(|(x, y)| x.abs() < 0.5 && y.abs() < 0.37));
+            if in_view {
                 return cam;
             }
         }
@@ -591,46 +469,39 @@ mod tests {
         let params = IbvsParams::default();
         let ctl = IbvsController::new(params, desired).expect("controller");
         let limits = params.saturation.limits();
-        let dt = 1.0 / 30.0;
+        let mut saturated_runs = 0;
         for start in 0..60 {
             let mut cam = random_start(&mut rng);
-            let first = ctl.step(&cam.corners()).expect("step").error_norm;
-            let mut last = first;
-            let mut converged = false;
-            for k in 0..(90.0 / dt) as usize {
-                let out = ctl.step(&cam.corners()).expect("step");
-                let u = [
-                    out.twist.vx_m_s,
-                    out.twist.vy_m_s,
-                    out.twist.vz_m_s,
-                    out.twist.wy_rad_s,
-                ];
-                for i in 0..4 {
-                    assert!(
-                        u[i].abs() <= limits[i] + 1e-12,
-                        "start {start}: axis {i} exceeds its limit"
-                    );
-                }
+            let run = fly(&ctl, &mut cam, 1.0 / 30.0, 90.0, 1e-3).expect("flies");
+            for pair in run.windows(2) {
                 assert!(
-                    out.error_norm <= last * (1.0 + 1e-3) + 1e-9,
-                    "start {start} step {k}: error grew {last} -> {}",
-                    out.error_norm
+                    pair[1].error_norm <= pair[0].error_norm * (1.0 + 1e-3) + 1e-9,
+                    "start {start} at {:.2} s: error grew {} -> {}",
+                    pair[1].time_s,
+                    pair[0].error_norm,
+                    pair[1].error_norm
                 );
-                last = out.error_norm;
-                if out.error_norm < 1e-3 {
-                    converged = true;
-                    break;
-                }
-                cam.apply(&out.twist, dt);
             }
+            for s in &run {
+                let u = [s.twist.vx_m_s, s.twist.vy_m_s, s.twist.vz_m_s, s.twist.wy_rad_s];
+                for i in 0..4 {
+                    assert!(u[i].abs() <= limits[i] + 1e-12, "start {start}: axis {i} exceeds its limit");
+                }
+            }
+            let last = run.last().expect("samples");
             assert!(
-                converged,
-                "start {start} did not converge: error {first} -> {last}"
+                last.error_norm < 1e-3,
+                "start {start} did not converge: {} -> {}",
+                run[0].error_norm,
+                last.error_norm
             );
             assert!(
-                cam.position.z < -0.99 && cam.position.z > -1.01,
-                "ends at z* in front of the tag"
+                (cam.position.z + 1.0).abs() < 0.01 && cam.position.x.abs() < 0.01,
+                "ends at z* in front: {:?}",
+                cam.position
             );
+            saturated_runs += usize::from(run.iter().any(|s| s.saturated));
         }
+        assert!(saturated_runs > 20, "the sweep exercises saturation ({saturated_runs} runs saturated)");
     }
 }

@@ -14,6 +14,7 @@
 //! | [`frames`] | camera mount, de-rotation into the virtual level camera, BODY_NED setpoints |
 //! | [`moments`] | polygon and mask moments |
 //! | [`ibvs`] | features, interaction matrix, the servo law, convergence |
+//! | [`kinematic`] | the ideal camera that moves as commanded (demo and convergence tests) |
 //! | [`avoidance`] | depth-mask analysis, decision with persistence, LOCK/UNLOCK manoeuvres |
 //! | [`mission`] | the gate plan and the switching-law state machine |
 //! | [`config`] | typed TOML configuration, checked on load |
@@ -24,6 +25,7 @@ pub mod camera;
 pub mod config;
 pub mod frames;
 pub mod ibvs;
+pub mod kinematic;
 pub mod mission;
 pub mod moments;
 pub mod rng;

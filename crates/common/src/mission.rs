@@ -15,13 +15,10 @@
 //! requests it wants the vehicle link to send.
 
 use crate::avoidance::{
-    AvoidanceCommand, AvoidancePolicy, DecisionParams, LockState, Manoeuvre, ManoeuvreParams,
-    ObstacleReport,
+    AvoidanceCommand, AvoidancePolicy, DecisionParams, LockState, Manoeuvre, ManoeuvreParams, ObstacleReport,
 };
 use crate::frames::BodyVelocitySetpoint;
-use crate::ibvs::{
-    ConvergenceMonitor, Corners, DesiredFeatures, IbvsController, IbvsError, IbvsOutput, IbvsParams,
-};
+use crate::ibvs::{ConvergenceMonitor, Corners, DesiredFeatures, IbvsController, IbvsError, IbvsOutput, IbvsParams};
 
 /// Where to look for a gate's tag first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -271,18 +268,9 @@ impl MissionState {
             MissionState::Search { .. } => "search",
             MissionState::Track { .. } => "track",
             MissionState::Avoid { .. } => "avoid",
-            MissionState::Pass {
-                phase: PassPhase::Climb,
-                ..
-            } => "pass-climb",
-            MissionState::Pass {
-                phase: PassPhase::Forward,
-                ..
-            } => "pass-forward",
-            MissionState::Pass {
-                phase: PassPhase::Descend,
-                ..
-            } => "pass-descend",
+            MissionState::Pass { phase: PassPhase::Climb, .. } => "pass-climb",
+            MissionState::Pass { phase: PassPhase::Forward, .. } => "pass-forward",
+            MissionState::Pass { phase: PassPhase::Descend, .. } => "pass-descend",
             MissionState::Hold { .. } => "hold",
             MissionState::Land { .. } => "land",
             MissionState::Stopped { .. } => "stopped",
@@ -371,11 +359,8 @@ impl Mission {
         manoeuvre: ManoeuvreParams,
         avoidance_enabled: bool,
     ) -> Result<Mission, IbvsError> {
-        let controllers = params
-            .gates
-            .iter()
-            .map(|g| IbvsController::new(ibvs, g.desired()))
-            .collect::<Result<Vec<_>, _>>()?;
+        let controllers =
+            params.gates.iter().map(|g| IbvsController::new(ibvs, g.desired())).collect::<Result<Vec<_>, _>>()?;
         Ok(Mission {
             converge: ConvergenceMonitor::new(params.converge_threshold, params.converge_hold_s),
             params,
@@ -415,19 +400,13 @@ impl Mission {
     }
 
     fn event(&mut self, now_s: f64, message: String) {
-        self.pending.events.push(MissionEvent {
-            time_s: now_s,
-            message,
-        });
+        self.pending.events.push(MissionEvent { time_s: now_s, message });
     }
 
     fn transition(&mut self, now_s: f64, to: MissionState) {
         let msg = match &to {
             MissionState::Search { gate, phase, .. } => {
-                format!(
-                    "search for tag {} ({:?})",
-                    self.params.gates[*gate].tag_id, phase
-                )
+                format!("search for tag {} ({:?})", self.params.gates[*gate].tag_id, phase)
             }
             MissionState::Track { gate, .. } => {
                 format!("tracking tag {}", self.params.gates[*gate].tag_id)
@@ -458,33 +437,18 @@ impl Mission {
                     if self.params.gates.is_empty() {
                         return Err(Refused("the plan has no gates".into()));
                     }
-                    self.pending
-                        .requests
-                        .extend([VehicleRequest::Arm, VehicleRequest::StartOffboard]);
+                    self.pending.requests.extend([VehicleRequest::Arm, VehicleRequest::StartOffboard]);
                     self.transition(now_s, MissionState::Arming { since_s: now_s });
                     Ok(())
                 }
-                _ => Err(Refused(format!(
-                    "a mission is already running (state {})",
-                    self.state.name()
-                ))),
+                _ => Err(Refused(format!("a mission is already running (state {})", self.state.name()))),
             },
             OperatorCommand::Abort | OperatorCommand::Land => {
-                let outcome = if cmd == OperatorCommand::Abort {
-                    Outcome::Aborted
-                } else {
-                    Outcome::LandedOnRequest
-                };
+                let outcome = if cmd == OperatorCommand::Abort { Outcome::Aborted } else { Outcome::LandedOnRequest };
                 match self.state {
                     MissionState::Land { .. } => Ok(()),
-                    MissionState::Idle | MissionState::Done { .. }
-                        if cmd == OperatorCommand::Abort =>
-                    {
-                        Ok(())
-                    }
-                    MissionState::Idle | MissionState::Done { .. } => {
-                        Err(Refused("not flying".into()))
-                    }
+                    MissionState::Idle | MissionState::Done { .. } if cmd == OperatorCommand::Abort => Ok(()),
+                    MissionState::Idle | MissionState::Done { .. } => Err(Refused("not flying".into())),
                     MissionState::Arming { .. } => {
                         // Not airborne yet: land is the safe request (PX4 disarms on the ground).
                         self.transition(now_s, MissionState::Land { outcome });
@@ -507,18 +471,10 @@ impl Mission {
         }
         self.avoidance.reset();
         match self.params.failsafe {
-            FailsafeAction::Land => self.transition(
-                now_s,
-                MissionState::Land {
-                    outcome: Outcome::Failsafe(reason.into()),
-                },
-            ),
-            FailsafeAction::Hold => self.transition(
-                now_s,
-                MissionState::Hold {
-                    reason: reason.into(),
-                },
-            ),
+            FailsafeAction::Land => {
+                self.transition(now_s, MissionState::Land { outcome: Outcome::Failsafe(reason.into()) })
+            }
+            FailsafeAction::Hold => self.transition(now_s, MissionState::Hold { reason: reason.into() }),
         }
     }
 
@@ -541,17 +497,8 @@ impl Mission {
                     self.transition(now_s, MissionState::Takeoff);
                     Some(self.climb())
                 } else if now_s - since_s > self.params.arming_timeout_s {
-                    let why = if v.armed {
-                        "OFFBOARD not entered"
-                    } else {
-                        "vehicle did not arm"
-                    };
-                    self.transition(
-                        now_s,
-                        MissionState::Done {
-                            outcome: Outcome::ArmingFailed(why.into()),
-                        },
-                    );
+                    let why = if v.armed { "OFFBOARD not entered" } else { "vehicle did not arm" };
+                    self.transition(now_s, MissionState::Done { outcome: Outcome::ArmingFailed(why.into()) });
                     None
                 } else {
                     Some(BodyVelocitySetpoint::HOLD)
@@ -565,15 +512,10 @@ impl Mission {
                     Some(self.climb())
                 }
             }
-            MissionState::Search {
-                gate,
-                phase,
-                since_s,
-                progress,
-            } => Some(self.search(now_s, dt, input, gate, phase, since_s, progress)),
-            MissionState::Track { gate, last_seen_s } => {
-                Some(self.track(now_s, input, gate, last_seen_s))
+            MissionState::Search { gate, phase, since_s, progress } => {
+                Some(self.search(now_s, dt, input, gate, phase, since_s, progress))
             }
+            MissionState::Track { gate, last_seen_s } => Some(self.track(now_s, input, gate, last_seen_s)),
             MissionState::Avoid { gate, .. } => {
                 if let Some(report) = input.obstacle {
                     // Locked: the policy counts and ignores it.
@@ -581,12 +523,9 @@ impl Mission {
                 }
                 Some(self.avoid(now_s, gate))
             }
-            MissionState::Pass {
-                gate,
-                phase,
-                since_s,
-                start_altitude_m,
-            } => Some(self.pass(now_s, v, gate, phase, since_s, start_altitude_m)),
+            MissionState::Pass { gate, phase, since_s, start_altitude_m } => {
+                Some(self.pass(now_s, v, gate, phase, since_s, start_altitude_m))
+            }
             MissionState::Hold { .. } => Some(BodyVelocitySetpoint::HOLD),
             MissionState::Land { outcome } => {
                 if v.landed || !v.armed {
@@ -601,10 +540,7 @@ impl Mission {
     }
 
     fn climb(&self) -> BodyVelocitySetpoint {
-        BodyVelocitySetpoint {
-            down_m_s: -self.params.vertical_speed_m_s,
-            ..BodyVelocitySetpoint::HOLD
-        }
+        BodyVelocitySetpoint { down_m_s: -self.params.vertical_speed_m_s, ..BodyVelocitySetpoint::HOLD }
     }
 
     fn start_search(&mut self, now_s: f64, gate: usize) {
@@ -613,21 +549,9 @@ impl Mission {
     }
 
     fn start_search_with(&mut self, now_s: f64, gate: usize, hint: SearchHint) {
-        let phase = if hint == SearchHint::Unknown {
-            SearchPhase::FullTurn
-        } else {
-            SearchPhase::Hinted(hint)
-        };
+        let phase = if hint == SearchHint::Unknown { SearchPhase::FullTurn } else { SearchPhase::Hinted(hint) };
         self.converge.reset();
-        self.transition(
-            now_s,
-            MissionState::Search {
-                gate,
-                phase,
-                since_s: now_s,
-                progress: 0.0,
-            },
-        );
+        self.transition(now_s, MissionState::Search { gate, phase, since_s: now_s, progress: 0.0 });
     }
 
     fn visible<'a>(&self, gate: usize, input: &StepInput<'a>) -> Option<&'a TagObservation> {
@@ -647,13 +571,7 @@ impl Mission {
         progress: f64,
     ) -> BodyVelocitySetpoint {
         if self.visible(gate, input).is_some() {
-            self.transition(
-                now_s,
-                MissionState::Track {
-                    gate,
-                    last_seen_s: now_s,
-                },
-            );
+            self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
             return self.track(now_s, input, gate, now_s);
         }
         if now_s - since_s > self.params.search_timeout_s {
@@ -666,80 +584,40 @@ impl Mission {
         }
         let p = &self.params;
         let (sp, step, limit) = match phase {
-            SearchPhase::Hinted(SearchHint::Left) => (
-                yaw(-p.search_yaw_rate_rad_s),
-                p.search_yaw_rate_rad_s * dt,
-                p.hint_turn_rad,
-            ),
-            SearchPhase::Hinted(SearchHint::Right) => (
-                yaw(p.search_yaw_rate_rad_s),
-                p.search_yaw_rate_rad_s * dt,
-                p.hint_turn_rad,
-            ),
-            SearchPhase::Hinted(SearchHint::Up) => (
-                vertical(-p.vertical_speed_m_s),
-                p.vertical_speed_m_s * dt,
-                p.hint_vertical_m,
-            ),
-            SearchPhase::Hinted(SearchHint::Down) => (
-                vertical(p.vertical_speed_m_s),
-                p.vertical_speed_m_s * dt,
-                p.hint_vertical_m,
-            ),
+            SearchPhase::Hinted(SearchHint::Left) => {
+                (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
+            }
+            SearchPhase::Hinted(SearchHint::Right) => {
+                (yaw(p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
+            }
+            SearchPhase::Hinted(SearchHint::Up) => {
+                (vertical(-p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
+            }
+            SearchPhase::Hinted(SearchHint::Down) => {
+                (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
+            }
             SearchPhase::Hinted(SearchHint::Unknown) | SearchPhase::FullTurn => {
                 // Keep turning the way the hint pointed, so the full turn continues it.
-                let dir = if self.params.gates[gate].search == SearchHint::Left {
-                    -1.0
-                } else {
-                    1.0
-                };
-                (
-                    yaw(dir * p.search_yaw_rate_rad_s),
-                    p.search_yaw_rate_rad_s * dt,
-                    std::f64::consts::TAU,
-                )
+                let dir = if self.params.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
+                (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
             }
         };
         let progress = progress + step;
         if progress >= limit {
             if phase == SearchPhase::FullTurn {
-                let reason = format!(
-                    "tag {} not found after a full turn",
-                    self.params.gates[gate].tag_id
-                );
+                let reason = format!("tag {} not found after a full turn", self.params.gates[gate].tag_id);
                 self.failsafe(now_s, &reason);
                 return BodyVelocitySetpoint::HOLD;
             }
-            self.transition(
-                now_s,
-                MissionState::Search {
-                    gate,
-                    phase: SearchPhase::FullTurn,
-                    since_s,
-                    progress: 0.0,
-                },
-            );
+            self.transition(now_s, MissionState::Search { gate, phase: SearchPhase::FullTurn, since_s, progress: 0.0 });
         } else {
-            self.state = MissionState::Search {
-                gate,
-                phase,
-                since_s,
-                progress,
-            };
+            self.state = MissionState::Search { gate, phase, since_s, progress };
         }
         sp
     }
 
-    fn track(
-        &mut self,
-        now_s: f64,
-        input: &StepInput,
-        gate: usize,
-        last_seen_s: f64,
-    ) -> BodyVelocitySetpoint {
-        let servo = self
-            .visible(gate, input)
-            .and_then(|t| self.controllers[gate].step(&t.corners).ok());
+    fn track(&mut self, now_s: f64, input: &StepInput, gate: usize, last_seen_s: f64) -> BodyVelocitySetpoint {
+        let servo = self.visible(gate, input).and_then(|t| self.controllers[gate].step(&t.corners).ok());
         let Some(servo) = servo else {
             if now_s - last_seen_s > self.params.lost_target_s {
                 let hint = match self.last_xg {
@@ -747,19 +625,13 @@ impl Mission {
                     Some(_) => SearchHint::Right,
                     None => self.params.gates[gate].search,
                 };
-                self.event(
-                    now_s,
-                    format!("lost tag {}", self.params.gates[gate].tag_id),
-                );
+                self.event(now_s, format!("lost tag {}", self.params.gates[gate].tag_id));
                 self.start_search_with(now_s, gate, hint);
             }
             return BodyVelocitySetpoint::HOLD;
         };
         self.last_xg = Some(servo.features.xg);
-        self.state = MissionState::Track {
-            gate,
-            last_seen_s: now_s,
-        };
+        self.state = MissionState::Track { gate, last_seen_s: now_s };
         self.pending.ibvs = Some(servo);
 
         // Avoidance first: a decided obstacle preempts the servo.
@@ -779,21 +651,9 @@ impl Mission {
             self.converge.reset();
             self.transition(
                 now_s,
-                MissionState::Pass {
-                    gate,
-                    phase: PassPhase::Climb,
-                    since_s: now_s,
-                    start_altitude_m,
-                },
+                MissionState::Pass { gate, phase: PassPhase::Climb, since_s: now_s, start_altitude_m },
             );
-            return self.pass(
-                now_s,
-                input.vehicle,
-                gate,
-                PassPhase::Climb,
-                now_s,
-                start_altitude_m,
-            );
+            return self.pass(now_s, input.vehicle, gate, PassPhase::Climb, now_s, start_altitude_m);
         }
         servo.twist.into()
     }
@@ -836,27 +696,16 @@ impl Mission {
         let vertical_cap_s = 3.0 * climb / p.vertical_speed_m_s + 1.0;
         let next = match phase {
             PassPhase::Climb
-                if climb <= 0.0
-                    || v.altitude_m >= start_altitude_m + climb
-                    || elapsed > vertical_cap_s =>
+                if climb <= 0.0 || v.altitude_m >= start_altitude_m + climb || elapsed > vertical_cap_s =>
             {
                 Some(PassPhase::Forward)
             }
-            PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => {
-                Some(PassPhase::Descend)
-            }
-            PassPhase::Descend
-                if climb <= 0.0 || v.altitude_m <= start_altitude_m || elapsed > vertical_cap_s =>
-            {
+            PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => Some(PassPhase::Descend),
+            PassPhase::Descend if climb <= 0.0 || v.altitude_m <= start_altitude_m || elapsed > vertical_cap_s => {
                 if gate + 1 < self.params.gates.len() {
                     self.start_search(now_s, gate + 1);
                 } else {
-                    self.transition(
-                        now_s,
-                        MissionState::Land {
-                            outcome: Outcome::Completed,
-                        },
-                    );
+                    self.transition(now_s, MissionState::Land { outcome: Outcome::Completed });
                 }
                 return BodyVelocitySetpoint::HOLD;
             }
@@ -864,15 +713,7 @@ impl Mission {
         };
         let phase = match next {
             Some(n) => {
-                self.transition(
-                    now_s,
-                    MissionState::Pass {
-                        gate,
-                        phase: n,
-                        since_s: now_s,
-                        start_altitude_m,
-                    },
-                );
+                self.transition(now_s, MissionState::Pass { gate, phase: n, since_s: now_s, start_altitude_m });
                 n
             }
             None => phase,
@@ -880,27 +721,18 @@ impl Mission {
         let p = &self.params;
         match phase {
             PassPhase::Climb => vertical(-p.vertical_speed_m_s),
-            PassPhase::Forward => BodyVelocitySetpoint {
-                forward_m_s: p.pass_speed_m_s,
-                ..BodyVelocitySetpoint::HOLD
-            },
+            PassPhase::Forward => BodyVelocitySetpoint { forward_m_s: p.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD },
             PassPhase::Descend => vertical(p.vertical_speed_m_s),
         }
     }
 }
 
 fn yaw(rate: f64) -> BodyVelocitySetpoint {
-    BodyVelocitySetpoint {
-        yaw_rate_rad_s: rate,
-        ..BodyVelocitySetpoint::HOLD
-    }
+    BodyVelocitySetpoint { yaw_rate_rad_s: rate, ..BodyVelocitySetpoint::HOLD }
 }
 
 fn vertical(down_m_s: f64) -> BodyVelocitySetpoint {
-    BodyVelocitySetpoint {
-        down_m_s,
-        ..BodyVelocitySetpoint::HOLD
-    }
+    BodyVelocitySetpoint { down_m_s, ..BodyVelocitySetpoint::HOLD }
 }
 
 #[cfg(test)]

@@ -94,11 +94,7 @@ impl Moments {
     /// Central moments (mu20, mu11, mu02).
     pub fn central(&self) -> Option<(f64, f64, f64)> {
         let (xg, yg) = self.centroid()?;
-        Some((
-            self.m20 - self.m00 * xg * xg,
-            self.m11 - self.m00 * xg * yg,
-            self.m02 - self.m00 * yg * yg,
-        ))
+        Some((self.m20 - self.m00 * xg * xg, self.m11 - self.m00 * xg * yg, self.m02 - self.m00 * yg * yg))
     }
 }
 
@@ -108,9 +104,8 @@ impl Moments {
 /// match [`Moments::of_polygon`]; pass them as they are and this flips the sign otherwise.
 pub fn polygon_moment_jacobian(vertices: &[(f64, f64)]) -> Vec<[[f64; 2]; 3]> {
     let n = vertices.len();
-    let signed_area: f64 = (0..n)
-        .map(|i| vertices[i].0 * vertices[(i + 1) % n].1 - vertices[(i + 1) % n].0 * vertices[i].1)
-        .sum();
+    let signed_area: f64 =
+        (0..n).map(|i| vertices[i].0 * vertices[(i + 1) % n].1 - vertices[(i + 1) % n].0 * vertices[i].1).sum();
     let sign = if signed_area < 0.0 { -1.0 } else { 1.0 };
     (0..n)
         .map(|j| {
@@ -120,14 +115,8 @@ pub fn polygon_moment_jacobian(vertices: &[(f64, f64)]) -> Vec<[[f64; 2]; 3]> {
             let c_prev = xp * y - x * yp;
             let c = x * yn - xn * y;
             let dm00 = [0.5 * (yn - yp), 0.5 * (xp - xn)];
-            let dm10 = [
-                (c + (x + xn) * yn + c_prev - (xp + x) * yp) / 6.0,
-                (-(x + xn) * xn + (xp + x) * xp) / 6.0,
-            ];
-            let dm01 = [
-                ((y + yn) * yn - (yp + y) * yp) / 6.0,
-                (c - (y + yn) * xn + c_prev + (yp + y) * xp) / 6.0,
-            ];
+            let dm10 = [(c + (x + xn) * yn + c_prev - (xp + x) * yp) / 6.0, (-(x + xn) * xn + (xp + x) * xp) / 6.0];
+            let dm01 = [((y + yn) * yn - (yp + y) * yp) / 6.0, (c - (y + yn) * xn + c_prev + (yp + y) * xp) / 6.0];
             let s = |d: [f64; 2]| [d[0] * sign, d[1] * sign];
             [s(dm00), s(dm10), s(dm01)]
         })
@@ -147,11 +136,7 @@ mod tests {
         assert!((xg - 2.0).abs() < 1e-12 && (yg - 3.0).abs() < 1e-12);
         let (mu20, mu11, mu02) = m.central().expect("area");
         // A 2x2 square: mu20 = a * w^2 / 12 = 4 * 4 / 12.
-        assert!(
-            (mu20 - 4.0 / 3.0).abs() < 1e-12
-                && mu11.abs() < 1e-12
-                && (mu02 - 4.0 / 3.0).abs() < 1e-12
-        );
+        assert!((mu20 - 4.0 / 3.0).abs() < 1e-12 && mu11.abs() < 1e-12 && (mu02 - 4.0 / 3.0).abs() < 1e-12);
         // Reversed order gives the same moments.
         let mut rev = sq;
         rev.reverse();
@@ -180,14 +165,7 @@ mod tests {
         let m = Moments::of_mask(&mask, w);
         // Pixel u covers [u - 0.5, u + 0.5].
         let p = Moments::of_polygon(&[(9.5, 4.5), (29.5, 4.5), (29.5, 14.5), (9.5, 14.5)]);
-        for (a, b) in [
-            (m.m00, p.m00),
-            (m.m10, p.m10),
-            (m.m01, p.m01),
-            (m.m20, p.m20),
-            (m.m11, p.m11),
-            (m.m02, p.m02),
-        ] {
+        for (a, b) in [(m.m00, p.m00), (m.m10, p.m10), (m.m01, p.m01), (m.m20, p.m20), (m.m11, p.m11), (m.m02, p.m02)] {
             assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{a} vs {b}");
         }
         assert_eq!(Moments::of_mask(&[false; 4], 2).centroid(), None);
@@ -211,8 +189,7 @@ mod tests {
                         minus[j].1 -= eps;
                     }
                     let (mp, mm) = (Moments::of_polygon(&plus), Moments::of_polygon(&minus));
-                    let fd = [(mp.m00 - mm.m00), (mp.m10 - mm.m10), (mp.m01 - mm.m01)]
-                        .map(|d| d / (2.0 * eps));
+                    let fd = [(mp.m00 - mm.m00), (mp.m10 - mm.m10), (mp.m01 - mm.m01)].map(|d| d / (2.0 * eps));
                     for (r, (row, want)) in vertex_jac.iter().zip(fd).enumerate() {
                         assert!((row[k] - want).abs() < 1e-7, "vertex {j} coord {k} row {r}");
                     }

@@ -18,25 +18,12 @@ fn gate(tag_id: u32, search: SearchHint) -> GatePlan {
 }
 
 fn params() -> MissionParams {
-    MissionParams {
-        gates: vec![gate(0, SearchHint::Right), gate(1, SearchHint::Left)],
-        ..MissionParams::default()
-    }
+    MissionParams { gates: vec![gate(0, SearchHint::Right), gate(1, SearchHint::Left)], ..MissionParams::default() }
 }
 
 fn mission_with(p: MissionParams, avoidance: bool) -> Mission {
-    let decision = DecisionParams {
-        persistence: 2,
-        ..DecisionParams::default()
-    };
-    Mission::new(
-        p,
-        IbvsParams::default(),
-        decision,
-        ManoeuvreParams::default(),
-        avoidance,
-    )
-    .expect("mission")
+    let decision = DecisionParams { persistence: 2, ..DecisionParams::default() };
+    Mission::new(p, IbvsParams::default(), decision, ManoeuvreParams::default(), avoidance).expect("mission")
 }
 
 /// What the camera sees in a step of a scenario.
@@ -54,20 +41,10 @@ impl View {
         let goal = DesiredFeatures::facing(0.16, 1.0);
         match self {
             View::Nothing => vec![],
-            View::AtGoal(id) => vec![TagObservation {
-                id,
-                corners: goal.corners(),
-            }],
+            View::AtGoal(id) => vec![TagObservation { id, corners: goal.corners() }],
             View::FarLeft(id) => {
-                let far = DesiredFeatures {
-                    a_star: goal.a_star / 9.0,
-                    xg_star: -0.2,
-                    ..goal
-                };
-                vec![TagObservation {
-                    id,
-                    corners: far.corners(),
-                }]
+                let far = DesiredFeatures { a_star: goal.a_star / 9.0, xg_star: -0.2, ..goal };
+                vec![TagObservation { id, corners: far.corners() }]
             }
         }
     }
@@ -76,38 +53,17 @@ impl View {
 #[derive(Clone, Copy, Debug)]
 enum Ev {
     Cmd(OperatorCommand),
-    Step {
-        armed: bool,
-        offboard: bool,
-        landed: bool,
-        alt: f64,
-        view: View,
-        obstacle: Option<ObstacleSide>,
-    },
+    Step { armed: bool, offboard: bool, landed: bool, alt: f64, view: View, obstacle: Option<ObstacleSide> },
 }
 
 const FLY: (bool, bool, bool) = (true, true, false);
 
 fn step(v: (bool, bool, bool), alt: f64, view: View) -> Ev {
-    Ev::Step {
-        armed: v.0,
-        offboard: v.1,
-        landed: v.2,
-        alt,
-        view,
-        obstacle: None,
-    }
+    Ev::Step { armed: v.0, offboard: v.1, landed: v.2, alt, view, obstacle: None }
 }
 
 fn step_obs(alt: f64, view: View, side: ObstacleSide) -> Ev {
-    Ev::Step {
-        armed: true,
-        offboard: true,
-        landed: false,
-        alt,
-        view,
-        obstacle: Some(side),
-    }
+    Ev::Step { armed: true, offboard: true, landed: false, alt, view, obstacle: Some(side) }
 }
 
 /// Runs `(time, event, expected state name after it)` rows; returns the mission and every
@@ -119,39 +75,19 @@ fn run(mut m: Mission, rows: &[(f64, Ev, &str)]) -> (Mission, Vec<MissionOutput>
             Ev::Cmd(c) => {
                 let _ = m.command(*t, c);
             }
-            Ev::Step {
-                armed,
-                offboard,
-                landed,
-                alt,
-                view,
-                obstacle,
-            } => {
+            Ev::Step { armed, offboard, landed, alt, view, obstacle } => {
                 let tags = view.tags();
-                let report = obstacle.map(|side| ObstacleReport {
-                    frame_time_s: *t,
-                    side,
-                    analysis: MaskAnalysis::default(),
-                });
+                let report =
+                    obstacle.map(|side| ObstacleReport { frame_time_s: *t, side, analysis: MaskAnalysis::default() });
                 let input = StepInput {
-                    vehicle: VehicleState {
-                        armed,
-                        offboard,
-                        landed,
-                        altitude_m: alt,
-                    },
+                    vehicle: VehicleState { armed, offboard, landed, altitude_m: alt },
                     tags: &tags,
                     obstacle: report.as_ref(),
                 };
                 outs.push(m.step(*t, &input));
             }
         }
-        assert_eq!(
-            m.state().name(),
-            *want,
-            "row {i} ({ev:?}) at t={t}: state {:?}",
-            m.state()
-        );
+        assert_eq!(m.state().name(), *want, "row {i} ({ev:?}) at t={t}: state {:?}", m.state());
     }
     (m, outs)
 }
@@ -172,27 +108,12 @@ fn to_search() -> Vec<(f64, Ev, &'static str)> {
 #[test]
 fn start_arms_and_requests_offboard_then_takes_off() {
     let (m, outs) = run(mission_with(params(), true), &to_search());
-    assert_eq!(
-        outs[0].requests,
-        vec![VehicleRequest::Arm, VehicleRequest::StartOffboard]
-    );
-    assert_eq!(
-        outs[0].setpoint,
-        Some(BodyVelocitySetpoint::HOLD),
-        "stream while arming"
-    );
-    assert!(
-        outs[1].setpoint.expect("climb").down_m_s < 0.0,
-        "takeoff climbs"
-    );
+    assert_eq!(outs[0].requests, vec![VehicleRequest::Arm, VehicleRequest::StartOffboard]);
+    assert_eq!(outs[0].setpoint, Some(BodyVelocitySetpoint::HOLD), "stream while arming");
+    assert!(outs[1].setpoint.expect("climb").down_m_s < 0.0, "takeoff climbs");
     assert_eq!(
         m.state(),
-        &MissionState::Search {
-            gate: 0,
-            phase: SearchPhase::Hinted(SearchHint::Right),
-            since_s: 2.0,
-            progress: 0.0
-        }
+        &MissionState::Search { gate: 0, phase: SearchPhase::Hinted(SearchHint::Right), since_s: 2.0, progress: 0.0 }
     );
     assert_eq!(m.target_id(), Some(0));
 }
@@ -207,10 +128,7 @@ fn arming_timeout_ends_the_mission() {
             (10.5, step(IDLE, 0.0, View::Nothing), "done"),
         ],
     );
-    assert_eq!(
-        m.outcome(),
-        Some(&Outcome::ArmingFailed("vehicle did not arm".into()))
-    );
+    assert_eq!(m.outcome(), Some(&Outcome::ArmingFailed("vehicle did not arm".into())));
 }
 
 #[test]
@@ -219,19 +137,9 @@ fn start_is_refused_while_running_and_with_no_gates() {
     m.command(0.0, OperatorCommand::Start).expect("start");
     assert!(m.command(0.1, OperatorCommand::Start).is_err());
     let mut empty = mission_with(MissionParams::default(), true);
-    assert_eq!(
-        empty.command(0.0, OperatorCommand::Start),
-        Err(Refused("the plan has no gates".into()))
-    );
-    assert_eq!(
-        empty.command(0.0, OperatorCommand::Land),
-        Err(Refused("not flying".into()))
-    );
-    assert_eq!(
-        empty.command(0.0, OperatorCommand::Abort),
-        Ok(()),
-        "abort is always accepted"
-    );
+    assert_eq!(empty.command(0.0, OperatorCommand::Start), Err(Refused("the plan has no gates".into())));
+    assert_eq!(empty.command(0.0, OperatorCommand::Land), Err(Refused("not flying".into())));
+    assert_eq!(empty.command(0.0, OperatorCommand::Abort), Ok(()), "abort is always accepted");
 }
 
 #[test]
@@ -240,14 +148,7 @@ fn search_turns_toward_the_hint_then_a_full_turn_then_fails_safe() {
     // Right hint at 0.4 rad/s: pi/2 takes 3.93 s, then the full turn 15.7 s.
     rows.push((3.0, step(FLY, 1.0, View::Nothing), "search"));
     let (m, outs) = run(mission_with(params(), true), &rows);
-    assert!(
-        outs.last()
-            .and_then(|o| o.setpoint)
-            .expect("sp")
-            .yaw_rate_rad_s
-            > 0.0,
-        "turns right"
-    );
+    assert!(outs.last().and_then(|o| o.setpoint).expect("sp").yaw_rate_rad_s > 0.0, "turns right");
     let mut rows2 = vec![];
     let mut t = 3.0;
     while t < 6.2 {
@@ -255,17 +156,7 @@ fn search_turns_toward_the_hint_then_a_full_turn_then_fails_safe() {
         rows2.push((t, step(FLY, 1.0, View::Nothing), "search"));
     }
     let (m, _) = run(m, &rows2);
-    assert!(
-        matches!(
-            m.state(),
-            MissionState::Search {
-                phase: SearchPhase::FullTurn,
-                ..
-            }
-        ),
-        "{:?}",
-        m.state()
-    );
+    assert!(matches!(m.state(), MissionState::Search { phase: SearchPhase::FullTurn, .. }), "{:?}", m.state());
     let mut rows3 = vec![];
     while t < 21.5 {
         t += 0.1;
@@ -273,35 +164,18 @@ fn search_turns_toward_the_hint_then_a_full_turn_then_fails_safe() {
     }
     rows3.push((t + 0.5, step(FLY, 1.0, View::Nothing), "land"));
     let (m, outs) = run(m, &rows3);
-    assert_eq!(
-        outs.last().expect("out").requests,
-        vec![VehicleRequest::Land]
-    );
-    let (m, _) = run(
-        m,
-        &[(
-            t + 5.0,
-            step((true, false, true), 0.0, View::Nothing),
-            "done",
-        )],
-    );
+    assert_eq!(outs.last().expect("out").requests, vec![VehicleRequest::Land]);
+    let (m, _) = run(m, &[(t + 5.0, step((true, false, true), 0.0, View::Nothing), "done")]);
     assert!(matches!(m.outcome(), Some(Outcome::Failsafe(r)) if r.contains("full turn")));
 }
 
 #[test]
 fn search_left_and_vertical_hints_command_the_right_axis() {
     for (hint, check) in [
-        (
-            SearchHint::Left,
-            (|s: BodyVelocitySetpoint| s.yaw_rate_rad_s < 0.0) as fn(BodyVelocitySetpoint) -> bool,
-        ),
-        (SearchHint::Up, |s: BodyVelocitySetpoint| {
-            s.down_m_s < 0.0 && s.yaw_rate_rad_s == 0.0
-        }),
+        (SearchHint::Left, (|s: BodyVelocitySetpoint| s.yaw_rate_rad_s < 0.0) as fn(BodyVelocitySetpoint) -> bool),
+        (SearchHint::Up, |s: BodyVelocitySetpoint| s.down_m_s < 0.0 && s.yaw_rate_rad_s == 0.0),
         (SearchHint::Down, |s: BodyVelocitySetpoint| s.down_m_s > 0.0),
-        (SearchHint::Unknown, |s: BodyVelocitySetpoint| {
-            s.yaw_rate_rad_s > 0.0
-        }),
+        (SearchHint::Unknown, |s: BodyVelocitySetpoint| s.yaw_rate_rad_s > 0.0),
     ] {
         let mut p = params();
         p.gates[0].search = hint;
@@ -323,10 +197,7 @@ fn search_times_out() {
     rows.push((5.5, step(FLY, 1.0, View::Nothing), "hold"));
     rows.push((6.0, step(FLY, 1.0, View::Nothing), "hold"));
     let (_, outs) = run(mission_with(p, true), &rows);
-    assert_eq!(
-        outs.last().and_then(|o| o.setpoint),
-        Some(BodyVelocitySetpoint::HOLD)
-    );
+    assert_eq!(outs.last().and_then(|o| o.setpoint), Some(BodyVelocitySetpoint::HOLD));
 }
 
 #[test]
@@ -362,14 +233,8 @@ fn full_mission_through_two_gates() {
     assert!(servo.error_norm > 0.1);
     let sp = far.setpoint.expect("sp");
     assert!(sp.forward_m_s > 0.0, "a small tag means fly closer: {sp:?}");
-    assert!(
-        sp.right_m_s < 0.0 || sp.yaw_rate_rad_s < 0.0,
-        "tag on the left means go left: {sp:?}"
-    );
-    assert!(
-        outs.iter()
-            .any(|o| o.requests.contains(&VehicleRequest::Land))
-    );
+    assert!(sp.right_m_s < 0.0 || sp.yaw_rate_rad_s < 0.0, "tag on the left means go left: {sp:?}");
+    assert!(outs.iter().any(|o| o.requests.contains(&VehicleRequest::Land)));
     // Climb, forward and descent command the right axes.
     assert!(outs[8].setpoint.expect("sp").down_m_s < 0.0);
     assert!(outs[10].setpoint.expect("sp").forward_m_s > 0.0);
@@ -388,18 +253,8 @@ fn lost_tag_searches_toward_where_it_was_seen() {
         (3.2, step(FLY, 1.0, View::Nothing), "search"),
     ]);
     let (m, outs) = run(mission_with(params(), true), &rows);
-    assert!(matches!(
-        m.state(),
-        MissionState::Search {
-            phase: SearchPhase::Hinted(SearchHint::Left),
-            ..
-        }
-    ));
-    assert_eq!(
-        outs[6].setpoint,
-        Some(BodyVelocitySetpoint::HOLD),
-        "hold while briefly lost"
-    );
+    assert!(matches!(m.state(), MissionState::Search { phase: SearchPhase::Hinted(SearchHint::Left), .. }));
+    assert_eq!(outs[6].setpoint, Some(BodyVelocitySetpoint::HOLD), "hold while briefly lost");
 }
 
 #[test]
@@ -409,51 +264,22 @@ fn obstacle_locks_a_manoeuvre_then_reacquires() {
     let end = 2.3 + mp.turn_s + mp.forward_s;
     rows.extend([
         (2.1, step(FLY, 1.0, View::FarLeft(0)), "track"),
-        (
-            2.2,
-            step_obs(1.0, View::FarLeft(0), ObstacleSide::Left),
-            "track",
-        ),
-        (
-            2.3,
-            step_obs(1.0, View::FarLeft(0), ObstacleSide::Left),
-            "avoid",
-        ),
-        (
-            2.5,
-            step_obs(1.0, View::FarLeft(0), ObstacleSide::Right),
-            "avoid",
-        ),
-        (
-            3.5,
-            step_obs(1.0, View::Nothing, ObstacleSide::Right),
-            "avoid",
-        ),
+        (2.2, step_obs(1.0, View::FarLeft(0), ObstacleSide::Left), "track"),
+        (2.3, step_obs(1.0, View::FarLeft(0), ObstacleSide::Left), "avoid"),
+        (2.5, step_obs(1.0, View::FarLeft(0), ObstacleSide::Right), "avoid"),
+        (3.5, step_obs(1.0, View::Nothing, ObstacleSide::Right), "avoid"),
         (end - 0.2, step(FLY, 1.0, View::Nothing), "avoid"),
         (end + 0.05, step(FLY, 1.0, View::Nothing), "search"),
         (end + 0.15, step(FLY, 1.0, View::FarLeft(0)), "track"),
     ]);
     let (m, outs) = run(mission_with(params(), true), &rows);
     let turning = outs[6].setpoint.expect("sp");
-    assert!(
-        turning.yaw_rate_rad_s > 0.0,
-        "obstacle on the left: turn right"
-    );
+    assert!(turning.yaw_rate_rad_s > 0.0, "obstacle on the left: turn right");
     assert_eq!(m.lock_state(), LockState::Unlocked);
     let forward = outs[8].setpoint.expect("sp");
-    assert!(
-        forward.forward_m_s > 0.0 && forward.yaw_rate_rad_s == 0.0,
-        "then forward"
-    );
-    assert!(
-        outs.iter()
-            .flat_map(|o| &o.events)
-            .any(|e| e.message.contains("UNLOCKED"))
-    );
-    assert!(
-        m.avoidance.ignored_while_locked >= 2,
-        "reports during the LOCK are counted and ignored"
-    );
+    assert!(forward.forward_m_s > 0.0 && forward.yaw_rate_rad_s == 0.0, "then forward");
+    assert!(outs.iter().flat_map(|o| &o.events).any(|e| e.message.contains("UNLOCKED")));
+    assert!(m.avoidance.ignored_while_locked >= 2, "reports during the LOCK are counted and ignored");
 }
 
 #[test]
@@ -475,16 +301,8 @@ fn leaving_offboard_stops_the_mission_and_never_reenters() {
     let mut rows = to_search();
     rows.extend([
         (2.1, step(FLY, 1.0, View::FarLeft(0)), "track"),
-        (
-            2.2,
-            step((true, false, false), 1.0, View::FarLeft(0)),
-            "stopped",
-        ),
-        (
-            2.3,
-            step((true, false, false), 1.0, View::FarLeft(0)),
-            "stopped",
-        ),
+        (2.2, step((true, false, false), 1.0, View::FarLeft(0)), "stopped"),
+        (2.3, step((true, false, false), 1.0, View::FarLeft(0)), "stopped"),
         (2.4, step(FLY, 1.0, View::FarLeft(0)), "stopped"),
     ]);
     let (_, outs) = run(mission_with(params(), true), &rows);
@@ -492,12 +310,7 @@ fn leaving_offboard_stops_the_mission_and_never_reenters() {
         assert_eq!(o.setpoint, None);
         assert!(!o.requests.contains(&VehicleRequest::StartOffboard));
     }
-    assert!(
-        outs[5]
-            .events
-            .iter()
-            .any(|e| e.message.contains("left OFFBOARD"))
-    );
+    assert!(outs[5].events.iter().any(|e| e.message.contains("left OFFBOARD")));
 }
 
 #[test]
@@ -507,30 +320,15 @@ fn abort_lands_from_every_state() {
         ("arming", to_search()[..2].to_vec()),
         ("takeoff", to_search()[..4].to_vec()),
         ("search", to_search()),
-        (
-            "track",
-            [
-                to_search(),
-                vec![(2.1, step(FLY, 1.0, View::FarLeft(0)), "track")],
-            ]
-            .concat(),
-        ),
+        ("track", [to_search(), vec![(2.1, step(FLY, 1.0, View::FarLeft(0)), "track")]].concat()),
         (
             "avoid",
             [
                 to_search(),
                 vec![
                     (2.1, step(FLY, 1.0, View::FarLeft(0)), "track"),
-                    (
-                        2.2,
-                        step_obs(1.0, View::FarLeft(0), ObstacleSide::Right),
-                        "track",
-                    ),
-                    (
-                        2.3,
-                        step_obs(1.0, View::FarLeft(0), ObstacleSide::Right),
-                        "avoid",
-                    ),
+                    (2.2, step_obs(1.0, View::FarLeft(0), ObstacleSide::Right), "track"),
+                    (2.3, step_obs(1.0, View::FarLeft(0), ObstacleSide::Right), "avoid"),
                 ],
             ]
             .concat(),
@@ -554,11 +352,7 @@ fn abort_lands_from_every_state() {
         rows.push((40.0, step((false, false, true), 0.0, View::Nothing), "done"));
         let (m, outs) = run(mission_with(params(), true), &rows);
         assert_eq!(m.outcome(), Some(&Outcome::Aborted), "{name}");
-        let lands = outs
-            .iter()
-            .flat_map(|o| &o.requests)
-            .filter(|r| **r == VehicleRequest::Land)
-            .count();
+        let lands = outs.iter().flat_map(|o| &o.requests).filter(|r| **r == VehicleRequest::Land).count();
         assert_eq!(lands, 1, "{name}: abort is idempotent");
         assert_eq!(m.lock_state(), LockState::Unlocked, "{name}");
     }
@@ -568,9 +362,7 @@ fn abort_lands_from_every_state() {
 fn runtime_failsafe_lands_or_holds() {
     let (mut m, _) = run(mission_with(params(), true), &to_search());
     m.failsafe(2.5, "camera stalled");
-    assert!(
-        matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r == "camera stalled")
-    );
+    assert!(matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r == "camera stalled"));
     let mut p = params();
     p.failsafe = FailsafeAction::Hold;
     let (mut m, _) = run(mission_with(p, true), &to_search());

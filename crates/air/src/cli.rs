@@ -1,0 +1,156 @@
+//! Command-line interface of `air` (clap).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// The onboard stack of a GPS-denied quadrotor that flies through AprilTag gates by
+/// image-based visual servoing, avoiding obstacles with monocular depth (MiDaS).
+#[derive(Debug, Parser)]
+#[command(name = "air", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Fly a real PX4 vehicle: camera, detector, IBVS mission, avoidance, PX4 and ground links.
+    Run(RunArgs),
+    /// Fly the paper's mission in the simulator (the main job): simulated PX4 on loopback,
+    /// rendered camera, the whole stack, and a summary at the end.
+    Sim(SimArgs),
+    /// Detect AprilTags in images or a camera and print id, corners, centre, margin.
+    Detect(DetectArgs),
+    /// Run the MiDaS depth network on an image and write a coloured depth map and mask.
+    Depth(DepthArgs),
+    /// Write a new 32-byte MAVLink signing key for the ground link (mode 0600).
+    Keygen(KeygenArgs),
+    /// Closed-loop IBVS on an ideal camera that moves exactly as commanded: prints the
+    /// feature error decaying from one start pose. The first thing to run.
+    IbvsDemo(IbvsDemoArgs),
+    /// Check a mission file and print it with every default filled in.
+    CheckConfig(CheckConfigArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Mission file (TOML); see config/mission.example.toml.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Camera source: a V4L2 device (/dev/video0), a video file, a GStreamer pipeline, a
+    /// folder of images, or `sim` to render frames from the pose the autopilot reports.
+    #[arg(long, value_name = "SOURCE")]
+    pub camera: Option<String>,
+    /// Arena for `--camera sim` (TOML); default: the built-in paper arena.
+    #[arg(long, value_name = "FILE")]
+    pub arena: Option<PathBuf>,
+    /// PX4 link: udpin:HOST:PORT, udpout:HOST:PORT or serial:/dev/ttyTHS1:921600.
+    #[arg(long, value_name = "ADDRESS", default_value = "udpin:0.0.0.0:14540")]
+    pub mavlink: String,
+}
+
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// Run in simulated time, as fast as the machine allows.
+    #[arg(long)]
+    pub lockstep: bool,
+    /// No live progress display.
+    #[arg(long)]
+    pub headless: bool,
+    /// Seed of every random quantity (noise, gusts); the same seed replays bit for bit.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Arena file (TOML); default: the built-in paper arena.
+    #[arg(long, value_name = "FILE")]
+    pub arena: Option<PathBuf>,
+    /// Fly IBVS alone, without obstacle avoidance.
+    #[arg(long)]
+    pub no_avoidance: bool,
+    /// Write the end-of-mission summary as JSON.
+    #[arg(long, value_name = "FILE")]
+    pub summary_json: Option<PathBuf>,
+    /// Fly nothing until the ground station arms and starts the mission.
+    #[arg(long)]
+    pub wait_for_gcs: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// Image files, folders of images, or a camera device.
+    #[arg(required = true, value_name = "IMAGE_OR_DEVICE")]
+    pub inputs: Vec<String>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct DepthArgs {
+    /// Input image.
+    pub image: PathBuf,
+    /// MiDaS ONNX model (midas_v21_small_256.onnx).
+    #[arg(long, value_name = "FILE")]
+    pub model: PathBuf,
+    /// Output PNG of the coloured depth map (the mask is written beside it).
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct KeygenArgs {
+    /// Where to write the key.
+    #[arg(long, value_name = "FILE", default_value = "ground.key")]
+    pub out: PathBuf,
+}
+
+/// Which interaction-matrix estimate the demo uses.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum InteractionArg {
+    Current,
+    Desired,
+    Mean,
+}
+
+#[derive(Debug, Args)]
+pub struct IbvsDemoArgs {
+    /// Start distance from the tag, metres.
+    #[arg(long, default_value_t = 3.0)]
+    pub distance_m: f64,
+    /// Start bearing off the tag's normal, degrees (positive: to the tag's right).
+    #[arg(long, default_value_t = 30.0, allow_hyphen_values = true)]
+    pub bearing_deg: f64,
+    /// Start height below the tag centre, metres (positive: below).
+    #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
+    pub height_m: f64,
+    /// Heading error added to looking straight at the tag, degrees.
+    #[arg(long, default_value_t = 5.0, allow_hyphen_values = true)]
+    pub heading_error_deg: f64,
+    /// Tag edge, metres.
+    #[arg(long, default_value_t = 0.16)]
+    pub tag_size_m: f64,
+    /// Desired distance z*, metres.
+    #[arg(long, default_value_t = 1.2)]
+    pub z_star_m: f64,
+    /// Servo gain lambda, 1/s.
+    #[arg(long, default_value_t = 0.6)]
+    pub gain: f64,
+    /// Interaction-matrix estimate.
+    #[arg(long, value_enum, default_value_t = InteractionArg::Mean)]
+    pub interaction: InteractionArg,
+    /// Control rate, Hz.
+    #[arg(long, default_value_t = 30.0)]
+    pub rate_hz: f64,
+    /// Print a row every this many seconds.
+    #[arg(long, default_value_t = 0.5)]
+    pub every_s: f64,
+    /// Give up after this long, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    pub max_s: f64,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckConfigArgs {
+    /// Mission file (TOML).
+    pub config: PathBuf,
+}

@@ -1,0 +1,87 @@
+//! Every binary of the workspace has a real `--help`, and a subcommand that is not built
+//! yet says so and exits non-zero instead of pretending.
+
+use tests::run;
+
+#[test]
+fn every_binary_explains_itself() {
+    for (pkg, bin, words) in [
+        ("air", "air", &["ibvs-demo", "sim", "run", "detect", "depth"][..]),
+        ("sim", "sim", &["render", "px4"][..]),
+        ("gcs-tui", "gcs-tui", &["--connect", "--key", "abort"][..]),
+        ("calib", "calib", &["board", "intrinsics", "desired"][..]),
+    ] {
+        let (code, out, _) = run(pkg, bin, &["--help"]);
+        assert_eq!(code, 0, "{bin} --help");
+        for w in words {
+            assert!(out.contains(w), "{bin} --help mentions {w}:\n{out}");
+        }
+    }
+}
+
+#[test]
+fn unbuilt_subcommands_say_so_and_fail() {
+    for (pkg, bin, args) in [
+        ("air", "air", &["sim"][..]),
+        ("air", "air", &["detect", "x.png"][..]),
+        ("sim", "sim", &["px4"][..]),
+        ("calib", "calib", &["desired", "--intrinsics", "c.yaml", "--tag-size", "0.16", "i.png"][..]),
+        ("gcs-tui", "gcs-tui", &[][..]),
+    ] {
+        let (code, _, err) = run(pkg, bin, args);
+        assert_eq!(code, 3, "{bin} {args:?}");
+        assert!(err.contains("not built yet"), "{bin} {args:?}: {err}");
+    }
+}
+
+#[test]
+fn ibvs_demo_prints_a_decaying_error() {
+    let (code, out, err) = run("air", "air", &["ibvs-demo", "--every-s", "1"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("converged in"), "{out}");
+    // The error column decreases row after row.
+    let errors: Vec<f64> = out
+        .lines()
+        .filter_map(|l| {
+            let mut cols = l.split_whitespace();
+            let t = cols.next()?.parse::<f64>().ok()?;
+            let e = cols.next()?.parse::<f64>().ok()?;
+            (t >= 0.0).then_some(e)
+        })
+        .collect();
+    assert!(errors.len() > 5, "{out}");
+    assert!(errors.windows(2).all(|w| w[1] <= w[0] + 1e-9), "{errors:?}");
+    assert!(errors.last().copied().unwrap_or(1.0) <= 1.05e-3, "{errors:?}");
+}
+
+#[test]
+fn ibvs_demo_rejects_bad_arguments_with_one_line() {
+    let (code, _, err) = run("air", "air", &["ibvs-demo", "--gain=-2"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--gain = -2 is out of range"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+}
+
+#[test]
+fn check_config_accepts_the_example_and_names_the_bad_field() {
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../config/mission.example.toml");
+    let (code, out, err) = run("air", "air", &["check-config", example]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("valid") && out.contains("tag_id = 1"), "{out}");
+
+    let dir = std::env::temp_dir().join(format!("ibvs-check-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let bad = dir.join("bad.toml");
+    let text = std::fs::read_to_string(example).expect("example").replace("lambda = 0.6", "lambda = -0.6");
+    std::fs::write(&bad, text).expect("write");
+    let (code, _, err) = run("air", "air", &["check-config", bad.to_str().expect("utf8")]);
+    assert_eq!(code, 1);
+    assert!(err.contains("bad.toml: `ibvs.gain.constant.lambda` = -0.6 must be positive"), "{err}");
+    assert!(err.contains("fix:"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+
+    let (code, _, err) = run("air", "air", &["check-config", "/nonexistent/m.toml"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read /nonexistent/m.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
