@@ -1,3 +1,17 @@
-//! The simulator: arena, rendered camera, quadrotor dynamics behind a PX4-like MAVLink
-//! endpoint, and a lockstep harness. Arrives with the simulator issue; today the crate
-//! holds only the command-line interface of `sim`.
+//! The simulator: everything needed to fly the onboard stack on a machine with no drone.
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`arena`] | the arena file: room, gates and tags, cylinders, takeoff, light |
+//! | [`tags`] | tag36h11 bit patterns from the AprilTag C library |
+//! | [`render`] | ray-cast camera frames (distortion, supersampled tags, noise, blur) and depth |
+//! | [`image`] | image buffers and PNG output |
+//!
+//! # Conventions
+//! World frame NED (x north, y east, z down) with the origin on the floor; body FRD;
+//! camera optical frame as in `common`.
+
+pub mod arena;
+pub mod image;
+pub mod render;
+pub mod tags;

@@ -1,0 +1,604 @@
+//! The camera renderer: ray casting of the arena through a distorted pinhole camera.
+//!
+//! Every pixel's ray comes from the camera model in `common` (undistortion of the pixel
+//! position), so the rendered image has exactly the lens distortion of the intrinsics.
+//! Pixels that see a tag are supersampled (box filter over the pixel footprint), so tag
+//! edges land where the projection puts them and the detector's corners can be compared
+//! with ground truth to a fraction of a pixel. Sensor noise, exposure changes and motion
+//! blur are applied afterwards, all from a seed.
+//!
+//! # Conventions
+//! - Pixel (u, v) has its centre at integer coordinates (OpenCV's convention).
+//! - Rays are kept with z = 1 in the camera frame, so a hit's ray parameter `t` *is* the
+//!   z-depth written to the depth buffer.
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+
+use common::camera::CameraIntrinsics;
+use common::frames::CameraMount;
+
+use crate::arena::{Arena, Cylinder, Gate};
+use crate::image::{DepthImage, RgbImage};
+use crate::tags::TagPattern;
+
+/// A camera pose in the world (NED).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraPose {
+    pub position: Vector3<f64>,
+    pub r_world_cam: Matrix3<f64>,
+}
+
+impl CameraPose {
+    /// The pose of a camera mounted on a body at `position` with attitude
+    /// roll, pitch, yaw (ZYX Euler, radians).
+    pub fn from_body(position: Vector3<f64>, roll: f64, pitch: f64, yaw: f64, mount: &CameraMount) -> CameraPose {
+        let r_world_body = Rotation3::from_euler_angles(roll, pitch, yaw);
+        CameraPose { position, r_world_cam: r_world_body.matrix() * mount.r_body_cam() }
+    }
+
+    /// World point to camera frame.
+    pub fn to_camera(&self, p_world: &Vector3<f64>) -> Vector3<f64> {
+        self.r_world_cam.transpose() * (p_world - self.position)
+    }
+}
+
+/// Image effects, all deterministic given the seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Effects {
+    /// Standard deviation of the sensor noise, in 8-bit grey levels (0 = none).
+    pub noise_sigma: f64,
+    /// Exposure multiplier for this frame (1 = nominal).
+    pub exposure: f64,
+    /// Camera angular velocity in the camera frame, rad/s, for motion blur.
+    pub angular_velocity_cam: Vector3<f64>,
+    /// Exposure time for motion blur, seconds (0 = no blur).
+    pub exposure_time_s: f64,
+    /// Seed of this frame's noise.
+    pub seed: u64,
+}
+
+impl Default for Effects {
+    fn default() -> Self {
+        Effects { noise_sigma: 0.0, exposure: 1.0, angular_velocity_cam: Vector3::zeros(), exposure_time_s: 0.0, seed: 0 }
+    }
+}
+
+/// What a surface looks like.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Texture {
+    Plain,
+    /// Two-tone checker with the room's floor tile.
+    Checker,
+    /// Fine value noise at this scale (metres), for walls.
+    Grain(f64),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Material {
+    colour: [f64; 3],
+    texture: Texture,
+}
+
+/// A tag printed on the `-n` face of a box.
+#[derive(Debug, Clone)]
+struct Decal {
+    pattern: TagPattern,
+    /// Centre on the face, in the box's local (u, up) coordinates, metres.
+    centre_u: f64,
+    centre_up: f64,
+    /// Edge of the printed square (white border included), metres.
+    printed_m: f64,
+}
+
+/// A box with yaw only: local axes n (heading), u (right), up.
+#[derive(Debug, Clone)]
+struct YawBox {
+    centre: Vector3<f64>,
+    cos: f64,
+    sin: f64,
+    /// Half extents along n, u, up.
+    half: [f64; 3],
+    material: Material,
+    decal: Option<Decal>,
+}
+
+#[derive(Debug, Clone)]
+enum Shape {
+    Box(YawBox),
+    Cylinder { x: f64, y: f64, radius: f64, height: f64, material: Material },
+}
+
+/// The nearest intersection along a ray.
+#[derive(Debug, Clone, Copy)]
+struct Hit {
+    t: f64,
+    colour: [f64; 3],
+    on_tag: bool,
+}
+
+/// The arena turned into shapes, plus the room.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    room_min: Vector3<f64>,
+    room_max: Vector3<f64>,
+    floor_tile_m: f64,
+    shapes: Vec<Shape>,
+    light_dir: Vector3<f64>,
+    ambient: f64,
+    brightness: f64,
+}
+
+const FLOOR: Material = Material { colour: [0.55, 0.52, 0.48], texture: Texture::Checker };
+const WALL: Material = Material { colour: [0.70, 0.72, 0.74], texture: Texture::Grain(0.08) };
+const CEILING: Material = Material { colour: [0.8, 0.8, 0.8], texture: Texture::Plain };
+const FRAME: Material = Material { colour: [0.15, 0.15, 0.17], texture: Texture::Plain };
+const PANEL: Material = Material { colour: [0.82, 0.82, 0.80], texture: Texture::Plain };
+
+impl Scene {
+    pub fn new(arena: &Arena) -> Scene {
+        let r = &arena.room;
+        let mut shapes = Vec::new();
+        for g in &arena.gates {
+            shapes.extend(gate_boxes(g).into_iter().map(Shape::Box));
+        }
+        for c in &arena.obstacles {
+            let Cylinder { position_m, radius_m, height_m, colour } = c;
+            shapes.push(Shape::Cylinder {
+                x: position_m[0],
+                y: position_m[1],
+                radius: *radius_m,
+                height: *height_m,
+                material: Material { colour: *colour, texture: Texture::Grain(0.03) },
+            });
+        }
+        let l = Vector3::from(arena.light.direction);
+        Scene {
+            room_min: Vector3::new(r.x_m[0], r.y_m[0], -r.height_m),
+            room_max: Vector3::new(r.x_m[1], r.y_m[1], 0.0),
+            floor_tile_m: r.floor_tile_m,
+            shapes,
+            light_dir: l.normalize(),
+            ambient: arena.light.ambient,
+            brightness: arena.light.brightness,
+        }
+    }
+
+    fn shade(&self, m: &Material, p: &Vector3<f64>, normal: &Vector3<f64>) -> [f64; 3] {
+        let tex = match m.texture {
+            Texture::Plain => 1.0,
+            Texture::Checker => {
+                let tile = self.floor_tile_m;
+                let cx = (p.x / tile).floor() as i64;
+                let cy = (p.y / tile).floor() as i64;
+                let base = if (cx + cy).rem_euclid(2) == 0 { 1.0 } else { 0.62 };
+                base * (0.92 + 0.08 * value_noise(p.x / 0.05, p.y / 0.05))
+            }
+            Texture::Grain(scale) => {
+                // Choose the two coordinates that vary on this surface.
+                let (a, b) = if normal.x.abs() > 0.5 {
+                    (p.y, p.z)
+                } else if normal.y.abs() > 0.5 {
+                    (p.x, p.z)
+                } else {
+                    (p.x, p.y)
+                };
+                0.8 + 0.2 * value_noise(a / scale, b / scale) + 0.08 * value_noise(a / (scale * 7.0), b / (scale * 7.0))
+            }
+        };
+        let diffuse = normal.dot(&self.light_dir).max(0.0);
+        let k = tex * (self.ambient + (1.0 - self.ambient) * diffuse) * self.brightness;
+        [m.colour[0] * k, m.colour[1] * k, m.colour[2] * k]
+    }
+
+    /// The room hit (floor, ceiling or a wall) from inside the room.
+    fn room_hit(&self, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<Hit> {
+        let mut best: Option<(f64, usize, f64)> = None;
+        for axis in 0..3 {
+            if d[axis].abs() < 1e-12 {
+                continue;
+            }
+            let bound = if d[axis] > 0.0 { self.room_max[axis] } else { self.room_min[axis] };
+            let t = (bound - o[axis]) / d[axis];
+            if t > 0.0 && best.is_none_or(|(bt, _, _)| t < bt) {
+                best = Some((t, axis, d[axis].signum()));
+            }
+        }
+        let (t, axis, sign) = best?;
+        let p = o + d * t;
+        let mut normal = Vector3::zeros();
+        normal[axis] = -sign;
+        let material = match (axis, sign > 0.0) {
+            (2, true) => &FLOOR,
+            (2, false) => &CEILING,
+            _ => &WALL,
+        };
+        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false })
+    }
+
+    fn shape_hit(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+        match s {
+            Shape::Box(b) => box_hit(self, b, o, d, t_max),
+            Shape::Cylinder { x, y, radius, height, material } => {
+                let (ox, oy) = (o.x - x, o.y - y);
+                let a = d.x * d.x + d.y * d.y;
+                if a < 1e-14 {
+                    return None;
+                }
+                let bq = ox * d.x + oy * d.y;
+                let c = ox * ox + oy * oy - radius * radius;
+                let disc = bq * bq - a * c;
+                if disc < 0.0 {
+                    return None;
+                }
+                let sq = disc.sqrt();
+                let t = (-bq - sq) / a;
+                if t <= 1e-9 || t >= t_max {
+                    return None;
+                }
+                let p = o + d * t;
+                if p.z > 0.0 || p.z < -height {
+                    return None;
+                }
+                let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
+                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false })
+            }
+        }
+    }
+
+    /// Nearest hit among the room and the listed shapes.
+    fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> Hit {
+        let mut best = self.room_hit(o, d).unwrap_or(Hit {
+            t: f64::INFINITY,
+            colour: [0.0; 3],
+            on_tag: false,
+        });
+        for &i in candidates {
+            if let Some(h) = self.shape_hit(&self.shapes[i as usize], o, d, best.t) {
+                best = h;
+            }
+        }
+        best
+    }
+}
+
+fn gate_boxes(g: &Gate) -> Vec<YawBox> {
+    let (cos, sin) = (g.yaw_rad.cos(), g.yaw_rad.sin());
+    let t = g.frame_thickness_m;
+    let w = g.opening_width_m;
+    let top = g.opening_bottom_m + g.opening_height_m;
+    // Local (u, up) centre and half extents (u, up) -> world box.
+    let mk = |u: f64, up: f64, hu: f64, hup: f64, material: Material, decal: Option<Decal>| YawBox {
+        centre: Vector3::new(g.position_m[0] - sin * u, g.position_m[1] + cos * u, -up),
+        cos,
+        sin,
+        half: [t / 2.0, hu, hup],
+        material,
+        decal,
+    };
+    let post_half_up = (top + t) / 2.0;
+    let panel_top = g.opening_bottom_m - t;
+    let decal = TagPattern::tag36h11(g.tag.id).map(|pattern| Decal {
+        printed_m: g.tag.size_m * pattern.cells as f64 / pattern.black_cells as f64,
+        pattern,
+        centre_u: g.tag.offset_m,
+        centre_up: g.tag.centre_height_m - panel_top / 2.0,
+    });
+    vec![
+        mk(-(w + t) / 2.0, post_half_up, t / 2.0, post_half_up, FRAME, None),
+        mk((w + t) / 2.0, post_half_up, t / 2.0, post_half_up, FRAME, None),
+        mk(0.0, top + t / 2.0, w / 2.0, t / 2.0, FRAME, None),
+        mk(0.0, g.opening_bottom_m - t / 2.0, w / 2.0, t / 2.0, FRAME, None),
+        mk(0.0, panel_top / 2.0, w / 2.0, panel_top / 2.0, PANEL, decal),
+    ]
+}
+
+fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+    // World -> local (n, u, up): n = (cos, sin, 0), u = (-sin, cos, 0), up = -z.
+    let rel = o - b.centre;
+    let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
+    let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
+    let (mut t_near, mut t_far) = (f64::NEG_INFINITY, f64::INFINITY);
+    let mut axis_near = 0;
+    let mut sign_near = 0.0;
+    for k in 0..3 {
+        if ld[k].abs() < 1e-14 {
+            if lo[k].abs() > b.half[k] {
+                return None;
+            }
+            continue;
+        }
+        let inv = 1.0 / ld[k];
+        let (mut t0, mut t1) = ((-b.half[k] - lo[k]) * inv, (b.half[k] - lo[k]) * inv);
+        let mut s = -1.0; // entering through the negative face
+        if t0 > t1 {
+            std::mem::swap(&mut t0, &mut t1);
+            s = 1.0;
+        }
+        if t0 > t_near {
+            t_near = t0;
+            axis_near = k;
+            sign_near = s;
+        }
+        t_far = t_far.min(t1);
+        if t_near > t_far {
+            return None;
+        }
+    }
+    if t_near <= 1e-9 || t_near >= t_max {
+        return None;
+    }
+    let local_normal = {
+        let mut n = [0.0; 3];
+        n[axis_near] = sign_near;
+        n
+    };
+    // Back to world: n -> (cos, sin, 0), u -> (-sin, cos, 0), up -> (0, 0, -1).
+    let normal = Vector3::new(
+        local_normal[0] * b.cos - local_normal[1] * b.sin,
+        local_normal[0] * b.sin + local_normal[1] * b.cos,
+        -local_normal[2],
+    );
+    let p = o + d * t_near;
+    if let Some(decal) = &b.decal
+        && axis_near == 0
+        && sign_near < 0.0
+    {
+        let u = lo[1] + ld[1] * t_near - decal.centre_u;
+        let up = lo[2] + ld[2] * t_near - decal.centre_up;
+        let half = decal.printed_m / 2.0;
+        if u.abs() <= half && up.abs() <= half {
+            // Cell (row from the top, column from the left as the drone sees it).
+            let n = decal.pattern.cells as f64;
+            let col = (((u + half) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+            let row = (((half - up) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+            let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
+            let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
+            let k = v * lit.max(0.6) * scene.brightness;
+            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true });
+        }
+    }
+    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false })
+}
+
+/// Smooth value noise in [0, 1] on a unit lattice.
+fn value_noise(x: f64, y: f64) -> f64 {
+    let (xi, yi) = (x.floor(), y.floor());
+    let (fx, fy) = (x - xi, y - yi);
+    let h = |i: f64, j: f64| {
+        let mut z = (i as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z ^= z >> 32;
+        (z & 0xFFFF) as f64 / 65535.0
+    };
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (sx, sy) = (s(fx), s(fy));
+    let top = h(xi, yi) * (1.0 - sx) + h(xi + 1.0, yi) * sx;
+    let bottom = h(xi, yi + 1.0) * (1.0 - sx) + h(xi + 1.0, yi + 1.0) * sx;
+    top * (1.0 - sy) + bottom * sy
+}
+
+/// A renderer for one camera and one arena. Building it precomputes every pixel's ray.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    intrinsics: CameraIntrinsics,
+    scene: Scene,
+    /// Undistorted normalized ray (x, y) at every pixel centre.
+    centre_rays: Vec<(f64, f64)>,
+    /// Rays at pixel corners: (width + 1) x (height + 1), corner (i, j) at (i - 0.5, j - 0.5).
+    corner_rays: Vec<(f64, f64)>,
+    /// Samples per axis over a pixel that sees a tag.
+    pub supersample: usize,
+    /// Worker threads for one frame.
+    pub threads: usize,
+}
+
+impl Renderer {
+    pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
+        let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
+        let centre_rays =
+            (0..h).flat_map(|v| (0..w).map(move |u| (u, v))).map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64)).collect();
+        let corner_rays = (0..=h)
+            .flat_map(|j| (0..=w).map(move |i| (i, j)))
+            .map(|(i, j)| intrinsics.pixel_to_normalized(i as f64 - 0.5, j as f64 - 0.5))
+            .collect();
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+        Renderer { intrinsics, scene: Scene::new(arena), centre_rays, corner_rays, supersample: 4, threads }
+    }
+
+    pub fn intrinsics(&self) -> &CameraIntrinsics {
+        &self.intrinsics
+    }
+
+    /// Pixel rectangles (u0, u1, v0, v1) that each shape can cover, for culling.
+    fn screen_bounds(&self, pose: &CameraPose) -> Vec<Option<(f64, f64, f64, f64)>> {
+        let (w, h) = (self.intrinsics.width as f64, self.intrinsics.height as f64);
+        let full = Some((-1.0, w + 1.0, -1.0, h + 1.0));
+        self.scene
+            .shapes
+            .iter()
+            .map(|s| {
+                let corners: Vec<Vector3<f64>> = match s {
+                    Shape::Box(b) => {
+                        let r = (b.half[0].powi(2) + b.half[1].powi(2)).sqrt();
+                        bbox_corners(b.centre, r, b.half[2])
+                    }
+                    Shape::Cylinder { x, y, radius, height, .. } => {
+                        bbox_corners(Vector3::new(*x, *y, -height / 2.0), radius * std::f64::consts::SQRT_2, height / 2.0)
+                    }
+                };
+                let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+                for c in &corners {
+                    let pc = pose.to_camera(c);
+                    if pc.z < 0.05 {
+                        return full;
+                    }
+                    // Undistorted projection, widened below for the lens.
+                    let (u, v) = (self.intrinsics.fx * pc.x / pc.z + self.intrinsics.cx, self.intrinsics.fy * pc.y / pc.z + self.intrinsics.cy);
+                    b = (b.0.min(u), b.1.max(u), b.2.min(v), b.3.max(v));
+                }
+                let margin = 0.15 * w;
+                let b = (b.0 - margin, b.1 + margin, b.2 - margin, b.3 + margin);
+                (b.1 >= 0.0 && b.0 <= w && b.3 >= 0.0 && b.2 <= h).then_some(b)
+            })
+            .collect()
+    }
+
+    /// Renders the RGB frame and the depth buffer seen from `pose`.
+    pub fn render(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage) {
+        let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
+        let bounds = self.screen_bounds(pose);
+        let mut rgb = vec![[0f32; 3]; w * h];
+        let mut depth = vec![f32::INFINITY; w * h];
+        let threads = self.threads.clamp(1, h.max(1));
+        let rows_per = h.div_ceil(threads);
+        let mut spawn_failed = false;
+        std::thread::scope(|scope| {
+            let mut bands = rgb.chunks_mut(rows_per * w).zip(depth.chunks_mut(rows_per * w)).enumerate();
+            // The first band is rendered on this thread, the others on named workers.
+            let first = bands.next();
+            let mut handles = Vec::new();
+            for (k, (rgb_band, depth_band)) in bands {
+                let bounds = &bounds;
+                let job = move || self.render_rows(pose, bounds, k * rows_per, rgb_band, depth_band);
+                match std::thread::Builder::new().name(format!("render-{k}")).spawn_scoped(scope, job) {
+                    Ok(handle) => handles.push(handle),
+                    Err(_) => spawn_failed = true,
+                }
+            }
+            if let Some((_, (rgb_band, depth_band))) = first {
+                self.render_rows(pose, &bounds, 0, rgb_band, depth_band);
+            }
+            for handle in handles {
+                spawn_failed |= handle.join().is_err();
+            }
+        });
+        if spawn_failed {
+            // A worker could not start (or died): render the whole frame here.
+            self.render_rows(pose, &bounds, 0, &mut rgb, &mut depth);
+        }
+        let image = post_process(&rgb, w, h, &self.intrinsics, fx);
+        (image, DepthImage { width: w, height: h, data: depth })
+    }
+
+    fn render_rows(
+        &self,
+        pose: &CameraPose,
+        bounds: &[Option<(f64, f64, f64, f64)>],
+        v0: usize,
+        rgb: &mut [[f32; 3]],
+        depth: &mut [f32],
+    ) {
+        let w = self.intrinsics.width as usize;
+        let r = &pose.r_world_cam;
+        let o = pose.position;
+        let dir = |x: f64, y: f64| r * Vector3::new(x, y, 1.0);
+        let mut row_shapes: Vec<u32> = Vec::new();
+        let mut pixel_shapes: Vec<u32> = Vec::new();
+        let n = self.supersample.max(1);
+        for (dv, (rgb_row, depth_row)) in rgb.chunks_mut(w).zip(depth.chunks_mut(w)).enumerate() {
+            let v = v0 + dv;
+            let vf = v as f64;
+            row_shapes.clear();
+            row_shapes.extend(
+                bounds.iter().enumerate().filter(|(_, b)| b.is_some_and(|b| vf >= b.2 && vf <= b.3)).map(|(i, _)| i as u32),
+            );
+            for u in 0..w {
+                let uf = u as f64;
+                pixel_shapes.clear();
+                pixel_shapes.extend(row_shapes.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| uf >= b.0 && uf <= b.1)));
+                let (x, y) = self.centre_rays[v * w + u];
+                let hit = self.scene.trace(&o, &dir(x, y), &pixel_shapes);
+                depth_row[u] = hit.t as f32;
+                let colour = if hit.on_tag && n > 1 {
+                    // Box filter over the pixel footprint, rays interpolated from the corners.
+                    let c00 = self.corner_rays[v * (w + 1) + u];
+                    let c10 = self.corner_rays[v * (w + 1) + u + 1];
+                    let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
+                    let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
+                    let mut acc = [0.0; 3];
+                    for j in 0..n {
+                        let b = (j as f64 + 0.5) / n as f64;
+                        for i in 0..n {
+                            let a = (i as f64 + 0.5) / n as f64;
+                            let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
+                            let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
+                            let hs = self.scene.trace(&o, &dir(sx, sy), &pixel_shapes);
+                            for c in 0..3 {
+                                acc[c] += hs.colour[c];
+                            }
+                        }
+                    }
+                    acc.map(|c| c / (n * n) as f64)
+                } else {
+                    hit.colour
+                };
+                rgb_row[u] = colour.map(|c| c as f32);
+            }
+        }
+    }
+}
+
+fn bbox_corners(c: Vector3<f64>, r: f64, half_up: f64) -> Vec<Vector3<f64>> {
+    let mut out = Vec::with_capacity(8);
+    for dx in [-r, r] {
+        for dy in [-r, r] {
+            for dz in [-half_up, half_up] {
+                out.push(c + Vector3::new(dx, dy, dz));
+            }
+        }
+    }
+    out
+}
+
+/// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
+/// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
+/// are where the geometry puts them.
+fn post_process(lin: &[[f32; 3]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects) -> RgbImage {
+    // Image motion during the exposure from the camera's rotation (small-angle): rotation
+    // about camera y moves the image along u, about x along v.
+    let du = -k.fx * fx.angular_velocity_cam.y * fx.exposure_time_s;
+    let dv = k.fy * fx.angular_velocity_cam.x * fx.exposure_time_s;
+    let blur_len = du.hypot(dv);
+    let blurred: Vec<[f32; 3]>;
+    let src = if blur_len > 0.5 {
+        let taps = (blur_len.ceil() as usize + 1).min(32);
+        blurred = (0..w * h)
+            .map(|i| {
+                let (u, v) = ((i % w) as f64, (i / w) as f64);
+                let mut acc = [0f32; 3];
+                for t in 0..taps {
+                    let s = t as f64 / (taps - 1) as f64 - 0.5;
+                    let su = (u + s * du).round().clamp(0.0, (w - 1) as f64) as usize;
+                    let sv = (v + s * dv).round().clamp(0.0, (h - 1) as f64) as usize;
+                    let p = lin[sv * w + su];
+                    for c in 0..3 {
+                        acc[c] += p[c];
+                    }
+                }
+                acc.map(|c| c / taps as f32)
+            })
+            .collect();
+        &blurred
+    } else {
+        lin
+    };
+    let mut rng = common::rng::SplitMix64::new(fx.seed);
+    // Irwin-Hall of four 16-bit uniforms: mean 2, variance 1/3.
+    let noise_scale = fx.noise_sigma * 3f64.sqrt();
+    let mut out = RgbImage::new(w, h);
+    for (i, p) in src.iter().enumerate() {
+        let n = if fx.noise_sigma > 0.0 {
+            let r = rng.next_u64();
+            let s: f64 = (0..4).map(|k| ((r >> (16 * k)) & 0xFFFF) as f64 / 65535.0).sum();
+            (s - 2.0) * noise_scale
+        } else {
+            0.0
+        };
+        for c in 0..3 {
+            let lin = (f64::from(p[c]) * fx.exposure).clamp(0.0, 1.0);
+            let g = lin * 255.0 + n;
+            out.data[i * 3 + c] = g.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
