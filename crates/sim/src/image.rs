@@ -59,7 +59,14 @@ pub fn write_gray_png(path: &Path, width: usize, height: usize, data: &[u8]) -> 
     write_png(path, width, height, png::ColorType::Grayscale, png::BitDepth::Eight, data)
 }
 
-fn write_png(path: &Path, width: usize, height: usize, colour: png::ColorType, depth: png::BitDepth, data: &[u8]) -> Result<()> {
+fn write_png(
+    path: &Path,
+    width: usize,
+    height: usize,
+    colour: png::ColorType,
+    depth: png::BitDepth,
+    data: &[u8],
+) -> Result<()> {
     let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     let mut enc = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
     enc.set_color(colour);

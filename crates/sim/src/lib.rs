@@ -15,3 +15,4 @@ pub mod arena;
 pub mod image;
 pub mod render;
 pub mod tags;
+pub mod vehicle;

@@ -59,7 +59,13 @@ pub struct Effects {
 
 impl Default for Effects {
     fn default() -> Self {
-        Effects { noise_sigma: 0.0, exposure: 1.0, angular_velocity_cam: Vector3::zeros(), exposure_time_s: 0.0, seed: 0 }
+        Effects {
+            noise_sigma: 0.0,
+            exposure: 1.0,
+            angular_velocity_cam: Vector3::zeros(),
+            exposure_time_s: 0.0,
+            seed: 0,
+        }
     }
 }
 
@@ -247,11 +253,7 @@ impl Scene {
 
     /// Nearest hit among the room and the listed shapes.
     fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> Hit {
-        let mut best = self.room_hit(o, d).unwrap_or(Hit {
-            t: f64::INFINITY,
-            colour: [0.0; 3],
-            on_tag: false,
-        });
+        let mut best = self.room_hit(o, d).unwrap_or(Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false });
         for &i in candidates {
             if let Some(h) = self.shape_hit(&self.shapes[i as usize], o, d, best.t) {
                 best = h;
@@ -365,7 +367,8 @@ fn value_noise(x: f64, y: f64) -> f64 {
     let (xi, yi) = (x.floor(), y.floor());
     let (fx, fy) = (x - xi, y - yi);
     let h = |i: f64, j: f64| {
-        let mut z = (i as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (j as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+        let mut z = (i as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ (j as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
         z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z ^= z >> 32;
         (z & 0xFFFF) as f64 / 65535.0
@@ -395,8 +398,10 @@ pub struct Renderer {
 impl Renderer {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
         let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
-        let centre_rays =
-            (0..h).flat_map(|v| (0..w).map(move |u| (u, v))).map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64)).collect();
+        let centre_rays = (0..h)
+            .flat_map(|v| (0..w).map(move |u| (u, v)))
+            .map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64))
+            .collect();
         let corner_rays = (0..=h)
             .flat_map(|j| (0..=w).map(move |i| (i, j)))
             .map(|(i, j)| intrinsics.pixel_to_normalized(i as f64 - 0.5, j as f64 - 0.5))
@@ -422,9 +427,11 @@ impl Renderer {
                         let r = (b.half[0].powi(2) + b.half[1].powi(2)).sqrt();
                         bbox_corners(b.centre, r, b.half[2])
                     }
-                    Shape::Cylinder { x, y, radius, height, .. } => {
-                        bbox_corners(Vector3::new(*x, *y, -height / 2.0), radius * std::f64::consts::SQRT_2, height / 2.0)
-                    }
+                    Shape::Cylinder { x, y, radius, height, .. } => bbox_corners(
+                        Vector3::new(*x, *y, -height / 2.0),
+                        radius * std::f64::consts::SQRT_2,
+                        height / 2.0,
+                    ),
                 };
                 let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
                 for c in &corners {
@@ -433,7 +440,10 @@ impl Renderer {
                         return full;
                     }
                     // Undistorted projection, widened below for the lens.
-                    let (u, v) = (self.intrinsics.fx * pc.x / pc.z + self.intrinsics.cx, self.intrinsics.fy * pc.y / pc.z + self.intrinsics.cy);
+                    let (u, v) = (
+                        self.intrinsics.fx * pc.x / pc.z + self.intrinsics.cx,
+                        self.intrinsics.fy * pc.y / pc.z + self.intrinsics.cy,
+                    );
                     b = (b.0.min(u), b.1.max(u), b.2.min(v), b.3.max(v));
                 }
                 let margin = 0.15 * w;
@@ -500,12 +510,18 @@ impl Renderer {
             let vf = v as f64;
             row_shapes.clear();
             row_shapes.extend(
-                bounds.iter().enumerate().filter(|(_, b)| b.is_some_and(|b| vf >= b.2 && vf <= b.3)).map(|(i, _)| i as u32),
+                bounds
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, b)| b.is_some_and(|b| vf >= b.2 && vf <= b.3))
+                    .map(|(i, _)| i as u32),
             );
             for u in 0..w {
                 let uf = u as f64;
                 pixel_shapes.clear();
-                pixel_shapes.extend(row_shapes.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| uf >= b.0 && uf <= b.1)));
+                pixel_shapes.extend(
+                    row_shapes.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| uf >= b.0 && uf <= b.1)),
+                );
                 let (x, y) = self.centre_rays[v * w + u];
                 let hit = self.scene.trace(&o, &dir(x, y), &pixel_shapes);
                 depth_row[u] = hit.t as f32;

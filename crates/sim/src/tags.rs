@@ -39,7 +39,10 @@ impl TagPattern {
                 } else {
                     let (w, h, stride) = ((*im).width as usize, (*im).height as usize, (*im).stride as usize);
                     let buf = std::slice::from_raw_parts((*im).buf, stride * h);
-                    let white = (0..h).flat_map(|r| (0..w).map(move |c| (r, c))).map(|(r, c)| buf[r * stride + c] > 127).collect();
+                    let white = (0..h)
+                        .flat_map(|r| (0..w).map(move |c| (r, c)))
+                        .map(|(r, c)| buf[r * stride + c] > 127)
+                        .collect();
                     sys::image_u8_destroy(im);
                     (w == h).then_some(TagPattern { id, cells: w, black_cells, white })
                 };

@@ -14,10 +14,8 @@ struct Detected {
 }
 
 fn detect(gray: &[u8], w: usize, h: usize) -> Vec<Detected> {
-    let mut det = apriltag::DetectorBuilder::new()
-        .add_family_bits(apriltag::Family::tag_36h11(), 1)
-        .build()
-        .expect("detector");
+    let mut det =
+        apriltag::DetectorBuilder::new().add_family_bits(apriltag::Family::tag_36h11(), 1).build().expect("detector");
     det.set_decimation(1.0);
     det.set_refine_edges(true);
     let mut img = apriltag::Image::zeros_with_stride(w, h, w).expect("image");
@@ -77,7 +75,11 @@ fn rendered_tags_are_found_with_subpixel_corners() {
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
     let p90 = errors[errors.len() * 9 / 10];
-    eprintln!("corner error over {} corners: median {median:.3} px, p90 {p90:.3} px, max {:.3} px", errors.len(), errors[errors.len() - 1]);
+    eprintln!(
+        "corner error over {} corners: median {median:.3} px, p90 {p90:.3} px, max {:.3} px",
+        errors.len(),
+        errors[errors.len() - 1]
+    );
     assert!(median < 0.5, "median corner error {median:.3} px");
 }
 
