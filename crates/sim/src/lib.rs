@@ -13,6 +13,7 @@
 
 pub mod arena;
 pub mod image;
+pub mod px4;
 pub mod render;
 pub mod tags;
 pub mod vehicle;
