@@ -40,3 +40,14 @@ pub fn run(package: &str, name: &str, args: &[&str]) -> (i32, String, String) {
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
 }
+
+/// The Python with the test helpers (pymavlink, onnx): `IBVS_PYTHON`, else the venv that
+/// `scripts/setup.sh` makes in `.local/venv`.
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("IBVS_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.local/venv/bin/python"));
+    assert!(venv.exists(), "no Python venv at {}: run scripts/setup.sh first", venv.display());
+    venv
+}

@@ -17,6 +17,7 @@
 //! | [`kinematic`] | the ideal camera that moves as commanded (demo and convergence tests) |
 //! | [`avoidance`] | depth-mask analysis, decision with persistence, LOCK/UNLOCK manoeuvres |
 //! | [`mission`] | the gate plan and the switching-law state machine |
+//! | [`link`] | MAVLink link addresses (udpin, udpout, serial) |
 //! | [`config`] | typed TOML configuration, checked on load |
 //! | [`rng`] | a seeded random generator for deterministic runs |
 
@@ -26,6 +27,7 @@ pub mod config;
 pub mod frames;
 pub mod ibvs;
 pub mod kinematic;
+pub mod link;
 pub mod mission;
 pub mod moments;
 pub mod rng;

@@ -9,8 +9,12 @@ use nalgebra::Vector3;
 
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
+use common::link::LinkAddress;
 use sim::arena::Arena;
+use sim::endpoint::Endpoint;
+use sim::px4::{OffboardLossAction, Px4Params, Px4Sim};
 use sim::render::{CameraPose, Effects, Renderer};
+use sim::vehicle::VehicleParams;
 
 /// Simulator for the IBVS drone: renders camera frames of an arena (AprilTags, gates,
 /// obstacles) and runs a quadrotor behind a MAVLink endpoint that behaves like PX4.
@@ -51,15 +55,88 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
-    /// Run the simulated vehicle in real time behind a PX4-like MAVLink endpoint.
+    /// Run the simulated vehicle in real time behind a PX4-like MAVLink endpoint
+    /// (HEARTBEAT, COMMAND_LONG arm/mode/takeoff/land with acks, offboard setpoints,
+    /// COM_OF_LOSS_T failsafe, attitude/position/battery telemetry).
     Px4 {
-        /// MAVLink address to serve, e.g. udpin:0.0.0.0:14540.
-        #[arg(long, default_value = "udpin:0.0.0.0:14540")]
+        /// MAVLink address: udpin:HOST:PORT listens and answers every sender (like PX4
+        /// SITL on 14540); udpout:HOST:PORT sends to one address.
+        #[arg(long, default_value = "udpin:127.0.0.1:14540")]
         mavlink: String,
         /// Arena file (TOML); default: the built-in paper arena.
         #[arg(long, value_name = "FILE")]
         arena: Option<PathBuf>,
+        /// Stop after this many seconds (default: run until killed).
+        #[arg(long, value_name = "SECONDS")]
+        duration_s: Option<f64>,
+        /// What the offboard failsafe does when setpoints stop for COM_OF_LOSS_T.
+        #[arg(long, value_enum, default_value_t = LossAction::Hold)]
+        offboard_loss: LossAction,
+        /// COM_OF_LOSS_T, seconds.
+        #[arg(long, default_value_t = 1.0)]
+        com_of_loss_t: f64,
     },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LossAction {
+    Hold,
+    Land,
+}
+
+fn px4(
+    address: &str,
+    arena: Option<&Path>,
+    duration_s: Option<f64>,
+    loss: LossAction,
+    com_of_loss_t: f64,
+) -> Result<()> {
+    let address: LinkAddress = address.parse()?;
+    let arena = load_arena(arena)?;
+    if let Some(d) = duration_s
+        && !(d > 0.0 && d.is_finite())
+    {
+        bail!("--duration-s = {d} must be a positive number of seconds");
+    }
+    if !(0.1..=60.0).contains(&com_of_loss_t) {
+        bail!("--com-of-loss-t = {com_of_loss_t} must be in [0.1, 60] s");
+    }
+    let params = Px4Params {
+        com_of_loss_t_s: com_of_loss_t,
+        offboard_loss_action: match loss {
+            LossAction::Hold => OffboardLossAction::Hold,
+            LossAction::Land => OffboardLossAction::Land,
+        },
+        ..Px4Params::default()
+    };
+    let mut sim = Px4Sim::new(arena, VehicleParams::default(), params);
+    let mut endpoint = Endpoint::open(&address)?;
+    eprintln!("sim px4: simulated PX4 (system 1) on {} ({}); Ctrl-C to stop", address, endpoint.local_addr()?);
+    let mut last = (sim.armed, sim.mode);
+    endpoint.run(
+        &mut sim,
+        duration_s.map(std::time::Duration::from_secs_f64),
+        |s| {
+            if (s.armed, s.mode) != last {
+                last = (s.armed, s.mode);
+                let p = s.vehicle.body.position;
+                eprintln!(
+                    "[{:7.2}] {} {:?}  at ({:.2}, {:.2}, {:.2})",
+                    s.now_s(),
+                    if s.armed { "ARMED" } else { "disarmed" },
+                    s.mode,
+                    p.x,
+                    p.y,
+                    p.z
+                );
+            }
+            false
+        },
+        |text| eprintln!("[status] {text}"),
+    );
+    let s = &endpoint.stats;
+    eprintln!("sim px4: done: {} messages in, {} out, {} bad datagrams", s.received, s.sent, s.bad_datagrams);
+    Ok(())
 }
 
 /// Loads an arena file, or the built-in one.
@@ -138,9 +215,8 @@ fn main() -> ExitCode {
         Command::Render { arena, pose, intrinsics, out, depth_out, noise, exposure, seed } => {
             render(arena.as_deref(), pose, intrinsics.as_deref(), out, depth_out.as_deref(), *noise, *exposure, *seed)
         }
-        Command::Px4 { .. } => {
-            eprintln!("sim px4: not built yet; it arrives with the simulator's MAVLink endpoint. Nothing was done.");
-            return ExitCode::from(3);
+        Command::Px4 { mavlink, arena, duration_s, offboard_loss, com_of_loss_t } => {
+            px4(mavlink, arena.as_deref(), *duration_s, *offboard_loss, *com_of_loss_t)
         }
     };
     match result {

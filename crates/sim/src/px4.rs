@@ -22,10 +22,11 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA,
-    HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryFunction, MavBatteryType, MavCmd, MavFrame,
-    MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType, MavVtolState,
-    PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
+    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryFunction, MavBatteryType,
+    MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavSysStatusSensor,
+    MavType, MavVtolState, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
+    SYS_STATUS_DATA,
 };
 use nalgebra::Vector3;
 
@@ -57,7 +58,9 @@ pub enum FlightMode {
     /// Position hold (POSCTL with centred sticks).
     Position,
     Offboard,
-    Takeoff { altitude_m: f64 },
+    Takeoff {
+        altitude_m: f64,
+    },
     Loiter,
     Land,
 }
@@ -271,7 +274,9 @@ impl Px4Sim {
         let pos = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
         let vel = Vector3::new(f64::from(sp.vx), f64::from(sp.vy), f64::from(sp.vz));
         let converted = match sp.coordinate_frame {
-            MavFrame::MAV_FRAME_LOCAL_NED => Some((use_pos.then_some(pos), if use_vel { vel } else { Vector3::zeros() })),
+            MavFrame::MAV_FRAME_LOCAL_NED => {
+                Some((use_pos.then_some(pos), if use_vel { vel } else { Vector3::zeros() }))
+            }
             MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED => Some((
                 use_pos.then(|| self.vehicle.body.position + rot(pos)),
                 if use_vel { rot(vel) } else { Vector3::zeros() },
@@ -319,7 +324,10 @@ impl Px4Sim {
                             self.enter_mode(FlightMode::Offboard);
                             MavResult::MAV_RESULT_ACCEPTED
                         } else {
-                            self.status_text(MavSeverity::MAV_SEVERITY_CRITICAL, "Switching to Offboard is currently not available");
+                            self.status_text(
+                                MavSeverity::MAV_SEVERITY_CRITICAL,
+                                "Switching to Offboard is currently not available",
+                            );
                             MavResult::MAV_RESULT_TEMPORARILY_REJECTED
                         }
                     }
@@ -420,7 +428,11 @@ impl Px4Sim {
             FlightMode::Land => {
                 let mut p = self.hold_position;
                 p.z = self.vehicle.body.position.z;
-                ControlTarget { position: Some(p), velocity: Vector3::new(0.0, 0.0, self.params.land_speed_m_s), ..hold }
+                ControlTarget {
+                    position: Some(p),
+                    velocity: Vector3::new(0.0, 0.0, self.params.land_speed_m_s),
+                    ..hold
+                }
             }
             FlightMode::Offboard => match self.setpoint {
                 Some(sp) => ControlTarget {
@@ -433,7 +445,8 @@ impl Px4Sim {
             },
         };
         // On the ground, spin up only when asked to climb.
-        let wants_up = target.velocity.z < -0.05 || target.position.is_some_and(|p| p.z < self.vehicle.body.position.z - 0.05);
+        let wants_up =
+            target.velocity.z < -0.05 || target.position.is_some_and(|p| p.z < self.vehicle.body.position.z - 0.05);
         if self.vehicle.landed && !wants_up {
             return ControlTarget { motors_off: true, ..target };
         }
@@ -481,7 +494,13 @@ impl Px4Sim {
             }
         }
         // Battery: idle draw when armed, hover draw when flying.
-        let amps = if !self.armed { 0.5 } else if self.vehicle.landed { 2.0 } else { 16.0 };
+        let amps = if !self.armed {
+            0.5
+        } else if self.vehicle.landed {
+            2.0
+        } else {
+            16.0
+        };
         self.used_mah += amps * dt / 3.6;
     }
 
@@ -617,8 +636,12 @@ impl Px4Sim {
     pub fn heartbeat(&self) -> MavMessage {
         let mut flags = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
         flags |= match self.mode {
-            FlightMode::Position => MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
-            FlightMode::Offboard => MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED,
+            FlightMode::Position => {
+                MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+            }
+            FlightMode::Offboard => {
+                MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
+            }
             _ => {
                 MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
                     | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED

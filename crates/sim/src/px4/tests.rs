@@ -34,7 +34,9 @@ impl Bench {
         for m in self.px4.drain_outbox() {
             match m {
                 MavMessage::COMMAND_ACK(a) => self.acks.push((a.command, a.result)),
-                MavMessage::STATUSTEXT(t) => self.texts.push(t.text.to_str().unwrap_or("").trim_end_matches('\0').to_string()),
+                MavMessage::STATUSTEXT(t) => {
+                    self.texts.push(t.text.to_str().unwrap_or("").trim_end_matches('\0').to_string())
+                }
                 _ => {}
             }
         }
@@ -184,7 +186,9 @@ fn unsupported_frames_and_commands_are_refused_not_ignored_silently() {
     assert_eq!(b.last_ack(), MavResult::MAV_RESULT_UNSUPPORTED);
     b.send(command_long(1, MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]));
     assert_eq!(b.last_ack(), MavResult::MAV_RESULT_TEMPORARILY_REJECTED, "takeoff while disarmed");
-    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut sp) = body_velocity_setpoint(1, 1.0, 0.0, 0.0, 0.0) else { panic!() };
+    let MavMessage::SET_POSITION_TARGET_LOCAL_NED(mut sp) = body_velocity_setpoint(1, 1.0, 0.0, 0.0, 0.0) else {
+        panic!()
+    };
     sp.coordinate_frame = MavFrame::MAV_FRAME_GLOBAL;
     b.send(MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp));
     assert_eq!(b.px4.ignored_setpoints, 1);
