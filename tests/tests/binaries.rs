@@ -24,7 +24,6 @@ fn unbuilt_subcommands_say_so_and_fail() {
     for (pkg, bin, args) in [
         ("air", "air", &["sim"][..]),
         ("air", "air", &["detect", "x.png"][..]),
-        ("sim", "sim", &["px4"][..]),
         ("calib", "calib", &["desired", "--intrinsics", "c.yaml", "--tag-size", "0.16", "i.png"][..]),
         ("gcs-tui", "gcs-tui", &[][..]),
     ] {
@@ -83,5 +82,49 @@ fn check_config_accepts_the_example_and_names_the_bad_field() {
     let (code, _, err) = run("air", "air", &["check-config", "/nonexistent/m.toml"]);
     assert_eq!(code, 1);
     assert!(err.contains("cannot read /nonexistent/m.toml"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn sim_render_writes_the_frame_and_its_depth() {
+    let dir = std::env::temp_dir().join(format!("ibvs-sim-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let (frame, depth) = (dir.join("f.png"), dir.join("d.png"));
+    let (code, out, err) = run(
+        "sim",
+        "sim",
+        &[
+            "render",
+            "--pose",
+            "0,0,-1,0,0,0",
+            "--out",
+            frame.to_str().expect("utf8"),
+            "--depth-out",
+            depth.to_str().expect("utf8"),
+        ],
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("640x480"), "{out}");
+    // PNG signature and a plausible size.
+    let bytes = std::fs::read(&frame).expect("frame written");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(std::fs::metadata(&depth).expect("depth written").len() > 1000);
+
+    let (code, _, err) = run("sim", "sim", &["render", "--pose", "0,0,-1,0,0", "--out", "x.png"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--pose needs six comma-separated numbers"), "{err}");
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[room]\nx_m = [0.0, 5.0]\ny_m = [0.0, 5.0]\nheight_m = 3.0\n[takeoff]\nposition_m = [9.0, 1.0]\n",
+    )
+    .expect("write");
+    let (code, _, err) = run(
+        "sim",
+        "sim",
+        &["render", "--arena", bad.to_str().expect("utf8"), "--pose", "1,1,-1,0,0,0", "--out", "x.png"],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("bad.toml: `takeoff.position_m` must lie inside the room"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

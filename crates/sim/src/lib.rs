@@ -14,6 +14,7 @@
 pub mod arena;
 pub mod endpoint;
 pub mod image;
+pub mod lockstep;
 pub mod px4;
 pub mod render;
 pub mod tags;

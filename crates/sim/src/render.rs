@@ -120,6 +120,8 @@ struct Hit {
     t: f64,
     colour: [f64; 3],
     on_tag: bool,
+    /// Index of the shape hit (`u32::MAX` for the room).
+    shape: u32,
 }
 
 /// The arena turned into shapes, plus the room.
@@ -132,6 +134,44 @@ pub struct Scene {
     light_dir: Vector3<f64>,
     ambient: f64,
     brightness: f64,
+    noise: NoiseTable,
+}
+
+/// Value noise baked into a tileable table (64 lattice cells at 4 samples per cell),
+/// sampled bilinearly: the look of [`value_noise`] at a fraction of its cost per pixel.
+#[derive(Debug, Clone)]
+struct NoiseTable {
+    samples: Vec<f32>,
+}
+
+const NOISE_CELLS: usize = 64;
+const NOISE_RES: usize = 4;
+const NOISE_N: usize = NOISE_CELLS * NOISE_RES;
+
+impl NoiseTable {
+    fn new() -> NoiseTable {
+        let samples = (0..NOISE_N * NOISE_N)
+            .map(|i| {
+                let (x, y) = ((i % NOISE_N) as f64 / NOISE_RES as f64, (i / NOISE_N) as f64 / NOISE_RES as f64);
+                value_noise_periodic(x, y, NOISE_CELLS as i64) as f32
+            })
+            .collect();
+        NoiseTable { samples }
+    }
+
+    /// Noise in [0, 1] at lattice coordinates (x, y).
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (fx, fy) = (x * NOISE_RES as f64, y * NOISE_RES as f64);
+        let (xi, yi) = (fx.floor(), fy.floor());
+        let (ax, ay) = (fx - xi, fy - yi);
+        let m = NOISE_N as i64;
+        let (x0, y0) = ((xi as i64).rem_euclid(m) as usize, (yi as i64).rem_euclid(m) as usize);
+        let (x1, y1) = ((x0 + 1) % NOISE_N, (y0 + 1) % NOISE_N);
+        let s = |x: usize, y: usize| f64::from(self.samples[y * NOISE_N + x]);
+        let top = s(x0, y0) * (1.0 - ax) + s(x1, y0) * ax;
+        let bottom = s(x0, y1) * (1.0 - ax) + s(x1, y1) * ax;
+        top * (1.0 - ay) + bottom * ay
+    }
 }
 
 const FLOOR: Material = Material { colour: [0.55, 0.52, 0.48], texture: Texture::Checker };
@@ -166,6 +206,7 @@ impl Scene {
             light_dir: l.normalize(),
             ambient: arena.light.ambient,
             brightness: arena.light.brightness,
+            noise: NoiseTable::new(),
         }
     }
 
@@ -177,7 +218,7 @@ impl Scene {
                 let cx = (p.x / tile).floor() as i64;
                 let cy = (p.y / tile).floor() as i64;
                 let base = if (cx + cy).rem_euclid(2) == 0 { 1.0 } else { 0.62 };
-                base * (0.92 + 0.08 * value_noise(p.x / 0.05, p.y / 0.05))
+                base * (0.92 + 0.08 * self.noise.at(p.x / 0.05, p.y / 0.05))
             }
             Texture::Grain(scale) => {
                 // Choose the two coordinates that vary on this surface.
@@ -188,7 +229,8 @@ impl Scene {
                 } else {
                     (p.x, p.y)
                 };
-                0.8 + 0.2 * value_noise(a / scale, b / scale) + 0.08 * value_noise(a / (scale * 7.0), b / (scale * 7.0))
+                0.8 + 0.2 * self.noise.at(a / scale, b / scale)
+                    + 0.08 * self.noise.at(a / (scale * 7.0), b / (scale * 7.0))
             }
         };
         let diffuse = normal.dot(&self.light_dir).max(0.0);
@@ -197,7 +239,7 @@ impl Scene {
     }
 
     /// The room hit (floor, ceiling or a wall) from inside the room.
-    fn room_hit(&self, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<Hit> {
+    fn room_hit(&self, o: &Vector3<f64>, d: &Vector3<f64>, shade: bool) -> Option<Hit> {
         let mut best: Option<(f64, usize, f64)> = None;
         for axis in 0..3 {
             if d[axis].abs() < 1e-12 {
@@ -210,6 +252,9 @@ impl Scene {
             }
         }
         let (t, axis, sign) = best?;
+        if !shade {
+            return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: u32::MAX });
+        }
         let p = o + d * t;
         let mut normal = Vector3::zeros();
         normal[axis] = -sign;
@@ -218,12 +263,12 @@ impl Scene {
             (2, false) => &CEILING,
             _ => &WALL,
         };
-        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false })
+        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0 })
     }
 
-    fn shape_hit(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+    fn shape_hit(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64, shade: bool) -> Option<Hit> {
         match s {
-            Shape::Box(b) => box_hit(self, b, o, d, t_max),
+            Shape::Box(b) => box_hit(self, b, o, d, t_max, shade),
             Shape::Cylinder { x, y, radius, height, material } => {
                 let (ox, oy) = (o.x - x, o.y - y);
                 let a = d.x * d.x + d.y * d.y;
@@ -245,21 +290,63 @@ impl Scene {
                 if p.z > 0.0 || p.z < -height {
                     return None;
                 }
+                if !shade {
+                    return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: 0 });
+                }
                 let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
-                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false })
+                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0 })
             }
         }
     }
 
     /// Nearest hit among the room and the listed shapes.
+    /// Geometry first, then shading of the winner only.
     fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> Hit {
-        let mut best = self.room_hit(o, d).unwrap_or(Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false });
+        let miss = Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false, shape: u32::MAX };
+        let mut best_t = self.room_hit(o, d, false).map_or(f64::INFINITY, |h| h.t);
+        let mut best_shape = None;
         for &i in candidates {
-            if let Some(h) = self.shape_hit(&self.shapes[i as usize], o, d, best.t) {
-                best = h;
+            if let Some(h) = self.shape_hit(&self.shapes[i as usize], o, d, best_t, false) {
+                best_t = h.t;
+                best_shape = Some(i);
             }
         }
-        best
+        match best_shape {
+            None => self.room_hit(o, d, true).unwrap_or(miss),
+            Some(i) => self
+                .shape_hit(&self.shapes[i as usize], o, d, f64::INFINITY, true)
+                .map_or(miss, |h| Hit { shape: i, ..h }),
+        }
+    }
+
+    /// Whether the four corner rays of a pixel land in one cell of the tag on `shape` (then
+    /// the pixel is uniform and needs no supersampling). Cells are convex, so four corners
+    /// in one cell put the whole footprint in it.
+    fn same_tag_cell(&self, o: &Vector3<f64>, corners: &[Vector3<f64>; 4], shape: u32) -> bool {
+        let Some(Shape::Box(b)) = self.shapes.get(shape as usize) else { return false };
+        let Some(decal) = &b.decal else { return false };
+        let rel = o - b.centre;
+        let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
+        let half = decal.printed_m / 2.0;
+        let n = decal.pattern.cells as f64;
+        let cell = |d: &Vector3<f64>| -> Option<(i64, i64)> {
+            let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
+            if ld[0] <= 1e-12 {
+                return None;
+            }
+            let t = (-b.half[0] - lo[0]) / ld[0];
+            let u = lo[1] + ld[1] * t - decal.centre_u;
+            let up = lo[2] + ld[2] * t - decal.centre_up;
+            if u.abs() > half || up.abs() > half {
+                return None;
+            }
+            Some((
+                (((u + half) / decal.printed_m) * n).floor() as i64,
+                (((half - up) / decal.printed_m) * n).floor() as i64,
+            ))
+        };
+        let first = cell(&corners[0]);
+        first.is_some() && corners[1..].iter().all(|c| cell(c) == first)
     }
 }
 
@@ -294,7 +381,7 @@ fn gate_boxes(g: &Gate) -> Vec<YawBox> {
     ]
 }
 
-fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Hit> {
+fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64, shade: bool) -> Option<Hit> {
     // World -> local (n, u, up): n = (cos, sin, 0), u = (-sin, cos, 0), up = -z.
     let rel = o - b.centre;
     let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
@@ -322,12 +409,15 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
             sign_near = s;
         }
         t_far = t_far.min(t1);
-        if t_near > t_far {
+        if t_near > t_far || t_near >= t_max {
             return None;
         }
     }
     if t_near <= 1e-9 || t_near >= t_max {
         return None;
+    }
+    if !shade {
+        return Some(Hit { t: t_near, colour: [0.0; 3], on_tag: false, shape: 0 });
     }
     let local_normal = {
         let mut n = [0.0; 3];
@@ -356,17 +446,18 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
             let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
             let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
             let k = v * lit.max(0.6) * scene.brightness;
-            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true });
+            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0 });
         }
     }
-    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false })
+    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0 })
 }
 
-/// Smooth value noise in [0, 1] on a unit lattice.
-fn value_noise(x: f64, y: f64) -> f64 {
+/// Smooth value noise in [0, 1] on a unit lattice that repeats every `period` cells.
+fn value_noise_periodic(x: f64, y: f64, period: i64) -> f64 {
     let (xi, yi) = (x.floor(), y.floor());
     let (fx, fy) = (x - xi, y - yi);
     let h = |i: f64, j: f64| {
+        let (i, j) = ((i as i64).rem_euclid(period) as f64, (j as i64).rem_euclid(period) as f64);
         let mut z = (i as i64 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
             ^ (j as i64 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
         z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -414,10 +505,12 @@ impl Renderer {
         &self.intrinsics
     }
 
-    /// Pixel rectangles (u0, u1, v0, v1) that each shape can cover, for culling.
-    fn screen_bounds(&self, pose: &CameraPose) -> Vec<Option<(f64, f64, f64, f64)>> {
-        let (w, h) = (self.intrinsics.width as f64, self.intrinsics.height as f64);
-        let full = Some((-1.0, w + 1.0, -1.0, h + 1.0));
+    /// For each shape, the rectangle (x0, x1, y0, y1) in undistorted normalized image
+    /// coordinates that contains its image, or `None` when it is wholly behind the camera.
+    /// Exact for boxes (the image of a convex box is the hull of its corners' images);
+    /// working before distortion avoids the lens model's behaviour far outside the image.
+    fn normalized_bounds(&self, pose: &CameraPose) -> Vec<Option<(f64, f64, f64, f64)>> {
+        let inf = f64::INFINITY;
         self.scene
             .shapes
             .iter()
@@ -433,22 +526,20 @@ impl Renderer {
                         height / 2.0,
                     ),
                 };
-                let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-                for c in &corners {
-                    let pc = pose.to_camera(c);
-                    if pc.z < 0.05 {
-                        return full;
-                    }
-                    // Undistorted projection, widened below for the lens.
-                    let (u, v) = (
-                        self.intrinsics.fx * pc.x / pc.z + self.intrinsics.cx,
-                        self.intrinsics.fy * pc.y / pc.z + self.intrinsics.cy,
-                    );
-                    b = (b.0.min(u), b.1.max(u), b.2.min(v), b.3.max(v));
+                let cam: Vec<Vector3<f64>> = corners.iter().map(|c| pose.to_camera(c)).collect();
+                if cam.iter().all(|p| p.z <= 0.0) {
+                    return None;
                 }
-                let margin = 0.15 * w;
-                let b = (b.0 - margin, b.1 + margin, b.2 - margin, b.3 + margin);
-                (b.1 >= 0.0 && b.0 <= w && b.3 >= 0.0 && b.2 <= h).then_some(b)
+                if cam.iter().any(|p| p.z < 0.05) {
+                    // Straddles the camera plane: no useful bound.
+                    return Some((-inf, inf, -inf, inf));
+                }
+                let mut b = (inf, -inf, inf, -inf);
+                for p in &cam {
+                    let (x, y) = (p.x / p.z, p.y / p.z);
+                    b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+                }
+                Some(b)
             })
             .collect()
     }
@@ -456,47 +547,32 @@ impl Renderer {
     /// Renders the RGB frame and the depth buffer seen from `pose`.
     pub fn render(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
-        let bounds = self.screen_bounds(pose);
-        let mut rgb = vec![[0f32; 3]; w * h];
-        let mut depth = vec![f32::INFINITY; w * h];
-        let threads = self.threads.clamp(1, h.max(1));
-        let rows_per = h.div_ceil(threads);
-        let mut spawn_failed = false;
-        std::thread::scope(|scope| {
-            let mut bands = rgb.chunks_mut(rows_per * w).zip(depth.chunks_mut(rows_per * w)).enumerate();
-            // The first band is rendered on this thread, the others on named workers.
-            let first = bands.next();
-            let mut handles = Vec::new();
-            for (k, (rgb_band, depth_band)) in bands {
-                let bounds = &bounds;
-                let job = move || self.render_rows(pose, bounds, k * rows_per, rgb_band, depth_band);
-                match std::thread::Builder::new().name(format!("render-{k}")).spawn_scoped(scope, job) {
-                    Ok(handle) => handles.push(handle),
-                    Err(_) => spawn_failed = true,
-                }
-            }
-            if let Some((_, (rgb_band, depth_band))) = first {
-                self.render_rows(pose, &bounds, 0, rgb_band, depth_band);
-            }
-            for handle in handles {
-                spawn_failed |= handle.join().is_err();
-            }
-        });
-        if spawn_failed {
-            // A worker could not start (or died): render the whole frame here.
-            self.render_rows(pose, &bounds, 0, &mut rgb, &mut depth);
-        }
-        let image = post_process(&rgb, w, h, &self.intrinsics, fx);
-        (image, DepthImage { width: w, height: h, data: depth })
+        let bounds = self.normalized_bounds(pose);
+        // Front to back, so that the nearest hit is found early and farther shapes exit
+        // their slab test at once.
+        let mut order: Vec<u32> =
+            (0..self.scene.shapes.len() as u32).filter(|&i| bounds[i as usize].is_some()).collect();
+        let dist = |i: u32| match &self.scene.shapes[i as usize] {
+            Shape::Box(b) => (b.centre - pose.position).norm(),
+            Shape::Cylinder { x, y, .. } => ((x - pose.position.x).powi(2) + (y - pose.position.y).powi(2)).sqrt(),
+        };
+        order.sort_by(|a, b| dist(*a).total_cmp(&dist(*b)));
+        let bounds = &bounds;
+        let order = &order;
+        // Linear colour in [0..3] and z-depth in [3], one pixel per element.
+        let mut lin = vec![[0f32; 4]; w * h];
+        for_bands("render", self.threads, &mut lin, w, |v0, band| self.render_rows(pose, bounds, order, v0, band));
+        let image = post_process(&lin, w, h, &self.intrinsics, fx, self.threads);
+        (image, DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() })
     }
 
     fn render_rows(
         &self,
         pose: &CameraPose,
         bounds: &[Option<(f64, f64, f64, f64)>],
+        order: &[u32],
         v0: usize,
-        rgb: &mut [[f32; 3]],
-        depth: &mut [f32],
+        out: &mut [[f32; 4]],
     ) {
         let w = self.intrinsics.width as usize;
         let r = &pose.r_world_cam;
@@ -505,32 +581,39 @@ impl Renderer {
         let mut row_shapes: Vec<u32> = Vec::new();
         let mut pixel_shapes: Vec<u32> = Vec::new();
         let n = self.supersample.max(1);
-        for (dv, (rgb_row, depth_row)) in rgb.chunks_mut(w).zip(depth.chunks_mut(w)).enumerate() {
+        for (dv, row) in out.chunks_mut(w).enumerate() {
             let v = v0 + dv;
-            let vf = v as f64;
+            // The row's footprint in normalized y: its corner rays above and below.
+            let (ry0, ry1) = self.corner_rays[v * (w + 1)..(v + 2) * (w + 1)]
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.1), hi.max(c.1)));
             row_shapes.clear();
             row_shapes.extend(
-                bounds
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, b)| b.is_some_and(|b| vf >= b.2 && vf <= b.3))
-                    .map(|(i, _)| i as u32),
+                order.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| ry1 >= b.2 && ry0 <= b.3)),
             );
             for u in 0..w {
-                let uf = u as f64;
+                let c00 = self.corner_rays[v * (w + 1) + u];
+                let c10 = self.corner_rays[v * (w + 1) + u + 1];
+                let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
+                let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
+                let (px0, px1) = (c00.0.min(c01.0), c10.0.max(c11.0));
+                let (py0, py1) = (c00.1.min(c10.1), c01.1.max(c11.1));
                 pixel_shapes.clear();
-                pixel_shapes.extend(
-                    row_shapes.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| uf >= b.0 && uf <= b.1)),
-                );
+                pixel_shapes.extend(row_shapes.iter().copied().filter(|&i| {
+                    bounds[i as usize].is_some_and(|b| px1 >= b.0 && px0 <= b.1 && py1 >= b.2 && py0 <= b.3)
+                }));
                 let (x, y) = self.centre_rays[v * w + u];
                 let hit = self.scene.trace(&o, &dir(x, y), &pixel_shapes);
-                depth_row[u] = hit.t as f32;
-                let colour = if hit.on_tag && n > 1 {
+                row[u][3] = hit.t as f32;
+                let edge = hit.on_tag
+                    && n > 1
+                    && !self.scene.same_tag_cell(
+                        &o,
+                        &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
+                        hit.shape,
+                    );
+                let colour = if edge {
                     // Box filter over the pixel footprint, rays interpolated from the corners.
-                    let c00 = self.corner_rays[v * (w + 1) + u];
-                    let c10 = self.corner_rays[v * (w + 1) + u + 1];
-                    let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
-                    let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
                     let mut acc = [0.0; 3];
                     for j in 0..n {
                         let b = (j as f64 + 0.5) / n as f64;
@@ -548,7 +631,7 @@ impl Renderer {
                 } else {
                     hit.colour
                 };
-                rgb_row[u] = colour.map(|c| c as f32);
+                row[u][..3].copy_from_slice(&colour.map(|c| c as f32));
             }
         }
     }
@@ -569,52 +652,95 @@ fn bbox_corners(c: Vector3<f64>, r: f64, half_up: f64) -> Vec<Vector3<f64>> {
 /// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
 /// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
 /// are where the geometry puts them.
-fn post_process(lin: &[[f32; 3]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects) -> RgbImage {
+/// Runs `job(first_row, rows)` over bands of whole rows of `data` (rows of `row_len`
+/// elements) on up to `threads` named threads. Deterministic: the result never depends on
+/// how many threads ran. If a worker cannot start, the whole job runs on this thread.
+fn for_bands<T: Send>(
+    name: &str,
+    threads: usize,
+    data: &mut [T],
+    row_len: usize,
+    job: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let rows = data.len() / row_len.max(1);
+    let threads = threads.clamp(1, rows.max(1));
+    let rows_per = rows.div_ceil(threads).max(1);
+    let mut failed = false;
+    std::thread::scope(|scope| {
+        let mut bands = data.chunks_mut(rows_per * row_len).enumerate();
+        let first = bands.next();
+        let mut handles = Vec::new();
+        for (k, band) in bands {
+            let job = &job;
+            match std::thread::Builder::new()
+                .name(format!("{name}-{k}"))
+                .spawn_scoped(scope, move || job(k * rows_per, band))
+            {
+                Ok(h) => handles.push(h),
+                Err(_) => failed = true,
+            }
+        }
+        if let Some((_, band)) = first {
+            job(0, band);
+        }
+        for h in handles {
+            failed |= h.join().is_err();
+        }
+    });
+    if failed {
+        job(0, data);
+    }
+}
+
+/// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
+/// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
+/// are where the geometry puts them. Noise is seeded per row, so any thread count gives
+/// the same image.
+fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects, threads: usize) -> RgbImage {
     // Image motion during the exposure from the camera's rotation (small-angle): rotation
     // about camera y moves the image along u, about x along v.
     let du = -k.fx * fx.angular_velocity_cam.y * fx.exposure_time_s;
     let dv = k.fy * fx.angular_velocity_cam.x * fx.exposure_time_s;
     let blur_len = du.hypot(dv);
-    let blurred: Vec<[f32; 3]>;
-    let src = if blur_len > 0.5 {
-        let taps = (blur_len.ceil() as usize + 1).min(32);
-        blurred = (0..w * h)
-            .map(|i| {
-                let (u, v) = ((i % w) as f64, (i / w) as f64);
-                let mut acc = [0f32; 3];
-                for t in 0..taps {
-                    let s = t as f64 / (taps - 1) as f64 - 0.5;
-                    let su = (u + s * du).round().clamp(0.0, (w - 1) as f64) as usize;
-                    let sv = (v + s * dv).round().clamp(0.0, (h - 1) as f64) as usize;
-                    let p = lin[sv * w + su];
-                    for c in 0..3 {
-                        acc[c] += p[c];
-                    }
-                }
-                acc.map(|c| c / taps as f32)
-            })
-            .collect();
-        &blurred
-    } else {
-        lin
-    };
-    let mut rng = common::rng::SplitMix64::new(fx.seed);
+    let taps = if blur_len > 0.5 { (blur_len.ceil() as usize + 1).min(32) } else { 1 };
     // Irwin-Hall of four 16-bit uniforms: mean 2, variance 1/3.
     let noise_scale = fx.noise_sigma * 3f64.sqrt();
+    let gain = fx.exposure as f32 * 255.0;
     let mut out = RgbImage::new(w, h);
-    for (i, p) in src.iter().enumerate() {
-        let n = if fx.noise_sigma > 0.0 {
-            let r = rng.next_u64();
-            let s: f64 = (0..4).map(|k| ((r >> (16 * k)) & 0xFFFF) as f64 / 65535.0).sum();
-            (s - 2.0) * noise_scale
-        } else {
-            0.0
-        };
-        for c in 0..3 {
-            let lin = (f64::from(p[c]) * fx.exposure).clamp(0.0, 1.0);
-            let g = lin * 255.0 + n;
-            out.data[i * 3 + c] = g.round().clamp(0.0, 255.0) as u8;
+    for_bands("post", threads, &mut out.data, w * 3, |v0, band| {
+        for (dv_row, row) in band.chunks_mut(w * 3).enumerate() {
+            let v = v0 + dv_row;
+            let mut rng = common::rng::SplitMix64::new(fx.seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            for u in 0..w {
+                let p = if taps == 1 {
+                    let q = lin[v * w + u];
+                    [q[0], q[1], q[2]]
+                } else {
+                    let mut acc = [0f32; 3];
+                    for t in 0..taps {
+                        let s = t as f64 / (taps - 1) as f64 - 0.5;
+                        let su = (u as f64 + s * du + 0.5).clamp(0.0, (w - 1) as f64) as usize;
+                        let sv = (v as f64 + s * dv + 0.5).clamp(0.0, (h - 1) as f64) as usize;
+                        let q = lin[sv * w + su];
+                        for c in 0..3 {
+                            acc[c] += q[c];
+                        }
+                    }
+                    acc.map(|c| c / taps as f32)
+                };
+                let n = if fx.noise_sigma > 0.0 {
+                    let r = rng.next_u64();
+                    let s: f64 = (0..4).map(|k| ((r >> (16 * k)) & 0xFFFF) as f64 / 65535.0).sum();
+                    ((s - 2.0) * noise_scale) as f32
+                } else {
+                    0.0
+                };
+                for c in 0..3 {
+                    let g = p[c].clamp(0.0, 1.0 / fx.exposure.max(1e-6) as f32) * gain + n;
+                    row[u * 3 + c] = (g + 0.5).clamp(0.0, 255.0) as u8;
+                }
+            }
         }
-    }
+    });
     out
 }

@@ -34,7 +34,7 @@ impl TagPattern {
             let result = if id < (*fam).ncodes {
                 let black_cells = (*fam).width_at_border as usize;
                 let im = sys::apriltag_to_image(fam, id);
-                let pattern = if im.is_null() {
+                if im.is_null() {
                     None
                 } else {
                     let (w, h, stride) = ((*im).width as usize, (*im).height as usize, (*im).stride as usize);
@@ -45,8 +45,7 @@ impl TagPattern {
                         .collect();
                     sys::image_u8_destroy(im);
                     (w == h).then_some(TagPattern { id, cells: w, black_cells, white })
-                };
-                pattern
+                }
             } else {
                 None
             };

@@ -1,0 +1,214 @@
+//! The in-process, lockstep form of the simulated vehicle: no sockets, a simulated clock,
+//! the same [`Px4Sim`] as the UDP endpoint, and a seeded camera. The same seed gives the
+//! same trajectory and the same frames, bit for bit.
+
+use std::collections::VecDeque;
+
+use mavlink::MavHeader;
+use mavlink::dialects::common::MavMessage;
+use nalgebra::Vector3;
+
+use common::camera::CameraIntrinsics;
+use common::frames::CameraMount;
+use common::rng::SplitMix64;
+
+use crate::arena::Arena;
+use crate::image::{DepthImage, RgbImage};
+use crate::px4::{Px4Params, Px4Sim};
+use crate::render::{CameraPose, Effects, Renderer};
+use crate::vehicle::{Vehicle, VehicleParams, Wind};
+
+/// Physics step, s.
+pub const PHYSICS_DT_S: f64 = 0.002;
+
+/// The simulated camera: a renderer plus the sensor's noise, exposure drift and blur.
+#[derive(Debug, Clone)]
+pub struct SimCamera {
+    pub renderer: Renderer,
+    pub mount: CameraMount,
+    /// Sensor noise, grey levels.
+    pub noise_sigma: f64,
+    /// Exposure time (for motion blur), s.
+    pub exposure_time_s: f64,
+    /// Relative size of the slow auto-exposure wander (0 = none).
+    pub exposure_wander: f64,
+    exposure: f64,
+    rng: SplitMix64,
+}
+
+/// One captured frame.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Capture time on the simulated clock, s.
+    pub time_s: f64,
+    pub sequence: u64,
+    pub rgb: RgbImage,
+    pub depth: DepthImage,
+    /// Ground-truth camera pose at capture.
+    pub pose: CameraPose,
+}
+
+impl SimCamera {
+    pub fn new(intrinsics: CameraIntrinsics, arena: &Arena, mount: CameraMount, seed: u64) -> SimCamera {
+        SimCamera {
+            renderer: Renderer::new(intrinsics, arena),
+            mount,
+            noise_sigma: 2.0,
+            exposure_time_s: 0.008,
+            exposure_wander: 0.05,
+            exposure: 1.0,
+            rng: SplitMix64::new(seed),
+        }
+    }
+
+    /// Renders what the camera on `vehicle` sees now.
+    pub fn capture(&mut self, vehicle: &Vehicle, time_s: f64, sequence: u64) -> Frame {
+        let b = &vehicle.body;
+        let (roll, pitch, yaw) = vehicle.euler();
+        let pose = CameraPose::from_body(b.position, roll, pitch, yaw, &self.mount);
+        // Body rates seen in the camera frame, for motion blur.
+        let w_cam = self.mount.r_body_cam().transpose() * b.rates;
+        // Auto-exposure wanders slowly around nominal.
+        self.exposure += 0.1 * (1.0 - self.exposure) + 0.2 * self.exposure_wander * self.rng.normal();
+        self.exposure = self.exposure.clamp(1.0 - 3.0 * self.exposure_wander, 1.0 + 3.0 * self.exposure_wander);
+        let fx = Effects {
+            noise_sigma: self.noise_sigma,
+            exposure: self.exposure,
+            angular_velocity_cam: w_cam,
+            exposure_time_s: self.exposure_time_s,
+            seed: self.rng.next_u64(),
+        };
+        let (rgb, depth) = self.renderer.render(&pose, &fx);
+        Frame { time_s, sequence, rgb, depth, pose }
+    }
+}
+
+/// Options of a lockstep run.
+#[derive(Debug, Clone)]
+pub struct LockstepOptions {
+    pub seed: u64,
+    /// Mean wind (NED, m/s) and gust strength (m/s); gusts come from the seed.
+    pub wind_mean_m_s: Vector3<f64>,
+    pub gust_sigma_m_s: f64,
+    /// Companion → autopilot delivery delay, s (serial or UDP plus PX4's queueing).
+    pub link_latency_s: f64,
+    pub px4: Px4Params,
+    pub vehicle: VehicleParams,
+}
+
+impl Default for LockstepOptions {
+    fn default() -> Self {
+        LockstepOptions {
+            seed: 1,
+            wind_mean_m_s: Vector3::zeros(),
+            gust_sigma_m_s: 0.15,
+            link_latency_s: 0.005,
+            px4: Px4Params::default(),
+            vehicle: VehicleParams::default(),
+        }
+    }
+}
+
+/// The vehicle in simulated time, driven message by message.
+#[derive(Debug, Clone)]
+pub struct Lockstep {
+    pub px4: Px4Sim,
+    companion: MavHeader,
+    link_latency_s: f64,
+    in_flight: VecDeque<(f64, MavMessage)>,
+    pending_out: Vec<MavMessage>,
+}
+
+impl Lockstep {
+    pub fn new(arena: Arena, options: LockstepOptions) -> Lockstep {
+        let mut px4 = Px4Sim::new(arena, options.vehicle.clone(), options.px4.clone());
+        px4.vehicle.wind = Wind::new(options.wind_mean_m_s, options.gust_sigma_m_s, 2.0, options.seed ^ 0x57_1D);
+        Lockstep {
+            px4,
+            companion: MavHeader { system_id: 1, component_id: 191, sequence: 0 },
+            link_latency_s: options.link_latency_s,
+            in_flight: VecDeque::new(),
+            pending_out: Vec::new(),
+        }
+    }
+
+    pub fn now_s(&self) -> f64 {
+        self.px4.now_s()
+    }
+
+    /// Queues a message from the companion; it reaches the autopilot after the link latency.
+    pub fn send(&mut self, msg: MavMessage) {
+        self.in_flight.push_back((self.now_s() + self.link_latency_s, msg));
+    }
+
+    /// Advances the simulated clock by `dt_s` and returns what the autopilot sent meanwhile
+    /// (acks, status texts and telemetry at their rates), in order.
+    pub fn advance(&mut self, dt_s: f64) -> Vec<MavMessage> {
+        let end = self.now_s() + dt_s;
+        while self.now_s() + PHYSICS_DT_S <= end + 1e-9 {
+            while self.in_flight.front().is_some_and(|(t, _)| *t <= self.now_s()) {
+                if let Some((_, msg)) = self.in_flight.pop_front() {
+                    self.px4.handle(&self.companion, &msg);
+                }
+            }
+            self.px4.step(PHYSICS_DT_S);
+            let outbox = self.px4.drain_outbox();
+            self.pending_out.extend(outbox);
+            let telemetry = self.px4.due_telemetry();
+            self.pending_out.extend(telemetry);
+        }
+        std::mem::take(&mut self.pending_out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::px4::{body_velocity_setpoint, command_long};
+    use mavlink::dialects::common::MavCmd;
+
+    /// A scripted flight: stream, arm, offboard, climb, fly a curve. Returns every position.
+    fn scripted(seed: u64) -> Vec<[u64; 3]> {
+        let mut arena = Arena::paper_default();
+        arena.obstacles.clear();
+        arena.gates.clear();
+        let mut ls = Lockstep::new(arena, LockstepOptions { seed, gust_sigma_m_s: 0.4, ..LockstepOptions::default() });
+        let mut track = Vec::new();
+        for k in 0..(12.0 * 30.0) as usize {
+            let t = k as f64 / 30.0;
+            let (fwd, down, yaw_rate) = if t < 5.0 { (0.0, -0.3, 0.0) } else { (0.6, 0.0, 0.3) };
+            ls.send(body_velocity_setpoint(1, fwd, 0.0, down, yaw_rate));
+            if k == 75 {
+                ls.send(command_long(1, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+                ls.send(command_long(1, MavCmd::MAV_CMD_DO_SET_MODE, [1.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0]));
+            }
+            ls.advance(1.0 / 30.0);
+            let p = ls.px4.vehicle.body.position;
+            track.push([p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]);
+        }
+        assert!(ls.px4.vehicle.altitude_m() > 0.5, "the script flies: {}", ls.px4.vehicle.altitude_m());
+        track
+    }
+
+    #[test]
+    fn same_seed_same_trajectory_bit_for_bit() {
+        let a = scripted(7);
+        let b = scripted(7);
+        assert_eq!(a, b);
+        let c = scripted(8);
+        assert_ne!(a, c, "the gusts come from the seed");
+    }
+
+    #[test]
+    fn frames_replay_bit_for_bit() {
+        let arena = Arena::paper_default();
+        let mut cams =
+            [1, 1].map(|seed| SimCamera::new(CameraIntrinsics::d435i_640x480(), &arena, CameraMount::default(), seed));
+        let v = Vehicle::on_ground(VehicleParams::default(), [0.0, 0.0], 0.0, &arena);
+        let f0 = cams[0].capture(&v, 0.0, 0);
+        let f1 = cams[1].capture(&v, 0.0, 0);
+        assert_eq!(f0.rgb, f1.rgb);
+        let g0 = cams[0].capture(&v, 0.033, 1);
+        assert_ne!(f0.rgb, g0.rgb, "noise changes from frame to frame");
+    }
+}
