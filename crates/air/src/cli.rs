@@ -75,26 +75,61 @@ pub struct SimArgs {
     pub wait_for_gcs: bool,
 }
 
+/// Corners are printed in the detector's order: bottom-left, bottom-right, top-right,
+/// top-left of an upright tag, in OpenCV pixel coordinates (pixel centres at integers).
 #[derive(Debug, Args)]
 pub struct DetectArgs {
-    /// Image files, folders of images, or a camera device.
+    /// Image files, folders of images, or cameras (0, /dev/video0, a GStreamer pipeline).
     #[arg(required = true, value_name = "IMAGE_OR_DEVICE")]
     pub inputs: Vec<String>,
-    /// Print JSON instead of a table.
+    /// Print one JSON object per image (JSON Lines) instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Camera intrinsics (OpenCV or ROS YAML); with --tag-size-m, also print the tag pose.
+    #[arg(long, value_name = "FILE")]
+    pub intrinsics: Option<PathBuf>,
+    /// Edge of the tag's black square, metres (measure the print).
+    #[arg(long, value_name = "METRES")]
+    pub tag_size_m: Option<f64>,
+    /// Keep only these ids (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub ids: Vec<u32>,
+    /// Quad decimation (1 = full resolution; 2 is faster and still refines corners).
+    #[arg(long, default_value_t = 1.0)]
+    pub decimation: f32,
+    /// Drop detections with a lower decision margin.
+    #[arg(long, default_value_t = 20.0)]
+    pub min_margin: f32,
+    /// Frames to grab from a camera.
+    #[arg(long, default_value_t = 10)]
+    pub frames: usize,
 }
 
 #[derive(Debug, Args)]
 pub struct DepthArgs {
     /// Input image.
     pub image: PathBuf,
-    /// MiDaS ONNX model (midas_v21_small_256.onnx).
+    /// MiDaS ONNX model (midas_v21_small_256.onnx; see the README for where to get it).
     #[arg(long, value_name = "FILE")]
     pub model: PathBuf,
-    /// Output PNG of the coloured depth map (the mask is written beside it).
+    /// Output PNG of the coloured depth map, aligned with the image.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+    /// Output PNG of the obstacle mask (default: <out>_mask.png beside it).
+    #[arg(long, value_name = "FILE")]
+    pub mask_out: Option<PathBuf>,
+    /// Raw threshold on the network's output (the paper's tau; default 900).
+    #[arg(long, value_name = "TAU")]
+    pub threshold_raw: Option<f32>,
+    /// Threshold on the min-max normalized map instead, in [0, 1].
+    #[arg(long, value_name = "LEVEL")]
+    pub threshold_normalized: Option<f32>,
+    /// libonnxruntime.so (default: ORT_DYLIB_PATH, then the copy from scripts/setup.sh).
+    #[arg(long, value_name = "FILE")]
+    pub library: Option<PathBuf>,
+    /// ONNX Runtime threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
 }
 
 #[derive(Debug, Args)]

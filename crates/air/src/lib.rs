@@ -1,9 +1,25 @@
 //! The onboard stack of the IBVS drone.
 //!
-//! Today it holds the command-line front end and the commands that work without hardware
-//! (`ibvs-demo`, `check-config`). Camera sources, AprilTag detection, depth inference, the
-//! PX4 link and the runtime arrive with their issues; each of those subcommands already has
-//! its interface and says plainly that it is not built yet.
+//! | module | what it holds |
+//! |---|---|
+//! | [`cli`] | the command line (clap) |
+//! | [`clock`] | the runtime clock (the only reader of the wall clock) |
+//! | [`slot`] | latest-value slots between threads |
+//! | [`camera`] | camera sources (OpenCV VideoCapture, image folders) and the camera worker |
+//! | [`detect`] | AprilTag detection through the C library, in OpenCV pixel convention |
+//! | [`depth`] | MiDaS through ONNX Runtime: loading, signature check, pre/post-processing |
+//! | [`sim_depth`] | a MiDaS-like depth source from the simulator's depth buffer |
+//! | [`obstacles`] | depth map → obstacle report |
+//! | [`commands`] | `air detect` and `air depth` |
+//! | [`demo`] | `air ibvs-demo` |
 
+pub mod camera;
 pub mod cli;
+pub mod clock;
+pub mod commands;
 pub mod demo;
+pub mod depth;
+pub mod detect;
+pub mod obstacles;
+pub mod sim_depth;
+pub mod slot;

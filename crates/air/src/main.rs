@@ -29,8 +29,19 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run(_) => return not_built("run", "the onboard runtime issue (PX4 offboard link and runtime)"),
         Command::Sim(_) => return not_built("sim", "the simulator and runtime issues; try `air ibvs-demo` meanwhile"),
-        Command::Detect(_) => return not_built("detect", "the perception issue (AprilTag detection)"),
-        Command::Depth(_) => return not_built("depth", "the perception issue (MiDaS depth through ONNX Runtime)"),
+        Command::Detect(a) => {
+            let mut errors = Vec::new();
+            let result = air::commands::detect(&a, &mut errors).map(|text| print!("{text}"));
+            for e in &errors {
+                eprintln!("air detect: {e}");
+            }
+            match result {
+                Ok(()) if errors.is_empty() => Ok(()),
+                Ok(()) => return ExitCode::FAILURE,
+                Err(e) => Err(e),
+            }
+        }
+        Command::Depth(a) => air::commands::depth(&a).map(|text| print!("{text}")),
         Command::Keygen(_) => return not_built("keygen", "the ground link issue (MAVLink 2 signing)"),
         Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
         Command::CheckConfig(a) => check_config(&a.config),

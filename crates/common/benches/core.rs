@@ -33,9 +33,9 @@ fn mask_analysis(c: &mut Criterion) {
         })
         .collect();
     let mut group = c.benchmark_group("mask_analysis_256x256");
-    group.bench_function("normalized", |b| b.iter(|| analyze(black_box(&map), w, h, &MaskParams::default())));
-    let raw = MaskParams { threshold: common::avoidance::Threshold::Raw(900.0), ..MaskParams::default() };
-    group.bench_function("raw_tau_900", |b| b.iter(|| analyze(black_box(&map), w, h, &raw)));
+    let normalized = MaskParams { threshold: common::avoidance::Threshold::Normalized(0.7), ..MaskParams::default() };
+    group.bench_function("normalized", |b| b.iter(|| analyze(black_box(&map), w, h, &normalized)));
+    group.bench_function("raw_tau_900", |b| b.iter(|| analyze(black_box(&map), w, h, &MaskParams::default())));
     group.finish();
 }
 

@@ -43,7 +43,7 @@ fn default_roi_bottom() -> f64 {
 
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { threshold: Threshold::Normalized(0.7), roi_top: 0.0, roi_bottom: default_roi_bottom() }
+        MaskParams { threshold: Threshold::Raw(900.0), roi_top: 0.0, roi_bottom: default_roi_bottom() }
     }
 }
 
@@ -424,8 +424,12 @@ mod tests {
         m
     }
 
+    fn normalized() -> MaskParams {
+        MaskParams { threshold: Threshold::Normalized(0.7), ..MaskParams::default() }
+    }
+
     fn side_of(map: &[f32]) -> ObstacleSide {
-        classify(&analyze(map, W, H, &MaskParams::default()), &DecisionParams::default())
+        classify(&analyze(map, W, H, &normalized()), &DecisionParams::default())
     }
 
     #[test]
@@ -447,14 +451,14 @@ mod tests {
     #[test]
     fn analysis_measures_fraction_centroid_and_thirds() {
         let map = blob(4..16, 0..38);
-        let a = analyze(&map, W, H, &MaskParams::default());
+        let a = analyze(&map, W, H, &normalized());
         let analysed = (W * 39) as f64; // rows 0..ceil(0.8 * 48) = 39
         assert!((a.white_fraction - (12.0 * 38.0) / analysed).abs() < 1e-12);
         let (cu, cv) = a.centroid_px.expect("set");
         assert!((cu - 9.5).abs() < 1e-12 && (cv - 18.5).abs() < 1e-12);
         assert_eq!(a.thirds, [1.0, 0.0, 0.0]);
         // The one-pass analysis agrees with the explicit mask.
-        let mask = obstacle_mask(&map, W, H, &MaskParams::default());
+        let mask = obstacle_mask(&map, W, H, &normalized());
         assert_eq!(mask.iter().filter(|m| **m).count(), 12 * 38);
     }
 
@@ -466,7 +470,8 @@ mod tests {
                 map[v * W + u] = 950.0;
             }
         }
-        let p = MaskParams { threshold: Threshold::Raw(900.0), ..MaskParams::default() };
+        let p = MaskParams::default();
+        assert_eq!(p.threshold, Threshold::Raw(900.0), "the paper's tau is the default");
         let a = analyze(&map, W, H, &p);
         assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Left);
         map.iter_mut().for_each(|v| *v = v.min(899.0));

@@ -1,0 +1,273 @@
+//! `air detect` and `air depth`: what a user runs to check a camera, a printed tag and a
+//! depth model.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use opencv::core::{Mat, Point2f, Point3f, Vector};
+use opencv::prelude::*;
+use serde::Serialize;
+
+use common::avoidance::{DecisionParams, MaskParams, Threshold, obstacle_mask};
+use common::camera::CameraIntrinsics;
+
+use crate::camera::{CameraSource, RawImage, VideoCaptureSource, list_images, read_image};
+use crate::cli::{DepthArgs, DetectArgs};
+use crate::depth::{DepthConfig, DepthNet};
+use crate::detect::{Detection, DetectorConfig, TagDetector};
+use crate::obstacles::ObstacleDetector;
+
+/// Tag pose in the camera frame: the tag frame is x right, y down, z into the tag.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TagPose {
+    pub translation_m: [f64; 3],
+    pub rotation: [[f64; 3]; 3],
+    pub distance_m: f64,
+}
+
+/// Tag pose from its corners with OpenCV's IPPE_SQUARE solver, with lens distortion.
+pub fn tag_pose(d: &Detection, cam: &CameraIntrinsics, tag_size_m: f64) -> Result<TagPose> {
+    let h = (tag_size_m / 2.0) as f32;
+    // IPPE_SQUARE's object order with y down matches the detector's BL, BR, TR, TL.
+    let object: Vector<Point3f> = Vector::from_iter([
+        Point3f::new(-h, h, 0.0),
+        Point3f::new(h, h, 0.0),
+        Point3f::new(h, -h, 0.0),
+        Point3f::new(-h, -h, 0.0),
+    ]);
+    let image: Vector<Point2f> = d.corners_px.iter().map(|c| Point2f::new(c[0] as f32, c[1] as f32)).collect();
+    let k = Mat::from_slice_2d(&[[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]])?;
+    let coefficients = cam.distortion.to_array();
+    let dist = Mat::from_slice(&coefficients)?;
+    let (mut rvec, mut tvec) = (Mat::default(), Mat::default());
+    let ok = opencv::calib3d::solve_pnp(
+        &object,
+        &image,
+        &k,
+        &dist,
+        &mut rvec,
+        &mut tvec,
+        false,
+        opencv::calib3d::SOLVEPNP_IPPE_SQUARE,
+    )?;
+    if !ok {
+        bail!("pose estimation failed for tag {}", d.id);
+    }
+    let mut r = Mat::default();
+    opencv::calib3d::rodrigues_def(&rvec, &mut r)?;
+    let t = [*tvec.at::<f64>(0)?, *tvec.at::<f64>(1)?, *tvec.at::<f64>(2)?];
+    let mut rot = [[0.0; 3]; 3];
+    for (i, row) in rot.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = *r.at_2d::<f64>(i as i32, j as i32)?;
+        }
+    }
+    Ok(TagPose { translation_m: t, rotation: rot, distance_m: (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt() })
+}
+
+#[derive(Debug, Serialize)]
+struct DetectionOut {
+    #[serde(flatten)]
+    detection: Detection,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pose: Option<TagPose>,
+}
+
+#[derive(Debug, Serialize)]
+struct ImageOut {
+    image: String,
+    width: usize,
+    height: usize,
+    detections: Vec<DetectionOut>,
+}
+
+/// Loads intrinsics from YAML; the error names the file.
+pub fn load_intrinsics(path: &Path) -> Result<CameraIntrinsics> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read intrinsics {}", path.display()))?;
+    CameraIntrinsics::from_yaml_str(&text).with_context(|| format!("{}", path.display()))
+}
+
+fn is_device(input: &str) -> bool {
+    input.parse::<i32>().is_ok() || input.starts_with("/dev/video") || input.contains('!')
+}
+
+/// `air detect`. Returns the text for stdout; failures per input go to `errors`.
+pub fn detect(a: &DetectArgs, errors: &mut Vec<String>) -> Result<String> {
+    let cam = a.intrinsics.as_deref().map(load_intrinsics).transpose()?;
+    if a.tag_size_m.is_some() != cam.is_some() {
+        bail!("pose needs both --intrinsics FILE and --tag-size-m METRES");
+    }
+    if let Some(s) = a.tag_size_m
+        && !(s > 0.0 && s < 10.0)
+    {
+        bail!("--tag-size-m = {s} must be a positive edge length in metres (the black square)");
+    }
+    let config =
+        DetectorConfig { decimation: a.decimation, min_decision_margin: a.min_margin, ..DetectorConfig::default() };
+    let mut det = TagDetector::new(config)?;
+    let mut out = String::new();
+    let mut images: Vec<(String, Result<RawImage>)> = Vec::new();
+    for input in &a.inputs {
+        let p = PathBuf::from(input);
+        if p.is_dir() {
+            match list_images(&p) {
+                Ok(files) if files.is_empty() => errors.push(format!("{input}: no images in this folder")),
+                Ok(files) => images.extend(files.into_iter().map(|f| (f.display().to_string(), read_image(&f)))),
+                Err(e) => errors.push(format!("{e:#}")),
+            }
+        } else if p.is_file() {
+            images.push((input.clone(), read_image(&p)));
+        } else if is_device(input) {
+            let mut src = VideoCaptureSource::new(input);
+            match src.open() {
+                Ok(()) => {
+                    for k in 0..a.frames {
+                        images.push((format!("{input}#{k}"), src.grab().and_then(|f| f.context("the camera stopped"))));
+                    }
+                }
+                Err(e) => errors.push(format!("{e:#}")),
+            }
+        } else {
+            errors.push(format!("{input}: no such file, folder or camera"));
+        }
+    }
+    for (name, img) in images {
+        let img = match img {
+            Ok(i) => i,
+            Err(e) => {
+                errors.push(format!("{e:#}"));
+                continue;
+            }
+        };
+        if let Some(c) = &cam
+            && (c.width as usize != img.width || c.height as usize != img.height)
+        {
+            errors.push(format!(
+                "{name}: image is {}x{} but the intrinsics are for {}x{}; recalibrate or resize",
+                img.width, img.height, c.width, c.height
+            ));
+            continue;
+        }
+        let gray: Vec<u8> = img
+            .rgb
+            .chunks_exact(3)
+            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
+            .collect();
+        let dets = det.detect(&gray, img.width, img.height, &a.ids);
+        let mut rows = Vec::new();
+        for d in dets {
+            let pose = match (&cam, a.tag_size_m) {
+                (Some(c), Some(s)) => tag_pose(&d, c, s).ok(),
+                _ => None,
+            };
+            rows.push(DetectionOut { detection: d, pose });
+        }
+        if a.json {
+            let o = ImageOut { image: name, width: img.width, height: img.height, detections: rows };
+            let _ = writeln!(out, "{}", serde_json::to_string(&o)?);
+        } else {
+            let _ = writeln!(out, "{name}: {}x{}, {} tag(s)", img.width, img.height, rows.len());
+            for r in &rows {
+                let d = &r.detection;
+                let c: Vec<String> = d.corners_px.iter().map(|p| format!("({:.2}, {:.2})", p[0], p[1])).collect();
+                let _ = write!(
+                    out,
+                    "  id {:>3}  margin {:>6.1}  hamming {}  centre ({:.2}, {:.2})  corners BL BR TR TL {}",
+                    d.id,
+                    d.decision_margin,
+                    d.hamming,
+                    d.centre_px[0],
+                    d.centre_px[1],
+                    c.join(" ")
+                );
+                if let Some(p) = &r.pose {
+                    let t = p.translation_m;
+                    let _ = write!(
+                        out,
+                        "  pose t = ({:+.3}, {:+.3}, {:+.3}) m, distance {:.3} m",
+                        t[0], t[1], t[2], p.distance_m
+                    );
+                }
+                let _ = writeln!(out);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A perceptual colour ramp (dark blue → teal → yellow) for inverse depth in [0, 1].
+fn colour(v: f32) -> [u8; 3] {
+    const STOPS: [[f32; 3]; 5] =
+        [[0.05, 0.03, 0.25], [0.25, 0.15, 0.55], [0.1, 0.55, 0.6], [0.55, 0.8, 0.3], [0.98, 0.9, 0.15]];
+    let x = v.clamp(0.0, 1.0) * 4.0;
+    let i = (x.floor() as usize).min(3);
+    let t = x - i as f32;
+    let c: Vec<u8> = (0..3).map(|k| ((STOPS[i][k] * (1.0 - t) + STOPS[i + 1][k] * t) * 255.0) as u8).collect();
+    [c[0], c[1], c[2]]
+}
+
+/// `air depth`: runs the model and writes the coloured map and the mask.
+pub fn depth(a: &DepthArgs) -> Result<String> {
+    let img = read_image(&a.image)?;
+    let config = DepthConfig {
+        model: a.model.clone(),
+        library: a.library.clone().unwrap_or_default(),
+        threads: a.threads,
+        ..DepthConfig::default()
+    };
+    let mut net = DepthNet::load(&config)?;
+    let map = net.infer(&img.rgb, img.width, img.height)?;
+    let aligned = map.resized(img.width, img.height);
+    let threshold = match (a.threshold_raw, a.threshold_normalized) {
+        (Some(_), Some(_)) => bail!("give --threshold-raw or --threshold-normalized, not both"),
+        (Some(t), None) => Threshold::Raw(t),
+        (None, Some(t)) if (0.0..=1.0).contains(&t) => Threshold::Normalized(t),
+        (None, Some(t)) => bail!("--threshold-normalized = {t} must be in [0, 1]"),
+        (None, None) => Threshold::Raw(900.0),
+    };
+    let mask_params = MaskParams { threshold, ..MaskParams::default() };
+    let detector = ObstacleDetector { mask: mask_params, decision: DecisionParams::default() };
+    let report = detector.report(&map, 0.0);
+    let (lo, hi) = aligned.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
+    let span = (hi - lo).max(1e-6);
+    let rgb: Vec<u8> = aligned.data.iter().flat_map(|v| colour((v - lo) / span)).collect();
+    sim::image::RgbImage { width: img.width, height: img.height, data: rgb }.write_png(&a.out)?;
+    let mask = obstacle_mask(&aligned.data, aligned.width, aligned.height, &mask_params);
+    let mask_path = a.mask_out.clone().unwrap_or_else(|| {
+        let stem = a.out.file_stem().and_then(|s| s.to_str()).unwrap_or("depth");
+        a.out.with_file_name(format!("{stem}_mask.png"))
+    });
+    let bytes: Vec<u8> = mask.iter().map(|m| if *m { 255 } else { 0 }).collect();
+    sim::image::write_gray_png(&mask_path, img.width, img.height, &bytes)?;
+    let mut out = String::new();
+    let s = &net.signature;
+    let _ = writeln!(
+        out,
+        "model {}: input `{}` {}x{}, output `{}`",
+        a.model.display(),
+        s.input_name,
+        s.input_width,
+        s.input_height,
+        s.output_name
+    );
+    let _ =
+        writeln!(out, "inverse depth range [{lo:.1}, {hi:.1}]; wrote {} and {}", a.out.display(), mask_path.display());
+    let an = &report.analysis;
+    let centroid = an
+        .centroid_px
+        .map(|(u, v)| {
+            format!(
+                "({:.0}, {:.0}) px",
+                u * img.width as f64 / an.width as f64,
+                v * img.height as f64 / an.height as f64
+            )
+        })
+        .unwrap_or_else(|| "none".into());
+    let _ = writeln!(
+        out,
+        "obstacle decision: {} (white fraction {:.3}, centroid {centroid}, left/centre/right {:.2}/{:.2}/{:.2})",
+        report.side, an.white_fraction, an.thirds[0], an.thirds[1], an.thirds[2]
+    );
+    Ok(out)
+}

@@ -1,0 +1,154 @@
+//! AprilTag detection through the AprilTag C library (the `apriltag` crate).
+//!
+//! # Corner order and pixel convention
+//! Corners come in the C library's order: for an upright tag seen from the front,
+//! 0 bottom-left, 1 bottom-right, 2 top-right, 3 top-left (counter-clockwise on screen),
+//! which is the order `common::ibvs` expects.
+//!
+//! The C library places pixel centres at `i + 0.5` (its origin is the top-left corner of
+//! the top-left pixel). OpenCV, the camera model in `common` and the simulator put pixel
+//! centres at integers, so this wrapper subtracts 0.5 from every corner and centre. The
+//! simulator test (`tests/detect_sim.rs`) shows the corners then agree with projected
+//! ground truth to a fraction of a pixel; without the shift they are off by (0.5, 0.5).
+
+use serde::{Deserialize, Serialize};
+
+/// Detector settings (the `[detector]` table of the runtime config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    /// Tag family; only tag36h11 is supported (the arena and the paper use it).
+    pub family: String,
+    /// Quad decimation: detect on an image downsampled by this factor (>= 1). Corners are
+    /// still refined on the full image when `refine_edges` is on.
+    pub decimation: f32,
+    /// Gaussian blur sigma applied before detection, pixels (0 = none).
+    pub blur_sigma: f32,
+    /// Worker threads of the C detector.
+    pub threads: u8,
+    /// Refine quad edges on the full-resolution image (recommended).
+    pub refine_edges: bool,
+    /// Detections with a lower decision margin are dropped.
+    pub min_decision_margin: f32,
+    /// Largest number of corrected bits accepted (0..=2 for tag36h11).
+    pub max_hamming: u8,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            family: "tag36h11".into(),
+            decimation: 1.0,
+            blur_sigma: 0.0,
+            threads: 1,
+            refine_edges: true,
+            min_decision_margin: 20.0,
+            max_hamming: 1,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// Checks the ranges; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.family != "tag36h11" {
+            return Err(format!("detector.family = `{}`: only tag36h11 is supported", self.family));
+        }
+        if !(self.decimation >= 1.0 && self.decimation <= 8.0) {
+            return Err(format!("detector.decimation = {} must be in [1, 8]", self.decimation));
+        }
+        if !(0.0..=10.0).contains(&self.blur_sigma) {
+            return Err(format!("detector.blur_sigma = {} must be in [0, 10] px", self.blur_sigma));
+        }
+        if self.threads == 0 || self.threads > 16 {
+            return Err(format!("detector.threads = {} must be in 1..=16", self.threads));
+        }
+        if self.max_hamming > 2 {
+            return Err(format!("detector.max_hamming = {} must be 0, 1 or 2 for tag36h11", self.max_hamming));
+        }
+        Ok(())
+    }
+}
+
+/// One detected tag, in OpenCV pixel coordinates.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Detection {
+    pub id: u32,
+    /// Corners in the order of the module docs, pixels.
+    pub corners_px: [[f64; 2]; 4],
+    pub centre_px: [f64; 2],
+    pub decision_margin: f32,
+    pub hamming: u32,
+}
+
+/// A configured detector. Not `Send` (it owns C state): build it on the thread that uses it.
+pub struct TagDetector {
+    inner: apriltag::Detector,
+    config: DetectorConfig,
+    image: Option<apriltag::Image>,
+}
+
+impl std::fmt::Debug for TagDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TagDetector").field("config", &self.config).finish()
+    }
+}
+
+impl TagDetector {
+    pub fn new(config: DetectorConfig) -> anyhow::Result<TagDetector> {
+        config.validate().map_err(anyhow::Error::msg)?;
+        let mut inner = apriltag::DetectorBuilder::new()
+            .add_family_bits(apriltag::Family::tag_36h11(), usize::from(config.max_hamming))
+            .build()
+            .map_err(|e| anyhow::anyhow!("cannot create the AprilTag detector: {e:?}"))?;
+        inner.set_decimation(config.decimation);
+        inner.set_sigma(config.blur_sigma);
+        inner.set_thread_number(config.threads);
+        inner.set_refine_edges(config.refine_edges);
+        Ok(TagDetector { inner, config, image: None })
+    }
+
+    pub fn config(&self) -> &DetectorConfig {
+        &self.config
+    }
+
+    /// Detects tags in an 8-bit grey image (row-major, no padding). `only_ids` keeps the
+    /// ids the mission expects (empty: keep all).
+    pub fn detect(&mut self, gray: &[u8], width: usize, height: usize, only_ids: &[u32]) -> Vec<Detection> {
+        if width == 0 || height == 0 || gray.len() < width * height {
+            return Vec::new();
+        }
+        // Reuse the C image buffer between frames of the same size.
+        let reuse = self.image.as_ref().is_some_and(|im| im.width() == width && im.height() == height);
+        if !reuse {
+            self.image = apriltag::Image::zeros_with_alignment(width, height, 96).ok();
+        }
+        let Some(image) = self.image.as_mut() else { return Vec::new() };
+        let stride = image.stride();
+        let buf = image.as_slice_mut();
+        for (dst, src) in buf.chunks_mut(stride).zip(gray.chunks(width)) {
+            dst[..width].copy_from_slice(src);
+        }
+        let image = &*image;
+        let mut out: Vec<Detection> = self
+            .inner
+            .detect(image)
+            .into_iter()
+            .filter(|d| d.decision_margin() >= self.config.min_decision_margin)
+            .filter(|d| d.hamming() <= usize::from(self.config.max_hamming))
+            .filter(|d| only_ids.is_empty() || only_ids.contains(&(d.id() as u32)))
+            .map(|d| {
+                let shift = |[u, v]: [f64; 2]| [u - 0.5, v - 0.5];
+                Detection {
+                    id: d.id() as u32,
+                    corners_px: d.corners().map(shift),
+                    centre_px: shift(d.center()),
+                    decision_margin: d.decision_margin(),
+                    hamming: d.hamming() as u32,
+                }
+            })
+            .collect();
+        out.sort_by_key(|d| d.id);
+        out
+    }
+}

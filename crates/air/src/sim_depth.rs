@@ -1,0 +1,100 @@
+//! A depth source for the simulator that looks like MiDaS to the avoidance logic: the
+//! renderer's metric depth turned into *relative inverse depth* with an unknown per-frame
+//! scale and shift, blurred and noisy, at the network's resolution.
+//!
+//! The nominal scale puts the paper's raw threshold tau = 900 at about 1.5 m, which is
+//! where MiDaS small's raw output put near obstacles in the paper's setup.
+
+use common::rng::SplitMix64;
+use sim::image::DepthImage;
+
+use crate::depth::{DepthMap, resize_bilinear};
+
+/// How MiDaS-like the output is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MidasLikeParams {
+    /// Output size (MiDaS small: 256x256).
+    pub width: usize,
+    pub height: usize,
+    /// Inverse depth to output units: `d = scale / z + shift`.
+    pub nominal_scale: f64,
+    /// Per-frame relative scale change, uniform in [-x, x].
+    pub scale_jitter: f64,
+    /// Per-frame shift, uniform in [-x, x] output units.
+    pub shift_jitter: f64,
+    /// Box blur radius, output pixels.
+    pub blur_radius: usize,
+    /// Multiplicative noise, standard deviation.
+    pub noise: f64,
+}
+
+impl Default for MidasLikeParams {
+    fn default() -> Self {
+        MidasLikeParams {
+            width: 256,
+            height: 256,
+            nominal_scale: 1350.0,
+            scale_jitter: 0.08,
+            shift_jitter: 15.0,
+            blur_radius: 2,
+            noise: 0.02,
+        }
+    }
+}
+
+/// Produces MiDaS-like maps from metric depth, seeded.
+#[derive(Debug, Clone)]
+pub struct MidasLike {
+    pub params: MidasLikeParams,
+    rng: SplitMix64,
+}
+
+impl MidasLike {
+    pub fn new(params: MidasLikeParams, seed: u64) -> MidasLike {
+        MidasLike { params, rng: SplitMix64::new(seed) }
+    }
+
+    /// One map from one depth buffer (metres along the optical axis).
+    pub fn map(&mut self, depth: &DepthImage) -> DepthMap {
+        let p = &self.params;
+        let inv: Vec<f32> = depth.data.iter().map(|z| 1.0 / z.clamp(0.1, 100.0)).collect();
+        let small = resize_bilinear(&inv, depth.width, depth.height, 1, p.width, p.height);
+        let blurred = box_blur(&small, p.width, p.height, p.blur_radius);
+        let scale = p.nominal_scale * (1.0 + self.rng.uniform(-p.scale_jitter, p.scale_jitter));
+        let shift = self.rng.uniform(-p.shift_jitter, p.shift_jitter);
+        let data = blurred
+            .iter()
+            .map(|v| ((f64::from(*v) * scale) * (1.0 + p.noise * self.rng.normal()) + shift) as f32)
+            .collect();
+        DepthMap { width: p.width, height: p.height, data }
+    }
+}
+
+/// Separable box blur with clamped borders.
+fn box_blur(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
+    if r == 0 {
+        return src.to_vec();
+    }
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+        let mut out = vec![0f32; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                let mut acc = 0f32;
+                let mut n = 0f32;
+                for k in 0..=2 * r {
+                    let o = k as isize - r as isize;
+                    let (xx, yy) = if horizontal {
+                        ((x as isize + o).clamp(0, w as isize - 1) as usize, y)
+                    } else {
+                        (x, (y as isize + o).clamp(0, h as isize - 1) as usize)
+                    };
+                    acc += src[yy * w + xx];
+                    n += 1.0;
+                }
+                out[y * w + x] = acc / n;
+            }
+        }
+        out
+    };
+    pass(&pass(src, true), false)
+}
