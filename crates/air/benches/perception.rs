@@ -1,1 +1,135 @@
-fn main() {}
+//! Perception benchmarks, run with `cargo bench -p air --bench perception`:
+//! - AprilTag detection per 640x480 frame: this crate's wrapper against a bare call of the
+//!   C detector on the same frame (same settings), to show what the wrapper costs;
+//! - depth pre-processing (640x480 RGB → 256x256 normalized NCHW) and post-processing
+//!   (256x256 map → mask analysis → report, plus the resize aligned with the frame);
+//! - inference on 2 threads with a network of MiDaS small's shape and cost (about 21 M
+//!   parameters, 256x256 input; random weights, built by tests/py/make_models.py).
+
+#![allow(unsafe_code)] // the bare C detector is called through apriltag-sys
+
+use std::hint::black_box;
+use std::path::PathBuf;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Vector3;
+
+use air::depth::{DepthConfig, DepthMap, DepthNet, preprocess};
+use air::detect::{DetectorConfig, TagDetector};
+use air::obstacles::ObstacleDetector;
+use common::avoidance::{DecisionParams, MaskParams};
+use common::camera::CameraIntrinsics;
+use common::frames::CameraMount;
+use sim::arena::Arena;
+use sim::render::{CameraPose, Effects, Renderer};
+
+fn frame() -> sim::image::RgbImage {
+    let arena = Arena::paper_default();
+    let r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
+    let pose = CameraPose::from_body(Vector3::new(0.97, 0.0, -1.0), 0.0, 0.0, 0.0, &CameraMount::default());
+    r.render(&pose, &Effects { noise_sigma: 2.0, seed: 1, ..Effects::default() }).0
+}
+
+/// The C detector with the wrapper's settings, called directly.
+struct BareDetector {
+    td: *mut apriltag_sys::apriltag_detector_t,
+    fam: *mut apriltag_sys::apriltag_family_t,
+    im: *mut apriltag_sys::image_u8_t,
+}
+
+impl BareDetector {
+    fn new(gray: &[u8], w: usize, h: usize) -> BareDetector {
+        // SAFETY: plain use of the C API: create, configure, fill an image of the right
+        // size row by row within its stride; everything is destroyed in Drop.
+        unsafe {
+            let td = apriltag_sys::apriltag_detector_create();
+            let fam = apriltag_sys::tag36h11_create();
+            apriltag_sys::apriltag_detector_add_family_bits(td, fam, 1);
+            (*td).quad_decimate = 1.0;
+            (*td).quad_sigma = 0.0;
+            (*td).nthreads = 1;
+            (*td).refine_edges = true;
+            let im = apriltag_sys::image_u8_create_alignment(w as u32, h as u32, 96);
+            let stride = (*im).stride as usize;
+            for y in 0..h {
+                std::ptr::copy_nonoverlapping(gray.as_ptr().add(y * w), (*im).buf.add(y * stride), w);
+            }
+            BareDetector { td, fam, im }
+        }
+    }
+
+    fn detect(&self) -> usize {
+        // SAFETY: td and im are valid (see new); the detections are freed here.
+        unsafe {
+            let dets = apriltag_sys::apriltag_detector_detect(self.td, self.im);
+            let n = (*dets).size as usize;
+            apriltag_sys::apriltag_detections_destroy(dets);
+            n
+        }
+    }
+}
+
+impl Drop for BareDetector {
+    fn drop(&mut self) {
+        // SAFETY: each pointer was created in new and is destroyed once.
+        unsafe {
+            apriltag_sys::image_u8_destroy(self.im);
+            apriltag_sys::apriltag_detector_destroy(self.td);
+            apriltag_sys::tag36h11_destroy(self.fam);
+        }
+    }
+}
+
+fn detection(c: &mut Criterion) {
+    let f = frame();
+    let gray = f.to_gray();
+    let mut wrapper =
+        TagDetector::new(DetectorConfig { min_decision_margin: 0.0, ..DetectorConfig::default() }).expect("detector");
+    assert_eq!(wrapper.detect(&gray, f.width, f.height, &[]).len(), 1, "the frame shows one tag");
+    let bare = BareDetector::new(&gray, f.width, f.height);
+    assert_eq!(bare.detect(), 1);
+    let mut g = c.benchmark_group("detect_640x480");
+    g.bench_function("bare_c", |b| b.iter(|| black_box(bare.detect())));
+    g.bench_function("wrapper", |b| b.iter(|| black_box(wrapper.detect(black_box(&gray), f.width, f.height, &[]))));
+    g.finish();
+}
+
+fn depth_processing(c: &mut Criterion) {
+    let f = frame();
+    let mut g = c.benchmark_group("depth_processing");
+    g.bench_function("preprocess_640x480_to_256", |b| {
+        b.iter(|| preprocess(black_box(&f.data), f.width, f.height, 256, 256))
+    });
+    let map = DepthMap { width: 256, height: 256, data: (0..256 * 256).map(|i| ((i % 256) as f32) * 4.0).collect() };
+    let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
+    g.bench_function("postprocess_report_256", |b| b.iter(|| det.report(black_box(&map), 0.0)));
+    g.bench_function("postprocess_align_to_640x480", |b| b.iter(|| black_box(&map).resized(640, 480)));
+    g.finish();
+}
+
+fn inference(c: &mut Criterion) {
+    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/bench-models"));
+    let model = dir.join("midas_small_like.onnx");
+    if !model.exists() {
+        let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+        let python =
+            std::env::var_os("IBVS_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".local/venv/bin/python"));
+        let ok = std::process::Command::new(python)
+            .arg(root.join("tests/py/make_models.py"))
+            .arg(&dir)
+            .arg("--midas-like")
+            .status()
+            .is_ok_and(|s| s.success());
+        assert!(ok, "could not build the benchmark model: run scripts/setup.sh first");
+    }
+    let mut net = DepthNet::load(&DepthConfig { model, threads: 2, ..DepthConfig::default() }).expect("model loads");
+    let f = frame();
+    let input = preprocess(&f.data, f.width, f.height, 256, 256);
+    let mut g = c.benchmark_group("inference_midas_small_like_256");
+    g.sample_size(10);
+    g.bench_function("two_threads", |b| b.iter(|| net.infer_tensor(black_box(input.clone())).expect("runs")));
+    g.finish();
+}
+
+criterion_group!(benches, detection, depth_processing, inference);
+criterion_main!(benches);

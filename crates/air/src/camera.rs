@@ -296,3 +296,93 @@ impl Drop for CameraWorker {
         self.stop.store(true, Ordering::Relaxed);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+
+    /// A clock the test sets by hand.
+    struct ManualClock(AtomicU64);
+
+    impl Clock for ManualClock {
+        fn now_s(&self) -> f64 {
+            self.0.load(Ordering::Relaxed) as f64 / 1000.0
+        }
+    }
+
+    enum Feed {
+        Frame,
+        Fail,
+    }
+
+    /// The test's end of a camera: frames and failures arrive on a channel.
+    struct FakeCamera {
+        feed: Receiver<Feed>,
+        opens: Arc<AtomicU64>,
+    }
+
+    impl CameraSource for FakeCamera {
+        fn describe(&self) -> String {
+            "fake".into()
+        }
+        fn open(&mut self) -> Result<()> {
+            self.opens.fetch_add(1, Ordering::Relaxed);
+            Ok(())
+        }
+        fn grab(&mut self) -> Result<Option<RawImage>> {
+            match self.feed.recv() {
+                Ok(Feed::Frame) => Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None })),
+                Ok(Feed::Fail) => bail!("device unplugged"),
+                Err(_) => Ok(None),
+            }
+        }
+    }
+
+    fn start() -> (CameraWorker, SyncSender<Feed>, Arc<ManualClock>, Arc<AtomicU64>) {
+        let (tx, rx) = sync_channel(8);
+        let clock = Arc::new(ManualClock(AtomicU64::new(1000)));
+        let opens = Arc::new(AtomicU64::new(0));
+        let src = FakeCamera { feed: rx, opens: Arc::clone(&opens) };
+        let w = CameraWorker::spawn(Box::new(src), clock.clone(), Duration::from_millis(1)).expect("spawn");
+        (w, tx, clock, opens)
+    }
+
+    #[test]
+    fn frames_are_stamped_and_stalls_reported() {
+        let (mut w, tx, clock, _) = start();
+        assert!(w.stalled(1.5, 1.0, 200.0), "no frame for 500 ms since start");
+        tx.send(Feed::Frame).expect("feed");
+        let (v, f) = w.frames.wait_newer(0, Duration::from_secs(5)).expect("a frame");
+        assert_eq!((f.sequence, f.time_s), (0, 1.0));
+        clock.0.store(1100, Ordering::Relaxed);
+        tx.send(Feed::Frame).expect("feed");
+        let (_, f) = w.frames.wait_newer(v, Duration::from_secs(5)).expect("a frame");
+        assert_eq!((f.sequence, f.time_s), (1, 1.1));
+        assert!(!w.stalled(1.2, 1.0, 200.0));
+        assert!(w.stalled(1.35, 1.0, 200.0), "frames missing for 250 ms");
+        drop(tx);
+        // The worker closes the slot when the source ends; wait for that (bounded).
+        let _ = w.frames.wait_newer(u64::MAX, Duration::from_secs(5));
+        assert!(w.frames.is_closed());
+        w.stop();
+        assert!(w.events().contains(&CameraEvent::EndOfStream));
+    }
+
+    #[test]
+    fn a_failed_source_is_reported_and_reopened() {
+        let (mut w, tx, _, opens) = start();
+        tx.send(Feed::Fail).expect("feed");
+        tx.send(Feed::Frame).expect("feed");
+        let (_, f) = w.frames.wait_newer(0, Duration::from_secs(5)).expect("a frame after reopening");
+        assert_eq!(f.sequence, 0);
+        assert_eq!(opens.load(Ordering::Relaxed), 2, "opened, failed, reopened");
+        let ev = w.events();
+        assert!(
+            ev.iter().any(|e| matches!(e, CameraEvent::Failed { error, .. } if error.contains("unplugged"))),
+            "{ev:?}"
+        );
+        drop(tx);
+        w.stop();
+    }
+}
