@@ -73,6 +73,15 @@ pub struct SimArgs {
     /// Fly nothing until the ground station arms and starts the mission.
     #[arg(long)]
     pub wait_for_gcs: bool,
+    /// Mission file (TOML); default: the paper's two-gate mission.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Where to write the run folder (default: runs/sim-<seed>-<time>).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Give up after this much (simulated) time, seconds.
+    #[arg(long, default_value_t = 240.0)]
+    pub max_time_s: f64,
 }
 
 /// Corners are printed in the detector's order: bottom-left, bottom-right, top-right,

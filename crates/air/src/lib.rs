@@ -10,6 +10,10 @@
 //! | [`depth`] | MiDaS through ONNX Runtime: loading, signature check, pre/post-processing |
 //! | [`sim_depth`] | a MiDaS-like depth source from the simulator's depth buffer |
 //! | [`obstacles`] | depth map → obstacle report |
+//! | [`px4_link`] | the PX4 offboard link rules as a state machine |
+//! | [`control`] | one control step: detect, normalize, de-rotate, mission |
+//! | [`flight`] | the simulated mission (lockstep) and its summary |
+//! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
 //! | [`commands`] | `air detect` and `air depth` |
 //! | [`demo`] | `air ibvs-demo` |
 
@@ -17,9 +21,13 @@ pub mod camera;
 pub mod cli;
 pub mod clock;
 pub mod commands;
+pub mod control;
 pub mod demo;
 pub mod depth;
 pub mod detect;
+pub mod flight;
 pub mod obstacles;
+pub mod px4_link;
+pub mod runlog;
 pub mod sim_depth;
 pub mod slot;

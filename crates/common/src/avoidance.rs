@@ -264,7 +264,7 @@ pub struct ManoeuvreParams {
 
 impl Default for ManoeuvreParams {
     fn default() -> Self {
-        ManoeuvreParams { turn_rate_rad_s: 0.5, turn_s: 1.0, forward_m_s: 0.4, forward_s: 2.5, hold_s: 1.5 }
+        ManoeuvreParams { turn_rate_rad_s: 0.5, turn_s: 1.0, forward_m_s: 0.4, forward_s: 4.0, hold_s: 1.5 }
     }
 }
 

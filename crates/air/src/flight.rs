@@ -1,0 +1,329 @@
+//! Flying the simulated mission: the lockstep form (simulated time, deterministic), and
+//! the summary both forms end with.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use serde::Serialize;
+
+use common::camera::CameraIntrinsics;
+use common::config::Config;
+use common::mission::{MissionState, OperatorCommand, Outcome};
+use sim::arena::Arena;
+use sim::lockstep::{Lockstep, LockstepOptions, SimCamera};
+use sim::vehicle::{Collision, GateCrossing};
+
+use crate::control::ControlLoop;
+use crate::detect::DetectorConfig;
+use crate::obstacles::ObstacleDetector;
+use crate::px4_link::{LinkParams, Px4Link};
+use crate::runlog::{Row, RunLog};
+use crate::sim_depth::{MidasLike, MidasLikeParams};
+
+/// Options of a simulated flight.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    pub seed: u64,
+    pub arena: Arena,
+    pub config: Config,
+    pub avoidance: bool,
+    /// Give up after this much simulated time, s.
+    pub max_time_s: f64,
+    pub run_dir: Option<PathBuf>,
+    pub intrinsics: CameraIntrinsics,
+    pub detector: DetectorConfig,
+    pub camera_rate_hz: f64,
+    pub depth_rate_hz: f64,
+    /// Time from a frame to its depth result, s (the network runs in parallel).
+    pub depth_latency_s: f64,
+    /// Time from a frame to its setpoint, s (detection, IBVS, transport).
+    pub processing_latency_s: f64,
+    /// When the operator starts the mission, s after boot.
+    pub start_at_s: f64,
+}
+
+impl SimOptions {
+    pub fn new(arena: Arena, config: Config, seed: u64) -> SimOptions {
+        SimOptions {
+            seed,
+            arena,
+            config,
+            avoidance: true,
+            max_time_s: 240.0,
+            run_dir: None,
+            intrinsics: CameraIntrinsics::d435i_640x480(),
+            detector: DetectorConfig { decimation: 2.0, ..DetectorConfig::default() },
+            camera_rate_hz: 30.0,
+            depth_rate_hz: 10.0,
+            depth_latency_s: 0.1,
+            processing_latency_s: 0.03,
+            start_at_s: 3.0,
+        }
+    }
+}
+
+/// How a flight ended, with the numbers a user wants to see.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// completed, collision, lost target, aborted, stopped, failsafe, arming failed, timeout.
+    pub outcome: String,
+    pub detail: String,
+    /// Gates flown through their opening, by simulator ground truth.
+    pub gates_passed: usize,
+    pub gates_total: usize,
+    pub gate_crossings: Vec<GateCrossing>,
+    pub collisions: Vec<Collision>,
+    pub min_obstacle_clearance_m: Option<f64>,
+    pub flight_time_s: f64,
+    pub latency_ms_p50: f64,
+    pub latency_ms_p99: f64,
+    pub depth_rate_hz: f64,
+    pub frames: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub real_time_factor: f64,
+    pub mode: String,
+    pub seed: u64,
+    pub run_dir: Option<String>,
+}
+
+impl Summary {
+    pub fn text(&self) -> String {
+        let clearance = self.min_obstacle_clearance_m.map_or("n/a".to_string(), |c| format!("{c:.2} m"));
+        format!(
+            "outcome: {} ({})\ngates passed: {}/{}\ncollisions: {}\nminimum obstacle clearance: {clearance}\nflight time: {:.1} s\nframe-to-setpoint latency: p50 {:.1} ms, p99 {:.1} ms\ndepth rate: {:.1} Hz\n{} frames, {:.1} s simulated in {:.1} s wall ({:.2}x real time, {})",
+            self.outcome,
+            self.detail,
+            self.gates_passed,
+            self.gates_total,
+            self.collisions.len(),
+            self.flight_time_s,
+            self.latency_ms_p50,
+            self.latency_ms_p99,
+            self.depth_rate_hz,
+            self.frames,
+            self.sim_time_s,
+            self.wall_time_s,
+            self.real_time_factor,
+            self.mode
+        )
+    }
+}
+
+/// p-th percentile (0..=100) of samples, nearest rank.
+pub fn percentile(samples: &[f64], p: f64) -> f64 {
+    if samples.is_empty() {
+        return 0.0;
+    }
+    let mut s = samples.to_vec();
+    s.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * s.len() as f64).ceil().max(1.0) as usize;
+    s[rank.min(s.len()) - 1]
+}
+
+/// Gates passed through their openings, each counted once.
+pub fn gates_passed(crossings: &[GateCrossing], n: usize) -> usize {
+    (0..n).filter(|g| crossings.iter().any(|c| c.gate == *g && c.through_opening)).count()
+}
+
+/// Outcome words from what happened.
+pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool) -> (String, String) {
+    if let Some(c) = collisions.first() {
+        return ("collision".into(), format!("hit {} at {:.1} s", c.what, c.time_s));
+    }
+    match state {
+        MissionState::Done { outcome } => match outcome {
+            Outcome::Completed => ("completed".into(), "all gates flown, landed".into()),
+            Outcome::Failsafe(r) if r.contains("not found") => ("lost target".into(), r.clone()),
+            Outcome::Failsafe(r) => ("failsafe".into(), r.clone()),
+            Outcome::Aborted => ("aborted".into(), "aborted by the operator".into()),
+            Outcome::LandedOnRequest => ("aborted".into(), "landed on request".into()),
+            Outcome::Stopped(r) => ("stopped".into(), r.clone()),
+            Outcome::ArmingFailed(r) => ("arming failed".into(), r.clone()),
+        },
+        _ if timed_out => ("timeout".into(), format!("mission still in `{}`", state.name())),
+        other => ("stopped".into(), format!("mission in `{}`", other.name())),
+    }
+}
+
+/// Flies the mission in simulated time. `progress` receives human-readable lines.
+pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result<Summary> {
+    let wall = Instant::now();
+    let mut ls = Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() });
+    let mut camera = SimCamera::new(opts.intrinsics.clone(), &opts.arena, opts.config.camera.mount(), opts.seed ^ 0xCA);
+    let mut midas = MidasLike::new(MidasLikeParams::default(), opts.seed ^ 0xDE);
+    let obstacles = ObstacleDetector { mask: opts.config.avoidance.mask, decision: opts.config.avoidance.decision };
+    let mut link = Px4Link::new(LinkParams::default());
+    let mut control = ControlLoop::new(&opts.config, opts.detector.clone(), opts.intrinsics.clone(), opts.avoidance)?;
+    let mut log = match &opts.run_dir {
+        Some(d) => Some(RunLog::create(d, &opts.config.to_toml())?),
+        None => None,
+    };
+    let gates_total = opts.config.mission.gates.len();
+    let period = 1.0 / opts.camera_rate_hz;
+    let depth_every = (opts.camera_rate_hz / opts.depth_rate_hz).round().max(1.0) as u64;
+    let mut pending_depth: Vec<(f64, common::avoidance::ObstacleReport)> = Vec::new();
+    let mut latencies_ms = Vec::new();
+    let (mut depth_results, mut frames) = (0u64, 0u64);
+    let mut started = false;
+    let mut takeoff_s: Option<f64> = None;
+    let mut landed_s: Option<f64> = None;
+    let mut crash_s: Option<f64> = None;
+    let mut next_status_s = 0.0;
+    let mut timed_out = false;
+
+    loop {
+        let t = frames as f64 * period;
+        if t > opts.max_time_s {
+            timed_out = true;
+            break;
+        }
+        if !started && t >= opts.start_at_s {
+            started = true;
+            let r = control.mission.command(t, OperatorCommand::Start);
+            progress(&format!(
+                "[{t:7.2} s] start: {}",
+                r.map_or_else(|e| format!("refused: {e}"), |_| "accepted".into())
+            ));
+        }
+        let frame = camera.capture(&ls.px4.vehicle, t, frames);
+        // Depth runs beside the control loop; its result arrives after its latency.
+        if frames % depth_every == 0 {
+            pending_depth.push((t + opts.depth_latency_s, obstacles.report(&midas.map(&frame.depth), t)));
+        }
+        let ready = pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
+        let obstacle = ready.map(|i| {
+            let r = pending_depth[i].1;
+            pending_depth.drain(..=i);
+            depth_results += 1;
+            r
+        });
+
+        let t0 = Instant::now();
+        let gray = frame.rgb.to_gray();
+        let step = control.step(
+            t,
+            &gray,
+            frame.rgb.width,
+            frame.rgb.height,
+            link.vehicle_state(),
+            link.tilt(),
+            obstacle.as_ref(),
+        );
+        latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
+
+        // The setpoint leaves after the processing latency; the vehicle flies meanwhile.
+        let chunks = 10;
+        let send_at = t + opts.processing_latency_s;
+        let mut sent = false;
+        for j in 1..=chunks {
+            let target = t + period * j as f64 / chunks as f64;
+            if !sent && target >= send_at {
+                sent = true;
+                match step.output.setpoint {
+                    Some(sp) => link.set_command(ls.now_s(), sp),
+                    None => link.stop_stream(),
+                }
+                for r in &step.output.requests {
+                    link.request(*r);
+                }
+            }
+            for m in ls.advance(target - ls.now_s()) {
+                link.on_message(ls.now_s(), 1, &m);
+            }
+            for m in link.poll(ls.now_s()) {
+                ls.send(m);
+            }
+        }
+        for ev in link.take_events() {
+            if let Some(l) = log.as_mut() {
+                l.event(t, &format!("link: {ev:?}"))?;
+            }
+        }
+
+        let m = &control.mission;
+        for e in &step.output.events {
+            let line = format!("[{:7.2} s] {}", e.time_s, e.message);
+            progress(&line);
+            if let Some(l) = log.as_mut() {
+                l.event(e.time_s, &e.message)?;
+            }
+        }
+        let v = &ls.px4.vehicle;
+        let (_, _, yaw) = v.euler();
+        if !v.landed && takeoff_s.is_none() {
+            takeoff_s = Some(t);
+        }
+        if takeoff_s.is_some()
+            && v.landed
+            && landed_s.is_none()
+            && !matches!(m.state(), MissionState::Takeoff | MissionState::Arming { .. })
+        {
+            landed_s = Some(t);
+        }
+        if let Some(l) = log.as_mut() {
+            let mut row =
+                Row::from_step(t, &step.output, m.state().name(), m.state().gate(), m.target_id(), m.lock_state());
+            row.tags_seen = step.detections.len();
+            if let Some(o) = &obstacle {
+                row.decision = o.side.to_string();
+                row.white_fraction = o.analysis.white_fraction;
+                row.centroid = o.analysis.centroid_px;
+            }
+            let vs = link.vehicle_state();
+            row.armed = vs.armed;
+            row.offboard = vs.offboard;
+            row.altitude_m = vs.altitude_m;
+            row.truth = Some([v.body.position.x, v.body.position.y, v.body.position.z, yaw]);
+            l.row(&row)?;
+        }
+        if t >= next_status_s {
+            next_status_s = t + 2.0;
+            let err = step.output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
+            let gate = m.state().gate().map_or(String::new(), |g| format!(" gate {}/{}", g + 1, gates_total));
+            progress(&format!("[{t:7.2} s] {}{gate}{err}", m.state().name()));
+        }
+        frames += 1;
+        if v.crashed && crash_s.is_none() {
+            crash_s = Some(t);
+            progress(&format!("[{t:7.2} s] collision: {:?}", v.collisions.first().map(|c| &c.what)));
+        }
+        if crash_s.is_some_and(|c| t - c > 1.0) || m.outcome().is_some() {
+            break;
+        }
+    }
+
+    let v = &ls.px4.vehicle;
+    let (outcome, detail) = classify(&v.collisions, control.mission.state(), timed_out);
+    let sim_time = ls.now_s();
+    let wall_s = wall.elapsed().as_secs_f64();
+    let summary = Summary {
+        outcome,
+        detail,
+        gates_passed: gates_passed(&v.crossings, gates_total),
+        gates_total,
+        gate_crossings: v.crossings.clone(),
+        collisions: v.collisions.clone(),
+        min_obstacle_clearance_m: v.min_obstacle_clearance_m.is_finite().then_some(v.min_obstacle_clearance_m),
+        flight_time_s: match (takeoff_s, landed_s) {
+            (Some(a), Some(b)) => b - a,
+            (Some(a), None) => sim_time - a,
+            _ => 0.0,
+        },
+        latency_ms_p50: percentile(&latencies_ms, 50.0),
+        latency_ms_p99: percentile(&latencies_ms, 99.0),
+        depth_rate_hz: depth_results as f64 / sim_time.max(1e-9),
+        frames,
+        sim_time_s: sim_time,
+        wall_time_s: wall_s,
+        real_time_factor: sim_time / wall_s.max(1e-9),
+        mode: "lockstep".into(),
+        seed: opts.seed,
+        run_dir: opts.run_dir.as_ref().map(|d| d.display().to_string()),
+    };
+    if let Some(l) = log.as_mut() {
+        l.write_summary(&serde_json::to_string_pretty(&summary)?)?;
+    }
+    Ok(summary)
+}
