@@ -19,6 +19,14 @@ pub struct StepResult {
     pub output: MissionOutput,
 }
 
+/// A borrowed 8-bit grey image.
+#[derive(Debug, Clone, Copy)]
+pub struct GrayView<'a> {
+    pub data: &'a [u8],
+    pub width: usize,
+    pub height: usize,
+}
+
 /// Detection + IBVS + mission.
 pub struct ControlLoop {
     pub mission: Mission,
@@ -71,14 +79,12 @@ impl ControlLoop {
     pub fn step(
         &mut self,
         now_s: f64,
-        gray: &[u8],
-        width: usize,
-        height: usize,
+        gray: GrayView,
         vehicle: VehicleState,
         tilt: Tilt,
         obstacle: Option<&ObstacleReport>,
     ) -> StepResult {
-        let detections = self.detector.detect(gray, width, height, &self.plan_ids);
+        let detections = self.detector.detect(gray.data, gray.width, gray.height, &self.plan_ids);
         let tags: Vec<TagObservation> = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();
         let output = self.mission.step(now_s, &StepInput { vehicle, tags: &tags, obstacle });
         StepResult { detections, output }

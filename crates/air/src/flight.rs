@@ -14,7 +14,7 @@ use sim::arena::Arena;
 use sim::lockstep::{Lockstep, LockstepOptions, SimCamera};
 use sim::vehicle::{Collision, GateCrossing};
 
-use crate::control::ControlLoop;
+use crate::control::{ControlLoop, GrayView};
 use crate::detect::DetectorConfig;
 use crate::obstacles::ObstacleDetector;
 use crate::px4_link::{LinkParams, Px4Link};
