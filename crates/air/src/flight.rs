@@ -202,15 +202,8 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
 
         let t0 = Instant::now();
         let gray = frame.rgb.to_gray();
-        let step = control.step(
-            t,
-            &gray,
-            frame.rgb.width,
-            frame.rgb.height,
-            link.vehicle_state(),
-            link.tilt(),
-            obstacle.as_ref(),
-        );
+        let view = GrayView { data: &gray, width: frame.rgb.width, height: frame.rgb.height };
+        let step = control.step(t, view, link.vehicle_state(), link.tilt(), obstacle.as_ref());
         latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
 
         // The setpoint leaves after the processing latency; the vehicle flies meanwhile.
