@@ -22,7 +22,6 @@ fn every_binary_explains_itself() {
 #[test]
 fn unbuilt_subcommands_say_so_and_fail() {
     for (pkg, bin, args) in [
-        ("air", "air", &["sim"][..]),
         ("calib", "calib", &["desired", "--intrinsics", "c.yaml", "--tag-size", "0.16", "i.png"][..]),
         ("gcs-tui", "gcs-tui", &[][..]),
     ] {

@@ -27,6 +27,8 @@ pub struct Frame {
     pub width: usize,
     pub height: usize,
     pub rgb: Vec<u8>,
+    /// Metric z-depth per pixel, only from the simulator (for its MiDaS-like source).
+    pub depth_m: Option<Vec<f32>>,
 }
 
 impl Frame {
@@ -48,6 +50,8 @@ pub struct RawImage {
     /// A source with its own clock (the simulator) gives the capture time; others leave it
     /// to the worker, which stamps the frame when it arrives.
     pub time_s: Option<f64>,
+    /// Metric depth, from the simulator only.
+    pub depth_m: Option<Vec<f32>>,
 }
 
 /// Something that yields frames.
@@ -75,7 +79,7 @@ pub fn mat_to_rgb(mat: &Mat) -> Result<RawImage> {
     if bytes.len() != w * h * 3 {
         bail!("unexpected image layout ({} bytes for {w}x{h})", bytes.len());
     }
-    Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None })
+    Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None, depth_m: None })
 }
 
 /// Reads one image file (PNG, JPEG, ...) as RGB8; the error names the file.
@@ -243,7 +247,14 @@ impl CameraWorker {
                     Ok(Some(img)) => {
                         let time_s = img.time_s.unwrap_or_else(|| clock.now_s());
                         l.store((time_s * 1000.0) as u64, Ordering::Relaxed);
-                        f.publish(Frame { sequence, time_s, width: img.width, height: img.height, rgb: img.rgb });
+                        f.publish(Frame {
+                            sequence,
+                            time_s,
+                            width: img.width,
+                            height: img.height,
+                            rgb: img.rgb,
+                            depth_m: img.depth_m,
+                        });
                         sequence += 1;
                     }
                     Ok(None) => {
@@ -332,7 +343,9 @@ mod tests {
         }
         fn grab(&mut self) -> Result<Option<RawImage>> {
             match self.feed.recv() {
-                Ok(Feed::Frame) => Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None })),
+                Ok(Feed::Frame) => {
+                    Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None, depth_m: None }))
+                }
                 Ok(Feed::Fail) => bail!("device unplugged"),
                 Err(_) => Ok(None),
             }

@@ -45,9 +45,27 @@ pub struct RunArgs {
     /// Arena for `--camera sim` (TOML); default: the built-in paper arena.
     #[arg(long, value_name = "FILE")]
     pub arena: Option<PathBuf>,
-    /// PX4 link: udpin:HOST:PORT, udpout:HOST:PORT or serial:/dev/ttyTHS1:921600.
+    /// PX4 link: udpin:HOST:PORT (listen; nothing is sent until PX4 has spoken) or
+    /// udpout:HOST:PORT (send to). For a serial port, bridge it with mavlink-router.
     #[arg(long, value_name = "ADDRESS", default_value = "udpin:0.0.0.0:14540")]
     pub mavlink: String,
+    /// MiDaS model for obstacle avoidance (default: depth.model from the config; with
+    /// `--camera sim` and no model, the simulator's MiDaS-like depth is used).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Fly IBVS alone, without obstacle avoidance.
+    #[arg(long)]
+    pub no_avoidance: bool,
+    /// Start the mission by itself 3 s after the autopilot is heard (until the ground
+    /// station can start it).
+    #[arg(long)]
+    pub start: bool,
+    /// Where to write the run folder (default: runs/run-<time>).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    /// Land and stop after this many seconds.
+    #[arg(long, default_value_t = 600.0)]
+    pub max_time_s: f64,
 }
 
 #[derive(Debug, Args)]

@@ -13,6 +13,7 @@
 //! | [`px4_link`] | the PX4 offboard link rules as a state machine |
 //! | [`control`] | one control step: detect, normalize, de-rotate, mission |
 //! | [`flight`] | the simulated mission (lockstep) and its summary |
+//! | [`realtime`] | the threaded runtime for `air run` and `air sim` |
 //! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
 //! | [`commands`] | `air detect` and `air depth` |
 //! | [`demo`] | `air ibvs-demo` |
@@ -28,6 +29,7 @@ pub mod detect;
 pub mod flight;
 pub mod obstacles;
 pub mod px4_link;
+pub mod realtime;
 pub mod runlog;
 pub mod sim_depth;
 pub mod slot;

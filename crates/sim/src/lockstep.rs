@@ -63,11 +63,23 @@ impl SimCamera {
 
     /// Renders what the camera on `vehicle` sees now.
     pub fn capture(&mut self, vehicle: &Vehicle, time_s: f64, sequence: u64) -> Frame {
-        let b = &vehicle.body;
         let (roll, pitch, yaw) = vehicle.euler();
-        let pose = CameraPose::from_body(b.position, roll, pitch, yaw, &self.mount);
+        self.capture_at(vehicle.body.position, [roll, pitch, yaw], vehicle.body.rates, time_s, sequence)
+    }
+
+    /// Renders the view from a body pose (NED position, roll/pitch/yaw) with body rates
+    /// (for motion blur) — e.g. the pose an autopilot reports.
+    pub fn capture_at(
+        &mut self,
+        position: Vector3<f64>,
+        rpy: [f64; 3],
+        rates: Vector3<f64>,
+        time_s: f64,
+        sequence: u64,
+    ) -> Frame {
+        let pose = CameraPose::from_body(position, rpy[0], rpy[1], rpy[2], &self.mount);
         // Body rates seen in the camera frame, for motion blur.
-        let w_cam = self.mount.r_body_cam().transpose() * b.rates;
+        let w_cam = self.mount.r_body_cam().transpose() * rates;
         // Auto-exposure wanders slowly around nominal.
         self.exposure += 0.1 * (1.0 - self.exposure) + 0.2 * self.exposure_wander * self.rng.normal();
         self.exposure = self.exposure.clamp(1.0 - 3.0 * self.exposure_wander, 1.0 + 3.0 * self.exposure_wander);
