@@ -51,3 +51,18 @@ pub fn python() -> PathBuf {
     assert!(venv.exists(), "no Python venv at {}: run scripts/setup.sh first", venv.display());
     venv
 }
+
+/// A child process killed (and reaped) when the test is done with it, pass or fail.
+pub struct Killed(pub std::process::Child);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A UDP port on loopback that was free a moment ago.
+pub fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("a free port")
+}

@@ -4,30 +4,17 @@
 //! only after more than 1 s of setpoints.
 
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::{MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
-use tests::bin;
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("port")
-}
+use tests::{Killed, bin, free_udp_port};
 
 #[test]
 fn companion_traffic_follows_the_px4_offboard_rules() {
-    let (p_proxy, p_sim) = (port(), port());
+    let (p_proxy, p_sim) = (free_udp_port(), free_udp_port());
     let _sim = Killed(
         Command::new(bin("sim", "sim"))
             .args(["px4", "--mavlink", &format!("udpin:127.0.0.1:{p_sim}"), "--duration-s", "40"])

@@ -1,22 +1,9 @@
 //! A real MAVLink client (pymavlink, from PyPI) flies `sim px4` over UDP on loopback.
 //! The client is the test's fake end of the link; the simulator under test is real.
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 
-use tests::{bin, python};
-
-struct Killed(Child);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_udp_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("a free port")
-}
+use tests::{Killed, bin, free_udp_port, python};
 
 fn fly(scenario: &str) -> serde_json::Value {
     let port = free_udp_port();

@@ -11,12 +11,39 @@ use common::frames::{CameraMount, Derotation, Tilt};
 use common::mission::{Mission, MissionOutput, StepInput, TagObservation, VehicleState};
 
 use crate::detect::{Detection, DetectorConfig, TagDetector};
+use crate::runlog::Row;
 
 /// What one control step saw and decided.
 #[derive(Debug, Clone)]
 pub struct StepResult {
     pub detections: Vec<Detection>,
     pub output: MissionOutput,
+}
+
+impl StepResult {
+    /// The telemetry row of this step (without simulator ground truth).
+    pub fn row(&self, t: f64, mission: &Mission, obstacle: Option<&ObstacleReport>, vehicle: VehicleState) -> Row {
+        let s = mission.state();
+        let mut row = Row::from_step(t, &self.output, s.name(), s.gate(), mission.target_id(), mission.lock_state());
+        row.tags_seen = self.detections.len();
+        if let Some(o) = obstacle {
+            row.decision = o.side.to_string();
+            row.white_fraction = o.analysis.white_fraction;
+            row.centroid = o.analysis.centroid_px;
+        }
+        row.armed = vehicle.armed;
+        row.offboard = vehicle.offboard;
+        row.altitude_m = vehicle.altitude_m;
+        row
+    }
+
+    /// A progress line: state, gate k/n, feature error.
+    pub fn status(&self, t: f64, mission: &Mission) -> String {
+        let err = self.output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
+        let n = mission.params().gates.len();
+        let gate = mission.state().gate().map_or(String::new(), |g| format!(" gate {}/{n}", g + 1));
+        format!("[{t:7.2} s] {}{gate}{err}", mission.state().name())
+    }
 }
 
 /// A borrowed 8-bit grey image.

@@ -18,7 +18,7 @@ use crate::control::{ControlLoop, GrayView};
 use crate::detect::DetectorConfig;
 use crate::obstacles::ObstacleDetector;
 use crate::px4_link::{LinkParams, Px4Link};
-use crate::runlog::{Row, RunLog};
+use crate::runlog::RunLog;
 use crate::sim_depth::{MidasLike, MidasLikeParams};
 
 /// Options of a simulated flight.
@@ -256,26 +256,13 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
             landed_s = Some(t);
         }
         if let Some(l) = log.as_mut() {
-            let mut row =
-                Row::from_step(t, &step.output, m.state().name(), m.state().gate(), m.target_id(), m.lock_state());
-            row.tags_seen = step.detections.len();
-            if let Some(o) = &obstacle {
-                row.decision = o.side.to_string();
-                row.white_fraction = o.analysis.white_fraction;
-                row.centroid = o.analysis.centroid_px;
-            }
-            let vs = link.vehicle_state();
-            row.armed = vs.armed;
-            row.offboard = vs.offboard;
-            row.altitude_m = vs.altitude_m;
+            let mut row = step.row(t, m, obstacle.as_ref(), link.vehicle_state());
             row.truth = Some([v.body.position.x, v.body.position.y, v.body.position.z, yaw]);
             l.row(&row)?;
         }
         if t >= next_status_s {
             next_status_s = t + 2.0;
-            let err = step.output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
-            let gate = m.state().gate().map_or(String::new(), |g| format!(" gate {}/{}", g + 1, gates_total));
-            progress(&format!("[{t:7.2} s] {}{gate}{err}", m.state().name()));
+            progress(&step.status(t, m));
         }
         frames += 1;
         if v.crashed && crash_s.is_none() {

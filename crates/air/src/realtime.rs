@@ -14,7 +14,7 @@
 //! its own thread and renders frames from the pose the autopilot reports (`--camera sim`),
 //! so the same code path flies both.
 
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -35,6 +35,8 @@ use sim::image::DepthImage;
 use sim::lockstep::SimCamera;
 use sim::vehicle::{Collision, GateCrossing};
 
+use sim::endpoint::resolve;
+
 use crate::camera::{CameraSource, CameraWorker, Frame, RawImage};
 use crate::clock::{Clock, WallClock};
 use crate::control::{ControlLoop, GrayView};
@@ -43,7 +45,7 @@ use crate::detect::DetectorConfig;
 use crate::flight::{Summary, classify, gates_passed, percentile};
 use crate::obstacles::ObstacleDetector;
 use crate::px4_link::{COMPANION_COMPONENT, LinkEvent, LinkParams, Px4Link};
-use crate::runlog::{Row, RunLog};
+use crate::runlog::RunLog;
 use crate::sim_depth::{MidasLike, MidasLikeParams};
 use crate::slot::LatestSlot;
 
@@ -138,14 +140,6 @@ impl CameraSource for SimCameraSource {
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn resolve(host: &str, port: u16) -> Result<SocketAddr> {
-    (host, port)
-        .to_socket_addrs()
-        .with_context(|| format!("cannot resolve {host}:{port}"))?
-        .next()
-        .context("no address")
 }
 
 /// The link thread: socket I/O around the shared [`Px4Link`].
@@ -473,23 +467,10 @@ pub fn run(
             progress(&format!("[{:7.2} s] {}", e.time_s - started_s, e.message));
             log.event(e.time_s - started_s, &e.message)?;
         }
-        let mut row =
-            Row::from_step(t, &step.output, m.state().name(), m.state().gate(), m.target_id(), m.lock_state());
-        row.tags_seen = step.detections.len();
-        if let Some(o) = &obstacle {
-            row.decision = o.side.to_string();
-            row.white_fraction = o.analysis.white_fraction;
-            row.centroid = o.analysis.centroid_px;
-        }
-        row.armed = vehicle.armed;
-        row.offboard = vehicle.offboard;
-        row.altitude_m = vehicle.altitude_m;
-        log.row(&row)?;
+        log.row(&step.row(t, m, obstacle.as_ref(), vehicle))?;
         if t >= next_status_s {
             next_status_s = t + 2.0;
-            let err = step.output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
-            let gate = m.state().gate().map_or(String::new(), |g| format!(" gate {}/{}", g + 1, gates_total));
-            progress(&format!("[{t:7.2} s] {}{gate}{err}", m.state().name()));
+            progress(&step.status(t, m));
         }
         for e in lock(&depth_errors).drain(..) {
             progress(&e);

@@ -37,7 +37,8 @@ pub struct Endpoint {
     pub stats: EndpointStats,
 }
 
-fn resolve(host: &str, port: u16) -> Result<SocketAddr> {
+/// The first socket address of `host:port`; the error names both.
+pub fn resolve(host: &str, port: u16) -> Result<SocketAddr> {
     (host, port)
         .to_socket_addrs()
         .with_context(|| format!("cannot resolve {host}:{port}"))?
