@@ -21,14 +21,10 @@ fn every_binary_explains_itself() {
 
 #[test]
 fn unbuilt_subcommands_say_so_and_fail() {
-    for (pkg, bin, args) in [
-        ("calib", "calib", &["desired", "--intrinsics", "c.yaml", "--tag-size", "0.16", "i.png"][..]),
-        ("gcs-tui", "gcs-tui", &[][..]),
-    ] {
-        let (code, _, err) = run(pkg, bin, args);
-        assert_eq!(code, 3, "{bin} {args:?}");
-        assert!(err.contains("not built yet"), "{bin} {args:?}: {err}");
-    }
+    // The ground station is the one binary still waiting for its issue.
+    let (code, _, err) = run("gcs-tui", "gcs-tui", &[]);
+    assert_eq!(code, 3);
+    assert!(err.contains("not built yet"), "{err}");
 }
 
 #[test]
@@ -125,4 +121,40 @@ fn sim_render_writes_the_frame_and_its_depth() {
     assert_eq!(code, 1);
     assert!(err.contains("bad.toml: `takeoff.position_m` must lie inside the room"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn calib_board_writes_printable_boards_and_the_board_file() {
+    let dir = std::env::temp_dir().join(format!("ibvs-calib-board-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    for ext in ["png", "svg", "pdf"] {
+        let out = dir.join(format!("board.{ext}"));
+        let (code, text, err) = run(
+            "calib",
+            "calib",
+            &["board", "--rows", "4", "--cols", "5", "--dpi", "150", "--out", out.to_str().expect("utf8")],
+        );
+        assert_eq!(code, 0, "{err}");
+        assert!(text.contains("print it at 100 %"), "{text}");
+        let bytes = std::fs::read(&out).expect("written");
+        let magic: &[u8] = match ext {
+            "png" => b"\x89PNG",
+            "svg" => b"<svg",
+            _ => b"%PDF",
+        };
+        assert!(bytes.starts_with(magic), "{ext}");
+    }
+    let yaml = std::fs::read_to_string(dir.join("board.yaml")).expect("board file");
+    assert!(yaml.contains("rows: 4") && yaml.contains("cols: 5") && yaml.contains("tag_size_m: 0.04"), "{yaml}");
+    let (code, _, err) =
+        run("calib", "calib", &["board", "--spacing", "0.1", "--out", dir.join("x.png").to_str().expect("utf8")]);
+    assert_eq!(code, 1);
+    assert!(err.contains("`spacing` = 0.1 must be at least 0.25"), "{err}");
+    let (code, _, err) = run(
+        "calib",
+        "calib",
+        &["intrinsics", "--board", dir.join("board.yaml").to_str().expect("utf8"), "/nonexistent"],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read folder /nonexistent"), "{err}");
 }

@@ -12,6 +12,7 @@
 //! camera optical frame as in `common`.
 
 pub mod arena;
+pub mod board;
 pub mod endpoint;
 pub mod image;
 pub mod lockstep;

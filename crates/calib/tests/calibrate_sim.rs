@@ -1,0 +1,202 @@
+//! Calibration on simulator-rendered captures with known intrinsics and distortion, noise
+//! on: the recovered intrinsics, the refusal of a wrong board, `calib desired` at a known
+//! distance, and the written YAML read back by `air` and by OpenCV.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use nalgebra::{Matrix3, Vector3};
+
+use calib::{boardfile, desired, intrinsics};
+use common::camera::CameraIntrinsics;
+use common::frames::CameraMount;
+use common::rng::SplitMix64;
+use sim::arena::Arena;
+use sim::board::{Board, render_view};
+use sim::render::{CameraPose, Effects, Renderer};
+
+fn board() -> Board {
+    Board { rows: 6, cols: 6, tag_size_m: 0.04, spacing: 0.3, first_id: 0 }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ibvs-calib-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).expect("tmp");
+    d
+}
+
+/// A camera `dist` from the board centre, swung by (ax, ay), looking at a point offset
+/// from the centre, rolled by `roll`.
+fn pose(b: &Board, dist: f64, ax: f64, ay: f64, look: (f64, f64), roll: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let (w, h) = b.extent_m();
+    let c = Vector3::new(w / 2.0 - b.tag_size_m / 8.0, h / 2.0 - b.tag_size_m / 8.0, 0.0);
+    let dir = Vector3::new(ax.sin() * ay.cos(), ay.sin(), -ax.cos() * ay.cos());
+    let p = c + dir * dist;
+    let target = c + Vector3::new(look.0, look.1, 0.0);
+    let z = (target - p).normalize();
+    let x = Vector3::new(0.0, 1.0, 0.0).cross(&z).normalize();
+    let y = z.cross(&x);
+    let r_board_cam =
+        Matrix3::from_columns(&[x, y, z]) * nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), roll).into_inner();
+    let r_cam_board = r_board_cam.transpose();
+    (r_cam_board, -(r_cam_board * p))
+}
+
+fn render_captures(dir: &Path, b: &Board, cam: &CameraIntrinsics, n: usize) {
+    let patterns = b.patterns().expect("patterns");
+    let mut rng = SplitMix64::new(11);
+    for k in 0..n {
+        let (r, t) = pose(
+            b,
+            rng.uniform(0.32, 0.55),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(-0.45, 0.45),
+            (rng.uniform(-0.09, 0.09), rng.uniform(-0.07, 0.07)),
+            rng.uniform(-0.3, 0.3),
+        );
+        let img = render_view(b, &patterns, cam, &r, &t, 2.0, k as u64);
+        img.write_png(&dir.join(format!("view_{k:02}.png"))).expect("write");
+    }
+}
+
+#[test]
+fn intrinsics_from_rendered_board_views() {
+    let truth = CameraIntrinsics::d435i_640x480();
+    let b = board();
+    let dir = tmp("views");
+    render_captures(&dir, &b, &truth, 24);
+    let mut warnings = vec![];
+    let (views, size) = intrinsics::collect_views(&dir, &b, &mut |_, _| {}, &mut warnings).expect("views");
+    assert!(views.len() >= 20, "{} usable views; {warnings:?}", views.len());
+    let c = intrinsics::calibrate(&views, size, 6).expect("calibrates");
+    let k = &c.camera;
+    eprintln!(
+        "fx {:.3} fy {:.3} cx {:.3} cy {:.3} dist {:?} rms {:.3} coverage {:.2}",
+        k.fx, k.fy, k.cx, k.cy, k.distortion, c.rms_px, c.coverage
+    );
+    assert!((k.fx / truth.fx - 1.0).abs() < 0.005, "fx {} vs {}", k.fx, truth.fx);
+    assert!((k.fy / truth.fy - 1.0).abs() < 0.005, "fy {} vs {}", k.fy, truth.fy);
+    assert!((k.cx - truth.cx).abs() < 2.0 && (k.cy - truth.cy).abs() < 2.0, "cx {} cy {}", k.cx, k.cy);
+    assert!(c.rms_px < 0.5, "RMS {}", c.rms_px);
+
+    // The same through the command line, whose YAML air and OpenCV both read back.
+    let out = dir.join("out").join("camera.yaml");
+    std::fs::create_dir_all(out.parent().expect("parent")).expect("dir");
+    let board_file = dir.join("out").join("board.yaml");
+    std::fs::write(&board_file, boardfile::to_yaml(&b)).expect("board file");
+    let run = Command::new(env!("CARGO_BIN_EXE_calib"))
+        .args([
+            "intrinsics",
+            "--board",
+            board_file.to_str().expect("utf8"),
+            dir.to_str().expect("utf8"),
+            "--out",
+            out.to_str().expect("utf8"),
+        ])
+        .output()
+        .expect("calib intrinsics");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(text.contains("RMS reprojection error") && text.contains("coverage"), "{text}");
+    let yaml = std::fs::read_to_string(&out).expect("yaml");
+    let back = CameraIntrinsics::from_yaml_str(&yaml).expect("air reads the OpenCV YAML");
+    assert!((back.fx / truth.fx - 1.0).abs() < 0.005);
+    let ros = std::fs::read_to_string(out.with_file_name("camera_ros.yaml")).expect("ros yaml");
+    assert!((CameraIntrinsics::from_yaml_str(&ros).expect("air reads the ROS YAML").fy / truth.fy - 1.0).abs() < 0.005);
+    use opencv::core::{FileNodeTraitConst, FileStorage, FileStorageTraitConst, MatTraitConst};
+    let fs = FileStorage::new_def(out.to_str().expect("utf8"), opencv::core::FileStorage_Mode::READ as i32)
+        .expect("OpenCV opens it");
+    let m = fs.get("camera_matrix").expect("node").mat().expect("a matrix");
+    assert_eq!((m.rows(), m.cols()), (3, 3));
+    assert!((*m.at_2d::<f64>(0, 0).expect("fx") - back.fx).abs() < 1e-9, "OpenCV reads the same fx");
+    let d = fs.get("distortion_coefficients").expect("node").mat().expect("a matrix");
+    assert_eq!(d.total(), 5);
+    assert!(out.with_file_name("camera_report.png").exists());
+}
+
+#[test]
+fn a_board_file_that_does_not_match_is_refused() {
+    let truth = CameraIntrinsics::d435i_640x480();
+    let dir = tmp("wrong");
+    render_captures(&dir, &board(), &truth, 10);
+    for wrong in [Board { cols: 5, rows: 5, ..board() }, Board { spacing: 0.5, ..board() }] {
+        let mut warnings = vec![];
+        let result = intrinsics::collect_views(&dir, &wrong, &mut |_, _| {}, &mut warnings)
+            .and_then(|(v, s)| intrinsics::calibrate(&v, s, 6));
+        let e = match result {
+            Ok(c) => panic!("a wrong board must be refused; got RMS {}", c.rms_px),
+            Err(e) => format!("{e:#}"),
+        };
+        assert!(e.contains("does not match"), "{e}");
+    }
+    let e = format!(
+        "{:#}",
+        intrinsics::collect_views(&tmp("empty"), &board(), &mut |_, _| {}, &mut vec![]).expect_err("empty")
+    );
+    assert!(e.contains("no images"), "{e}");
+    let e =
+        boardfile::parse("rows: 6\ncols: 6\ntag_size_m: 0.04\n", "b.yaml").expect_err("spacing missing").to_string();
+    assert!(e.contains("b.yaml") && e.contains("spacing"), "{e}");
+    let kalibr = boardfile::parse(
+        "target_type: 'aprilgrid'\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n",
+        "april.yaml",
+    )
+    .expect("Kalibr keys");
+    assert_eq!((kalibr.rows, kalibr.cols, kalibr.tag_size_m), (6, 6, 0.088));
+}
+
+#[test]
+fn desired_features_at_a_known_distance() {
+    let arena = Arena::paper_default();
+    let cam = CameraIntrinsics::d435i_640x480();
+    let g = &arena.gates[0];
+    let c = g.tag_centre_world();
+    let (n, _, _) = g.axes();
+    let distance = 1.5;
+    let pose = CameraPose::from_body(c - n * distance, 0.0, 0.0, g.yaw_rad, &CameraMount::default());
+    let (rgb, _) =
+        Renderer::new(cam.clone(), &arena).render(&pose, &Effects { noise_sigma: 2.0, seed: 3, ..Effects::default() });
+    let dir = tmp("desired");
+    let img = dir.join("goal.png");
+    rgb.write_png(&img).expect("png");
+    let d = desired::measure(&img, &cam, g.tag.size_m, Some(g.tag.id)).expect("measured");
+    let a_true = (g.tag.size_m / distance).powi(2);
+    eprintln!("z* {:.4} a* {:.6} (true {a_true:.6})", d.z_star_m, d.a_star);
+    assert!((d.z_star_m / distance - 1.0).abs() < 0.01, "z* {}", d.z_star_m);
+    assert!((d.a_star / a_true - 1.0).abs() < 0.01, "a* {} vs {a_true}", d.a_star);
+    assert!(d.xg_star.abs() < 0.01 && d.yg_star.abs() < 0.01, "{d:?}");
+    // The vanishing-point yaw of a tag seen square-on is noise-limited (two nearly parallel
+    // edges): a few hundredths of a radian here.
+    assert!(d.q_star[3].abs() < 0.08, "{d:?}");
+    let snippet = d.toml(g.tag.size_m);
+    assert!(snippet.contains("z_star_m = 1.5") || snippet.contains("z_star_m = 1.4"), "{snippet}");
+}
+
+#[test]
+fn capture_saves_frames_that_add_coverage() {
+    let truth = CameraIntrinsics::d435i_640x480();
+    let b = board();
+    let src = tmp("capture-src");
+    render_captures(&src, &b, &truth, 8);
+    let board_file = src.join("board.yaml");
+    std::fs::write(&board_file, boardfile::to_yaml(&b)).expect("board file");
+    let out = tmp("capture-out");
+    let run = Command::new(env!("CARGO_BIN_EXE_calib"))
+        .args([
+            "capture",
+            "--device",
+            src.to_str().expect("utf8"),
+            "--board",
+            board_file.to_str().expect("utf8"),
+            "--out",
+            out.to_str().expect("utf8"),
+        ])
+        .output()
+        .expect("calib capture");
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let text = String::from_utf8_lossy(&run.stdout);
+    let saved = std::fs::read_dir(&out).expect("out").count();
+    assert!(saved >= 3, "saved {saved}: {text}");
+    assert!(text.contains(&format!("saved {saved} frames")), "{text}");
+    assert!(text.contains("board tags in view"), "the live view is drawn: {text}");
+}
