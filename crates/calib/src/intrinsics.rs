@@ -97,7 +97,8 @@ pub fn collect_views(
                 }
             }
         }
-        if view.object.len() >= 16 {
+        // Four tags per view, or every tag of a smaller board (a single tag gives 4 points).
+        if view.object.len() >= 16.min(4 * (board.rows * board.cols) as usize) {
             views.push(view);
         } else if !view.object.is_empty() {
             warnings.push(format!(
@@ -319,4 +320,88 @@ pub fn write_report(c: &Calibration, path: &Path) -> Result<()> {
         put(800, 160 + k, [180, 180, 180]);
     }
     img.write_png(path)
+}
+
+/// A fisheye (equidistant) calibration: K and k1..k4 of OpenCV's `cv::fisheye` model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FisheyeCalibration {
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub k: [f64; 4],
+    /// RMS reprojection error as OpenCV reports it, pixels.
+    pub rms_px: f64,
+    pub image_size: (u32, u32),
+}
+
+/// Calibrates with OpenCV's fisheye model. `cv::fisheye::calibrate`'s own initialisation
+/// fails on many planar-target data sets (OpenCV issue 23962, "fabs(norm_u1) > 0"), so it
+/// starts from the pinhole solution's K instead (CALIB_USE_INTRINSIC_GUESS).
+pub fn calibrate_fisheye(views: &[View], size: (u32, u32), min_views: usize) -> Result<FisheyeCalibration> {
+    let guess = calibrate(views, size, min_views)?.camera;
+    let to_mat3 = |v: &View| -> opencv::Result<Mat> {
+        let pts: Vector<opencv::core::Point3d> =
+            v.object.iter().map(|p| opencv::core::Point3d::new(p[0], p[1], p[2])).collect();
+        Mat::from_exact_iter(pts.into_iter())?.reshape(3, 1)?.try_clone()
+    };
+    let to_mat2 = |v: &View| -> opencv::Result<Mat> {
+        let pts: Vector<opencv::core::Point2d> =
+            v.image.iter().map(|p| opencv::core::Point2d::new(p[0], p[1])).collect();
+        Mat::from_exact_iter(pts.into_iter())?.reshape(2, 1)?.try_clone()
+    };
+    let obj: Vector<Mat> = views.iter().map(to_mat3).collect::<opencv::Result<_>>()?;
+    let img: Vector<Mat> = views.iter().map(to_mat2).collect::<opencv::Result<_>>()?;
+    let mut k = Mat::from_slice_2d(&[[guess.fx, 0.0, guess.cx], [0.0, guess.fy, guess.cy], [0.0, 0.0, 1.0]])?;
+    let mut d = Mat::from_slice(&[0.0f64; 4])?.try_clone()?;
+    let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    let criteria = TermCriteria::new(TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32, 100, 1e-10)?;
+    let flags = opencv::calib3d::Fisheye_CALIB_USE_INTRINSIC_GUESS
+        | opencv::calib3d::Fisheye_CALIB_RECOMPUTE_EXTRINSIC
+        | opencv::calib3d::Fisheye_CALIB_FIX_SKEW;
+    let rms = opencv::calib3d::calibrate(
+        &obj,
+        &img,
+        Size::new(size.0 as i32, size.1 as i32),
+        &mut k,
+        &mut d,
+        &mut rvecs,
+        &mut tvecs,
+        flags,
+        criteria,
+    )
+    .context("OpenCV fisheye::calibrate failed (try more views, or the pinhole model)")?;
+    let kv = |r: i32, c: i32| -> Result<f64> { Ok(*k.at_2d::<f64>(r, c)?) };
+    let mut coeffs = [0.0; 4];
+    for (i, c) in coeffs.iter_mut().enumerate() {
+        *c = *d.at::<f64>(i as i32)?;
+    }
+    Ok(FisheyeCalibration {
+        fx: kv(0, 0)?,
+        fy: kv(1, 1)?,
+        cx: kv(0, 2)?,
+        cy: kv(1, 2)?,
+        k: coeffs,
+        rms_px: rms,
+        image_size: size,
+    })
+}
+
+impl FisheyeCalibration {
+    /// OpenCV FileStorage YAML with `distortion_model: fisheye` (k1..k4).
+    pub fn to_opencv_yaml(&self) -> String {
+        format!(
+            "%YAML:1.0\n---\nimage_width: {}\nimage_height: {}\ndistortion_model: fisheye\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ {:?}, 0., {:?}, 0., {:?}, {:?}, 0., 0., 1. ]\ndistortion_coefficients: !!opencv-matrix\n   rows: 1\n   cols: 4\n   dt: d\n   data: [ {:?}, {:?}, {:?}, {:?} ]\n",
+            self.image_size.0,
+            self.image_size.1,
+            self.fx,
+            self.cx,
+            self.fy,
+            self.cy,
+            self.k[0],
+            self.k[1],
+            self.k[2],
+            self.k[3]
+        )
+    }
 }

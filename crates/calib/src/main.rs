@@ -75,6 +75,10 @@ enum Command {
         /// Fewest usable views accepted.
         #[arg(long, default_value_t = 6)]
         min_views: usize,
+        /// Lens model: pinhole (radial-tangential k1 k2 p1 p2 k3, what `air` uses) or
+        /// fisheye (OpenCV's equidistant k1..k4, for wide lenses; `air` does not read it).
+        #[arg(long, value_enum, default_value_t = LensModel::Pinhole)]
+        model: LensModel,
     },
     /// Compute z*, a* and q* from a capture at the goal pose; prints a [[mission.gates]] snippet.
     Desired {
@@ -88,6 +92,12 @@ enum Command {
         id: Option<u32>,
         image: PathBuf,
     },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LensModel {
+    Pinhole,
+    Fisheye,
 }
 
 fn board_cmd(rows: u32, cols: u32, tag_size: f64, spacing: f64, first_id: u32, dpi: f64, out: &Path) -> Result<()> {
@@ -108,7 +118,7 @@ fn board_cmd(rows: u32, cols: u32, tag_size: f64, spacing: f64, first_id: u32, d
     Ok(())
 }
 
-fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize) -> Result<()> {
+fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize, model: LensModel) -> Result<()> {
     let board = boardfile::load(board)?;
     let mut warnings = Vec::new();
     let mut progress = |done: usize, total: usize| {
@@ -123,6 +133,21 @@ fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize) -> Res
         eprintln!("calib: warning: {w}");
     }
     eprintln!("calibrating with {} views…", views.len());
+    if board.rows * board.cols == 1 {
+        eprintln!(
+            "calib: warning: a single tag gives 4 points per view and weakly conditioned intrinsics; a grid board is better"
+        );
+    }
+    if let LensModel::Fisheye = model {
+        let f = intrinsics::calibrate_fisheye(&views, size, min_views)?;
+        println!(
+            "fisheye: fx {:.3} fy {:.3} cx {:.3} cy {:.3}  k1..k4 {:?}  RMS {:.3} px",
+            f.fx, f.fy, f.cx, f.cy, f.k, f.rms_px
+        );
+        std::fs::write(out, f.to_opencv_yaml()).with_context(|| format!("writing {}", out.display()))?;
+        println!("wrote {} (distortion_model: fisheye; `air` reads the pinhole model only)", out.display());
+        return Ok(());
+    }
     let c = intrinsics::calibrate(&views, size, min_views)?;
     let k = &c.camera;
     let s = &c.std_dev;
@@ -253,7 +278,9 @@ fn main() -> ExitCode {
             board_cmd(*rows, *cols, *tag_size, *spacing, *first_id, *dpi, out)
         }
         Command::Capture { device, board, out, max_frames } => capture_cmd(device, board, out, *max_frames),
-        Command::Intrinsics { board, dir, out, min_views } => intrinsics_cmd(board, dir, out, *min_views),
+        Command::Intrinsics { board, dir, out, min_views, model } => {
+            intrinsics_cmd(board, dir, out, *min_views, *model)
+        }
         Command::Desired { intrinsics, tag_size, id, image } => air::commands::load_intrinsics(intrinsics)
             .and_then(|cam| desired::measure(image, &cam, *tag_size, *id).map(|d| print!("{}", d.toml(*tag_size)))),
     };

@@ -112,6 +112,13 @@ fn intrinsics_from_rendered_board_views() {
     let d = fs.get("distortion_coefficients").expect("node").mat().expect("a matrix");
     assert_eq!(d.total(), 5);
     assert!(out.with_file_name("camera_report.png").exists());
+
+    // The fisheye option runs on the same views; air refuses its YAML with a clear line.
+    let f = intrinsics::calibrate_fisheye(&views, size, 6).expect("fisheye calibrates");
+    eprintln!("fisheye: {f:?}");
+    assert!((f.fx / truth.fx - 1.0).abs() < 0.05 && f.rms_px < 1.0, "{f:?}");
+    let e = CameraIntrinsics::from_yaml_str(&f.to_opencv_yaml()).expect_err("air reads pinhole only").to_string();
+    assert!(e.contains("distortion_model") && e.contains("plumb_bob"), "{e}");
 }
 
 #[test]
@@ -199,4 +206,20 @@ fn capture_saves_frames_that_add_coverage() {
     assert!(saved >= 3, "saved {saved}: {text}");
     assert!(text.contains(&format!("saved {saved} frames")), "{text}");
     assert!(text.contains("board tags in view"), "the live view is drawn: {text}");
+}
+
+#[test]
+fn a_single_tag_also_calibrates_roughly() {
+    let truth = CameraIntrinsics::d435i_640x480();
+    let b = Board { rows: 1, cols: 1, tag_size_m: 0.12, spacing: 0.3, first_id: 0 };
+    let dir = tmp("single");
+    render_captures(&dir, &b, &truth, 20);
+    let (views, size) = intrinsics::collect_views(&dir, &b, &mut |_, _| {}, &mut vec![]).expect("views");
+    assert!(views.len() >= 15, "{} views", views.len());
+    let c = intrinsics::calibrate(&views, size, 6).expect("calibrates");
+    eprintln!(
+        "single tag: fx {:.1} fy {:.1} cx {:.1} cy {:.1} rms {:.3}",
+        c.camera.fx, c.camera.fy, c.camera.cx, c.camera.cy, c.rms_px
+    );
+    assert!((c.camera.fx / truth.fx - 1.0).abs() < 0.05, "fx {}", c.camera.fx);
 }
