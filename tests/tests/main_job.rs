@@ -10,7 +10,16 @@ fn air_sim_flies_the_default_arena_in_real_time() {
     let (code, out, err) = run(
         "air",
         "air",
-        &["sim", "--headless", "--run-dir", dir.to_str().expect("utf8"), "--summary-json", json.to_str().expect("utf8"), "--max-time-s", "150"],
+        &[
+            "sim",
+            "--headless",
+            "--run-dir",
+            dir.to_str().expect("utf8"),
+            "--summary-json",
+            json.to_str().expect("utf8"),
+            "--max-time-s",
+            "150",
+        ],
     );
     assert_eq!(code, 0, "{out}\n{err}");
     assert!(out.contains("outcome:") && out.contains("run folder:"), "{out}");

@@ -159,11 +159,16 @@ pub struct DepthArgs {
     pub threads: usize,
 }
 
+/// The key is 64 hex digits in a file of mode 0600; copy it to the ground station over a
+/// trusted channel (scp), never through the radio link.
 #[derive(Debug, Args)]
 pub struct KeygenArgs {
     /// Where to write the key.
     #[arg(long, value_name = "FILE", default_value = "ground.key")]
     pub out: PathBuf,
+    /// Replace an existing key file.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Which interaction-matrix estimate the demo uses.

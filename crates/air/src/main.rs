@@ -8,14 +8,6 @@ use clap::Parser;
 use air::cli::{Cli, Command};
 use common::config::Config;
 
-/// Exit code of a subcommand that exists in the interface but is not built yet.
-const NOT_BUILT: u8 = 3;
-
-fn not_built(what: &str, issue: &str) -> ExitCode {
-    eprintln!("air {what}: not built yet; it arrives with {issue}. Nothing was done.");
-    ExitCode::from(NOT_BUILT)
-}
-
 fn check_config(path: &std::path::Path) -> Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let cfg = Config::from_toml_str(&text, &path.display().to_string())?;
@@ -200,7 +192,12 @@ fn main() -> ExitCode {
             }
         }
         Command::Depth(a) => air::commands::depth(&a).map(|text| print!("{text}")),
-        Command::Keygen(_) => return not_built("keygen", "the ground link issue (MAVLink 2 signing)"),
+        Command::Keygen(a) => air::keygen::write_key(&a.out, a.force).map(|()| {
+            println!(
+                "wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy",
+                a.out.display()
+            )
+        }),
         Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
         Command::CheckConfig(a) => check_config(&a.config),
     };
