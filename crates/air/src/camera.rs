@@ -34,10 +34,7 @@ pub struct Frame {
 impl Frame {
     /// Luma, as the detector wants it.
     pub fn gray(&self) -> Vec<u8> {
-        self.rgb
-            .chunks_exact(3)
-            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-            .collect()
+        common::camera::rgb_to_luma(&self.rgb)
     }
 }
 

@@ -149,11 +149,7 @@ pub fn detect(a: &DetectArgs, errors: &mut Vec<String>) -> Result<String> {
             ));
             continue;
         }
-        let gray: Vec<u8> = img
-            .rgb
-            .chunks_exact(3)
-            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-            .collect();
+        let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
         let dets = det.detect(&gray, img.width, img.height, &a.ids);
         let mut rows = Vec::new();
         for d in dets {

@@ -45,11 +45,7 @@ pub fn measure(image: &Path, cam: &CameraIntrinsics, tag_size_m: f64, id: Option
             cam.height
         );
     }
-    let gray: Vec<u8> = img
-        .rgb
-        .chunks_exact(3)
-        .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-        .collect();
+    let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
     let mut det = TagDetector::new(DetectorConfig::default())?;
     let dets = det.detect(&gray, img.width, img.height, &id.into_iter().collect::<Vec<_>>());
     let d = match (dets.len(), id) {

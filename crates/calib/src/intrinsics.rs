@@ -78,11 +78,7 @@ pub fn collect_views(
             }
             _ => {}
         }
-        let gray: Vec<u8> = img
-            .rgb
-            .chunks_exact(3)
-            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-            .collect();
+        let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
         let mut view = View { name: f.display().to_string(), object: vec![], image: vec![] };
         for d in det.detect(&gray, img.width, img.height, &[]) {
             match board.tag_corners(d.id) {

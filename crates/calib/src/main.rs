@@ -205,11 +205,7 @@ fn capture_cmd(device: &str, board: &Path, out: &Path, max_frames: usize) -> Res
     let mut saved = 0;
     while saved < max_frames {
         let Some(img) = src.grab()? else { break };
-        let gray: Vec<u8> = img
-            .rgb
-            .chunks_exact(3)
-            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-            .collect();
+        let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
         let dets: Vec<_> =
             det.detect(&gray, img.width, img.height, &[]).into_iter().filter(|d| board.ids().contains(&d.id)).collect();
         let cell = |p: [f64; 2]| {

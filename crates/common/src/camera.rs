@@ -14,6 +14,14 @@
 use nalgebra::Vector3;
 use yaml_rust2::{Yaml, YamlLoader};
 
+/// Luma (BT.601) of an RGB8 image, as a camera driver's grey conversion gives it: what the
+/// AprilTag detector is fed everywhere in the project.
+pub fn rgb_to_luma(rgb: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3)
+        .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
+        .collect()
+}
+
 /// Errors from reading or checking intrinsics. `Display` names the field and the fix.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CameraError {

@@ -20,10 +20,7 @@ impl RgbImage {
 
     /// Luma (BT.601), as a camera driver's grey conversion gives it.
     pub fn to_gray(&self) -> Vec<u8> {
-        self.data
-            .chunks_exact(3)
-            .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-            .collect()
+        common::camera::rgb_to_luma(&self.data)
     }
 
     pub fn write_png(&self, path: &Path) -> Result<()> {
