@@ -362,6 +362,7 @@ pub fn run(
     let mut landing_for_exit = false;
     let mut crash_s: Option<f64> = None;
     let mut timed_out = false;
+    let (mut takeoff_s, mut landed_s): (Option<f64>, Option<f64>) = (None, None);
 
     loop {
         let now = clock.now_s();
@@ -419,6 +420,13 @@ pub fn run(
             let l = lock(&link);
             (l.vehicle_state(), l.tilt(), l.autopilot.heartbeat_s)
         };
+        // Flight time: from the first report in the air to the landing after it.
+        if vehicle.armed && !vehicle.landed && takeoff_s.is_none() {
+            takeoff_s = Some(clock.now_s());
+        }
+        if takeoff_s.is_some() && vehicle.landed && landed_s.is_none() {
+            landed_s = Some(clock.now_s());
+        }
         if let (Some(_), None) = (heard, first_heartbeat_s) {
             first_heartbeat_s = Some(clock.now_s());
             progress(&format!("[{:7.2} s] autopilot heard", clock.now_s() - started_s));
@@ -495,7 +503,11 @@ pub fn run(
         gate_crossings: Vec::new(),
         collisions: Vec::new(),
         min_obstacle_clearance_m: None,
-        flight_time_s: elapsed,
+        flight_time_s: match (takeoff_s, landed_s) {
+            (Some(a), Some(b)) => b - a,
+            (Some(a), None) => clock.now_s() - a,
+            _ => 0.0,
+        },
         latency_ms_p50: percentile(&latencies, 50.0),
         latency_ms_p99: percentile(&latencies, 99.0),
         depth_rate_hz: depth_results as f64 / elapsed.max(1e-9),
