@@ -111,6 +111,74 @@ impl Summary {
     }
 }
 
+/// What a flight loop measured, before simulator ground truth is added.
+#[derive(Debug, Clone)]
+pub struct Measured<'a> {
+    pub state: &'a MissionState,
+    pub timed_out: bool,
+    pub gates_total: usize,
+    pub takeoff_s: Option<f64>,
+    pub landed_s: Option<f64>,
+    /// When the loop ended, on the same clock as takeoff and landing.
+    pub end_s: f64,
+    pub latencies_ms: &'a [f64],
+    pub depth_results: u64,
+    pub frames: u64,
+    pub sim_time_s: f64,
+    pub wall_time_s: f64,
+    pub mode: &'a str,
+    pub seed: u64,
+    pub run_dir: Option<String>,
+}
+
+impl Summary {
+    /// The summary of what was measured; no ground truth yet (see [`Summary::with_truth`]).
+    pub fn measured(m: &Measured) -> Summary {
+        let (outcome, detail) = classify(&[], m.state, m.timed_out);
+        Summary {
+            outcome,
+            detail,
+            gates_passed: 0,
+            gates_total: m.gates_total,
+            gate_crossings: Vec::new(),
+            collisions: Vec::new(),
+            min_obstacle_clearance_m: None,
+            flight_time_s: match (m.takeoff_s, m.landed_s) {
+                (Some(a), Some(b)) => b - a,
+                (Some(a), None) => m.end_s - a,
+                _ => 0.0,
+            },
+            latency_ms_p50: percentile(m.latencies_ms, 50.0),
+            latency_ms_p99: percentile(m.latencies_ms, 99.0),
+            depth_rate_hz: m.depth_results as f64 / m.sim_time_s.max(1e-9),
+            frames: m.frames,
+            sim_time_s: m.sim_time_s,
+            wall_time_s: m.wall_time_s,
+            real_time_factor: m.sim_time_s / m.wall_time_s.max(1e-9),
+            mode: m.mode.to_string(),
+            seed: m.seed,
+            run_dir: m.run_dir.clone(),
+        }
+    }
+
+    /// Adds the simulator's ground truth and re-derives the outcome from it.
+    pub fn with_truth(
+        mut self,
+        crossings: &[GateCrossing],
+        collisions: &[Collision],
+        clearance_m: f64,
+        state: &MissionState,
+        timed_out: bool,
+    ) -> Summary {
+        (self.outcome, self.detail) = classify(collisions, state, timed_out);
+        self.gates_passed = gates_passed(crossings, self.gates_total);
+        self.gate_crossings = crossings.to_vec();
+        self.collisions = collisions.to_vec();
+        self.min_obstacle_clearance_m = clearance_m.is_finite().then_some(clearance_m);
+        self
+    }
+}
+
 /// p-th percentile (0..=100) of samples, nearest rank.
 pub fn percentile(samples: &[f64], p: f64) -> f64 {
     if samples.is_empty() {
@@ -275,33 +343,24 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
     }
 
     let v = &ls.px4.vehicle;
-    let (outcome, detail) = classify(&v.collisions, control.mission.state(), timed_out);
     let sim_time = ls.now_s();
-    let wall_s = wall.elapsed().as_secs_f64();
-    let summary = Summary {
-        outcome,
-        detail,
-        gates_passed: gates_passed(&v.crossings, gates_total),
+    let summary = Summary::measured(&Measured {
+        state: control.mission.state(),
+        timed_out,
         gates_total,
-        gate_crossings: v.crossings.clone(),
-        collisions: v.collisions.clone(),
-        min_obstacle_clearance_m: v.min_obstacle_clearance_m.is_finite().then_some(v.min_obstacle_clearance_m),
-        flight_time_s: match (takeoff_s, landed_s) {
-            (Some(a), Some(b)) => b - a,
-            (Some(a), None) => sim_time - a,
-            _ => 0.0,
-        },
-        latency_ms_p50: percentile(&latencies_ms, 50.0),
-        latency_ms_p99: percentile(&latencies_ms, 99.0),
-        depth_rate_hz: depth_results as f64 / sim_time.max(1e-9),
+        takeoff_s,
+        landed_s,
+        end_s: sim_time,
+        latencies_ms: &latencies_ms,
+        depth_results,
         frames,
         sim_time_s: sim_time,
-        wall_time_s: wall_s,
-        real_time_factor: sim_time / wall_s.max(1e-9),
-        mode: "lockstep".into(),
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        mode: "lockstep",
         seed: opts.seed,
         run_dir: opts.run_dir.as_ref().map(|d| d.display().to_string()),
-    };
+    })
+    .with_truth(&v.crossings, &v.collisions, v.min_obstacle_clearance_m, control.mission.state(), timed_out);
     if let Some(l) = log.as_mut() {
         l.write_summary(&serde_json::to_string_pretty(&summary)?)?;
     }

@@ -42,7 +42,7 @@ use crate::clock::{Clock, WallClock};
 use crate::control::{ControlLoop, GrayView};
 use crate::depth::{DepthConfig, DepthNet};
 use crate::detect::DetectorConfig;
-use crate::flight::{Summary, classify, gates_passed, percentile};
+use crate::flight::{Measured, Summary};
 use crate::obstacles::ObstacleDetector;
 use crate::px4_link::{COMPANION_COMPONENT, LinkEvent, LinkParams, Px4Link};
 use crate::runlog::RunLog;
@@ -285,18 +285,13 @@ pub struct RealtimeResult {
 impl RealtimeResult {
     /// Adds the simulator's ground truth (after its thread has stopped) and re-derives the
     /// outcome from it.
-    pub fn with_truth(mut self, truth: &SimTruth) -> Summary {
-        if let Some((crossings, collisions, clearance)) = lock(&truth.result).clone() {
-            let (outcome, detail) = classify(&collisions, &self.state, self.timed_out);
-            let s = &mut self.summary;
-            s.outcome = outcome;
-            s.detail = detail;
-            s.gates_passed = gates_passed(&crossings, s.gates_total);
-            s.gate_crossings = crossings;
-            s.collisions = collisions;
-            s.min_obstacle_clearance_m = clearance.is_finite().then_some(clearance);
+    pub fn with_truth(self, truth: &SimTruth) -> Summary {
+        match lock(&truth.result).as_ref() {
+            Some((crossings, collisions, clearance)) => {
+                self.summary.with_truth(crossings, collisions, *clearance, &self.state, self.timed_out)
+            }
+            None => self.summary,
         }
-        self.summary
     }
 }
 
@@ -494,31 +489,22 @@ pub fn run(
     }
     let _ = link_thread.join();
     let elapsed = clock.now_s() - started_s;
-    let (outcome, detail) = classify(&[], control.mission.state(), timed_out);
-    let summary = Summary {
-        outcome,
-        detail,
-        gates_passed: 0,
+    let summary = Summary::measured(&Measured {
+        state: control.mission.state(),
+        timed_out,
         gates_total,
-        gate_crossings: Vec::new(),
-        collisions: Vec::new(),
-        min_obstacle_clearance_m: None,
-        flight_time_s: match (takeoff_s, landed_s) {
-            (Some(a), Some(b)) => b - a,
-            (Some(a), None) => clock.now_s() - a,
-            _ => 0.0,
-        },
-        latency_ms_p50: percentile(&latencies, 50.0),
-        latency_ms_p99: percentile(&latencies, 99.0),
-        depth_rate_hz: depth_results as f64 / elapsed.max(1e-9),
+        takeoff_s,
+        landed_s,
+        end_s: clock.now_s(),
+        latencies_ms: &latencies,
+        depth_results,
         frames,
         sim_time_s: elapsed,
         wall_time_s: elapsed,
-        real_time_factor: 1.0,
-        mode: "real-time".into(),
+        mode: "real-time",
         seed: 0,
         run_dir: Some(opts.run_dir.display().to_string()),
-    };
+    });
     log.write_summary(&serde_json::to_string_pretty(&summary)?)?;
     Ok(RealtimeResult { summary, state: control.mission.state().clone(), timed_out })
 }
