@@ -31,7 +31,6 @@ use common::config::Config;
 use common::link::LinkAddress;
 use common::mission::{MissionState, OperatorCommand};
 use sim::arena::Arena;
-use sim::image::DepthImage;
 use sim::lockstep::SimCamera;
 use sim::vehicle::{Collision, GateCrossing};
 
@@ -218,7 +217,7 @@ fn spawn_depth(
             seen = v;
             let map = match &mut engine {
                 Engine::Sim(m) => match &frame.depth_m {
-                    Some(d) => m.map(&DepthImage { width: frame.width, height: frame.height, data: d.clone() }),
+                    Some(d) => m.map_raw(d, frame.width, frame.height),
                     None => continue,
                 },
                 Engine::Net(n) => match n.infer(&frame.rgb, frame.width, frame.height) {

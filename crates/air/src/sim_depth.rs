@@ -56,9 +56,14 @@ impl MidasLike {
 
     /// One map from one depth buffer (metres along the optical axis).
     pub fn map(&mut self, depth: &DepthImage) -> DepthMap {
+        self.map_raw(&depth.data, depth.width, depth.height)
+    }
+
+    /// The same from a borrowed depth buffer (metres, row-major `width` x `height`).
+    pub fn map_raw(&mut self, depth_m: &[f32], width: usize, height: usize) -> DepthMap {
         let p = &self.params;
-        let inv: Vec<f32> = depth.data.iter().map(|z| 1.0 / z.clamp(0.1, 100.0)).collect();
-        let small = resize_bilinear(&inv, depth.width, depth.height, 1, p.width, p.height);
+        let inv: Vec<f32> = depth_m.iter().map(|z| 1.0 / z.clamp(0.1, 100.0)).collect();
+        let small = resize_bilinear(&inv, width, height, 1, p.width, p.height);
         let blurred = box_blur(&small, p.width, p.height, p.blur_radius);
         let scale = p.nominal_scale * (1.0 + self.rng.uniform(-p.scale_jitter, p.scale_jitter));
         let shift = self.rng.uniform(-p.shift_jitter, p.shift_jitter);
