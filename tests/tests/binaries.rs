@@ -1,5 +1,4 @@
-//! Every binary of the workspace has a real `--help`, and a subcommand that is not built
-//! yet says so and exits non-zero instead of pretending.
+//! Every binary of the workspace has a real `--help` and explains bad input in one line.
 
 use tests::run;
 
@@ -20,11 +19,38 @@ fn every_binary_explains_itself() {
 }
 
 #[test]
-fn unbuilt_subcommands_say_so_and_fail() {
-    // The ground station is the one binary still waiting for its issue.
-    let (code, _, err) = run("gcs-tui", "gcs-tui", &[]);
-    assert_eq!(code, 3);
-    assert!(err.contains("not built yet"), "{err}");
+fn gcs_tui_explains_bad_arguments_and_a_missing_terminal() {
+    let (code, _, err) = run("gcs-tui", "gcs-tui", &["--key", "/nonexistent/ground.key"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("cannot read key file /nonexistent/ground.key") && err.contains("--insecure"), "{err}");
+    let (code, _, err) = run("gcs-tui", "gcs-tui", &["--insecure", "--connect", "tcp:1.2.3.4:5"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("expected udp:HOST:PORT"), "{err}");
+    // Under `cargo test` stdin is no terminal: a clear error, no panic, nothing left raw.
+    let (code, _, err) = run("gcs-tui", "gcs-tui", &["--insecure"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("gcs-tui: error:") && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn air_keygen_writes_a_private_key_where_both_ends_look() {
+    let dir = std::env::temp_dir().join(format!("ibvs-keygen-cli-{}", std::process::id()));
+    let out = std::process::Command::new(tests::bin("air", "air"))
+        .arg("keygen")
+        .env("XDG_CONFIG_HOME", &dir)
+        .output()
+        .expect("spawn");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let key = dir.join("ibvs-drone/ground.key");
+    let text = std::fs::read_to_string(&key).expect("key written at the default path");
+    assert_eq!(text.trim().len(), 64);
+    let again = std::process::Command::new(tests::bin("air", "air"))
+        .arg("keygen")
+        .env("XDG_CONFIG_HOME", &dir)
+        .output()
+        .expect("spawn");
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

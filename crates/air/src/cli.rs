@@ -56,8 +56,8 @@ pub struct RunArgs {
     /// Fly IBVS alone, without obstacle avoidance.
     #[arg(long)]
     pub no_avoidance: bool,
-    /// Start the mission by itself 3 s after the autopilot is heard (until the ground
-    /// station can start it).
+    /// Start the mission by itself 3 s after the autopilot is heard, instead of waiting for
+    /// the ground station's start.
     #[arg(long)]
     pub start: bool,
     /// Where to write the run folder (default: runs/run-<time>).
@@ -66,6 +66,28 @@ pub struct RunArgs {
     /// Land and stop after this many seconds.
     #[arg(long, default_value_t = 600.0)]
     pub max_time_s: f64,
+    #[command(flatten)]
+    pub ground: GroundArgs,
+}
+
+/// The ground link to `gcs-tui`.
+#[derive(Debug, Args)]
+pub struct GroundArgs {
+    /// Where the ground link listens, HOST:PORT. Loopback by default; use the address of
+    /// another interface (e.g. 0.0.0.0:14600) to let a ground station on the network in.
+    #[arg(long, value_name = "HOST:PORT", default_value = groundlink::DEFAULT_LISTEN)]
+    pub ground: String,
+    /// Signing key shared with the ground station (`air keygen` writes one)
+    /// [default: ~/.config/ibvs-drone/ground.key].
+    #[arg(long, value_name = "FILE")]
+    pub key: Option<PathBuf>,
+    /// Run the ground link without message signing (anyone on the network can command the
+    /// vehicle; the ground station shows it in red).
+    #[arg(long)]
+    pub insecure: bool,
+    /// Do not open the ground link at all.
+    #[arg(long, conflicts_with_all = ["insecure", "key"])]
+    pub no_ground: bool,
 }
 
 #[derive(Debug, Args)]
@@ -88,8 +110,8 @@ pub struct SimArgs {
     /// Write the end-of-mission summary as JSON.
     #[arg(long, value_name = "FILE")]
     pub summary_json: Option<PathBuf>,
-    /// Fly nothing until the ground station arms and starts the mission.
-    #[arg(long)]
+    /// Fly nothing until the ground station (gcs-tui) starts the mission. Real time only.
+    #[arg(long, conflicts_with = "lockstep")]
     pub wait_for_gcs: bool,
     /// Mission file (TOML); default: the paper's two-gate mission.
     #[arg(long, value_name = "FILE")]
@@ -100,6 +122,8 @@ pub struct SimArgs {
     /// Give up after this much (simulated) time, seconds.
     #[arg(long, default_value_t = 240.0)]
     pub max_time_s: f64,
+    #[command(flatten)]
+    pub ground: GroundArgs,
 }
 
 /// Corners are printed in the detector's order: bottom-left, bottom-right, top-right,
@@ -164,8 +188,9 @@ pub struct DepthArgs {
 #[derive(Debug, Args)]
 pub struct KeygenArgs {
     /// Where to write the key.
-    #[arg(long, value_name = "FILE", default_value = "ground.key")]
-    pub out: PathBuf,
+    /// [default: ~/.config/ibvs-drone/ground.key, where `air` and `gcs-tui` look]
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
     /// Replace an existing key file.
     #[arg(long)]
     pub force: bool,

@@ -209,6 +209,7 @@ pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool)
             Outcome::LandedOnRequest => ("aborted".into(), "landed on request".into()),
             Outcome::Stopped(r) => ("stopped".into(), r.clone()),
             Outcome::ArmingFailed(r) => ("arming failed".into(), r.clone()),
+            Outcome::Killed => ("aborted".into(), "killed by the operator (force disarm)".into()),
         },
         _ if timed_out => ("timeout".into(), format!("mission still in `{}`", state.name())),
         other => ("stopped".into(), format!("mission in `{}`", other.name())),

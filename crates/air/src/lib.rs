@@ -15,7 +15,7 @@
 //! | [`flight`] | the simulated mission (lockstep) and its summary |
 //! | [`realtime`] | the threaded runtime for `air run` and `air sim` |
 //! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
-//! | [`keygen`] | the ground link's signing key file |
+//! | [`ground`] | the ground link server (signed MAVLink to `gcs-tui`) |
 //! | [`commands`] | `air detect` and `air depth` |
 //! | [`demo`] | `air ibvs-demo` |
 
@@ -28,7 +28,7 @@ pub mod demo;
 pub mod depth;
 pub mod detect;
 pub mod flight;
-pub mod keygen;
+pub mod ground;
 pub mod obstacles;
 pub mod px4_link;
 pub mod realtime;

@@ -50,8 +50,8 @@ fn sim(a: &air::cli::SimArgs) -> Result<()> {
     opts.avoidance = !a.no_avoidance;
     opts.max_time_s = a.max_time_s;
     opts.run_dir = Some(run_dir.clone());
-    if a.wait_for_gcs {
-        anyhow::bail!("--wait-for-gcs needs the ground link, which is not built yet; run without it");
+    if a.wait_for_gcs && a.ground.no_ground {
+        anyhow::bail!("--wait-for-gcs needs the ground link; drop --no-ground");
     }
     let headless = a.headless;
     if !a.lockstep {
@@ -71,10 +71,11 @@ fn sim(a: &air::cli::SimArgs) -> Result<()> {
             avoidance: opts.avoidance,
             run_dir: run_dir.clone(),
             max_time_s: opts.max_time_s,
-            autostart_after_s: Some(3.0),
+            autostart_after_s: if a.wait_for_gcs { None } else { Some(3.0) },
             camera_stall_ms: 500.0,
             depth_stall_s: 3.0,
             camera_rate_hz: 30.0,
+            ground: air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?,
         };
         let result = air::realtime::run(rt, interrupt_flag(), Some(truth.clone()), |line| {
             if !headless {
@@ -166,9 +167,10 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
         camera_stall_ms: 500.0,
         depth_stall_s: 3.0,
         camera_rate_hz: 30.0,
+        ground: air::ground::GroundOptions::from_args(&a.ground, false, false)?,
     };
-    if !a.start {
-        eprintln!("air run: no ground station yet: pass --start to start the mission 3 s after PX4 is heard");
+    if !a.start && rt.ground.is_none() {
+        anyhow::bail!("nothing could start the mission: without the ground link (--no-ground), pass --start");
     }
     let summary = air::realtime::run(rt, interrupt_flag(), None, |line| println!("{line}"))?.summary;
     finish(&summary, &run_dir, None)
@@ -192,12 +194,15 @@ fn main() -> ExitCode {
             }
         }
         Command::Depth(a) => air::commands::depth(&a).map(|text| print!("{text}")),
-        Command::Keygen(a) => air::keygen::write_key(&a.out, a.force).map(|()| {
-            println!(
-                "wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy",
-                a.out.display()
-            )
-        }),
+        Command::Keygen(a) => {
+            let out = a.out.clone().unwrap_or_else(groundlink::key::default_key_path);
+            groundlink::key::write_key(&out, a.force).map(|()| {
+                println!(
+                    "wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy",
+                    out.display()
+                )
+            })
+        }
         Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
         Command::CheckConfig(a) => check_config(&a.config),
     };

@@ -29,7 +29,9 @@ use common::avoidance::ObstacleReport;
 use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::link::LinkAddress;
-use common::mission::{MissionState, OperatorCommand};
+use common::mission::{Mission, MissionState, OperatorCommand, Refused};
+use groundlink::GroundCommand;
+use mavlink::dialects::common::MavSeverity;
 use sim::arena::Arena;
 use sim::lockstep::SimCamera;
 use sim::vehicle::{Collision, GateCrossing};
@@ -42,6 +44,7 @@ use crate::control::{ControlLoop, GrayView};
 use crate::depth::{DepthConfig, DepthNet};
 use crate::detect::DetectorConfig;
 use crate::flight::{Measured, Summary};
+use crate::ground::{GroundLink, GroundOptions, Outgoing, Snapshot};
 use crate::obstacles::ObstacleDetector;
 use crate::px4_link::{COMPANION_COMPONENT, LinkEvent, LinkParams, Px4Link};
 use crate::runlog::RunLog;
@@ -85,6 +88,8 @@ pub struct RealtimeOptions {
     pub camera_stall_ms: f64,
     pub depth_stall_s: f64,
     pub camera_rate_hz: f64,
+    /// The ground link to `gcs-tui` (`None`: closed).
+    pub ground: Option<GroundOptions>,
 }
 
 /// Renders frames from the autopilot's reported pose, at a fixed rate.
@@ -274,6 +279,74 @@ pub fn spawn_sim_px4(
     Ok((port, handle))
 }
 
+/// Applies one operator command from the ground station.
+fn ground_command(
+    mission: &mut Mission,
+    link: &Mutex<Px4Link>,
+    cmd: GroundCommand,
+    autopilot_heard: bool,
+    now_s: f64,
+) -> Result<(), Refused> {
+    match cmd {
+        GroundCommand::Arm | GroundCommand::Start if !autopilot_heard => {
+            Err(Refused("the autopilot has not been heard yet".into()))
+        }
+        GroundCommand::Arm => mission.command(now_s, OperatorCommand::Arm),
+        GroundCommand::Start => mission.command(now_s, OperatorCommand::Start),
+        GroundCommand::Abort => mission.command(now_s, OperatorCommand::Abort),
+        GroundCommand::Land => mission.command(now_s, OperatorCommand::Land),
+        GroundCommand::Kill => {
+            lock(link).kill();
+            mission.command(now_s, OperatorCommand::Kill)
+        }
+    }
+}
+
+/// Camera, depth and setpoint rates over the last second, for the ground station.
+struct Rates {
+    window_start_s: f64,
+    frames: u32,
+    depth: u32,
+    camera_hz: f64,
+    depth_hz: f64,
+    setpoints_at: (f64, u64),
+    setpoint_hz: f64,
+}
+
+impl Rates {
+    fn new(now_s: f64) -> Rates {
+        Rates {
+            window_start_s: now_s,
+            frames: 0,
+            depth: 0,
+            camera_hz: 0.0,
+            depth_hz: 0.0,
+            setpoints_at: (now_s, 0),
+            setpoint_hz: 0.0,
+        }
+    }
+
+    fn frame(&mut self, now_s: f64, depth_result: bool) {
+        self.frames += 1;
+        self.depth += u32::from(depth_result);
+        let dt = now_s - self.window_start_s;
+        if dt >= 1.0 {
+            self.camera_hz = f64::from(self.frames) / dt;
+            self.depth_hz = f64::from(self.depth) / dt;
+            (self.frames, self.depth, self.window_start_s) = (0, 0, now_s);
+        }
+    }
+
+    fn setpoints(&mut self, now_s: f64, sent: u64) -> f64 {
+        let (t0, n0) = self.setpoints_at;
+        if now_s - t0 >= 1.0 {
+            self.setpoint_hz = (sent - n0) as f64 / (now_s - t0);
+            self.setpoints_at = (now_s, sent);
+        }
+        self.setpoint_hz
+    }
+}
+
 /// How a real-time flight ended, before simulator ground truth is added.
 pub struct RealtimeResult {
     pub summary: Summary,
@@ -340,6 +413,19 @@ pub fn run(
     } else {
         None
     };
+    let ground = match &opts.ground {
+        Some(g) => {
+            let link = GroundLink::spawn(g, Arc::clone(&clock), Arc::clone(&stop))?;
+            progress(&format!(
+                "ground link on udp {} ({}); attach with: gcs-tui --connect udp:{}",
+                link.local_addr(),
+                if link.is_signed() { "signed" } else { "INSECURE: not signed" },
+                link.local_addr()
+            ));
+            Some(link)
+        }
+        None => None,
+    };
     let mut control = ControlLoop::new(&opts.config, opts.detector.clone(), opts.intrinsics.clone(), opts.avoidance)?;
     let mut log = RunLog::create(&opts.run_dir, &opts.config.to_toml())?;
     let gates_total = opts.config.mission.gates.len();
@@ -357,12 +443,63 @@ pub fn run(
     let mut crash_s: Option<f64> = None;
     let mut timed_out = false;
     let (mut takeoff_s, mut landed_s): (Option<f64>, Option<f64>) = (None, None);
+    let mut ended_s: Option<f64> = None;
+    let mut disarmed_s: Option<f64> = None;
+    let mut mission_start_s: Option<f64> = None;
+    let mut last_obstacle: Option<ObstacleReport> = None;
+    let mut rates = Rates::new(clock.now_s());
+    let mut next_rejection_note_s = 0.0;
 
     loop {
         let now = clock.now_s();
         // Ending: a finished mission, a crash, the time limit, or Ctrl-C (land first).
-        if control.mission.outcome().is_some() || crash_s.is_some_and(|c| now - c > 1.0) {
+        // With a ground station attached, the links stay up until the vehicle has disarmed
+        // and 2 s more (at most 15 s), so the operator sees the end (and a kill goes out).
+        if control.mission.outcome().is_some() && ended_s.is_none() {
+            ended_s = Some(now);
+        }
+        if lock(&link).autopilot.armed {
+            disarmed_s = None;
+        } else if disarmed_s.is_none() {
+            disarmed_s = Some(now);
+        }
+        let watched = ground.as_ref().is_some_and(|g| g.peer().is_some());
+        let over =
+            ended_s.is_some_and(|e| !watched || now - e >= 15.0 || disarmed_s.is_some_and(|d| now - d.max(e) >= 2.0));
+        if over || crash_s.is_some_and(|c| now - c > 1.0) {
             break;
+        }
+        if let Some(g) = &ground {
+            while let Ok(cmd) = g.commands.try_recv() {
+                let heard = lock(&link).autopilot.heartbeat_s.is_some();
+                let r = ground_command(&mut control.mission, &link, cmd, heard, now);
+                if r.is_ok() && cmd == GroundCommand::Start {
+                    mission_started = true;
+                    mission_start_s = Some(now);
+                }
+                let line = match &r {
+                    Ok(()) => format!("ground: {} accepted", cmd.name()),
+                    Err(e) => format!("ground: {} refused: {e}", cmd.name()),
+                };
+                g.send(Outgoing::Ack { command: cmd, accepted: r.is_ok() });
+                if r.is_err() {
+                    g.text(MavSeverity::MAV_SEVERITY_WARNING, &line["ground: ".len()..]);
+                }
+                progress(&format!("[{:7.2} s] {line}", now - started_s));
+                log.event(now - started_s, &line)?;
+            }
+            if let Some((from, why)) = g.take_rejection()
+                && now >= next_rejection_note_s
+            {
+                next_rejection_note_s = now + 5.0;
+                let c = g.counters();
+                let line = format!(
+                    "ground: rejected a packet from {from}: {why} (rejected so far: {} unsigned, {} bad signature, {} malformed)",
+                    c.rx_unsigned, c.rx_bad_signature, c.rx_malformed
+                );
+                progress(&format!("[{:7.2} s] {line}", now - started_s));
+                log.event(now - started_s, &line)?;
+            }
         }
         if interrupt.load(Ordering::Relaxed) && !landing_for_exit {
             landing_for_exit = true;
@@ -406,6 +543,10 @@ pub fn run(
             last_report_s = clock.now_s();
             *r
         });
+        rates.frame(clock.now_s(), obstacle.is_some());
+        if obstacle.is_some() {
+            last_obstacle = obstacle;
+        }
         if depth_on && clock.now_s() - last_report_s > opts.depth_stall_s && control.mission.state().gate().is_some() {
             control.mission.failsafe(clock.now_s(), "depth stalled");
         }
@@ -431,6 +572,7 @@ pub fn run(
         {
             mission_started = true;
             let r = control.mission.command(clock.now_s(), OperatorCommand::Start);
+            mission_start_s = Some(clock.now_s());
             progress(&format!(
                 "[{:7.2} s] start: {}",
                 clock.now_s() - started_s,
@@ -455,7 +597,12 @@ pub fn run(
                     LinkEvent::HeartbeatLost => {
                         control.mission.failsafe(clock.now_s(), "autopilot heartbeat lost for 3 s")
                     }
-                    LinkEvent::StatusText(t) => progress(&format!("[{:7.2} s] PX4: {t}", clock.now_s() - started_s)),
+                    LinkEvent::StatusText(t) => {
+                        progress(&format!("[{:7.2} s] PX4: {t}", clock.now_s() - started_s));
+                        if let Some(g) = &ground {
+                            g.text(MavSeverity::MAV_SEVERITY_INFO, &format!("PX4: {t}"));
+                        }
+                    }
                     other => progress(&format!("[{:7.2} s] link: {other:?}", clock.now_s() - started_s)),
                 }
                 log.event(clock.now_s() - started_s, &format!("link: {ev:?}"))?;
@@ -468,6 +615,33 @@ pub fn run(
         for e in &step.output.events {
             progress(&format!("[{:7.2} s] {}", e.time_s - started_s, e.message));
             log.event(e.time_s - started_s, &e.message)?;
+            if let Some(g) = &ground {
+                g.text(MavSeverity::MAV_SEVERITY_INFO, &e.message);
+            }
+        }
+        if let Some(g) = &ground {
+            let l = lock(&link);
+            let now = clock.now_s();
+            g.publish(Snapshot {
+                status: crate::ground::mission_status(
+                    m,
+                    &step.output,
+                    now - started_s,
+                    mission_start_s.map(|s| now - s),
+                    !mission_started && opts.autostart_after_s.is_none(),
+                ),
+                avoidance: crate::ground::avoidance_status(
+                    now - started_s,
+                    last_obstacle.as_ref(),
+                    m.lock_state().is_locked(),
+                    rates.depth_hz,
+                    rates.camera_hz,
+                ),
+                autopilot: l.autopilot,
+                autopilot_heartbeat_age_s: l.autopilot.heartbeat_s.map(|h| now - h),
+                frames_dropped: camera.frames.dropped(),
+                setpoint_rate_hz: rates.setpoints(now, l.setpoints_sent),
+            });
         }
         log.row(&step.row(t, m, obstacle.as_ref(), vehicle))?;
         if t >= next_status_s {
@@ -487,6 +661,9 @@ pub fn run(
         let _ = h.join();
     }
     let _ = link_thread.join();
+    if let Some(g) = ground {
+        g.join();
+    }
     let elapsed = clock.now_s() - started_s;
     let summary = Summary::measured(&Measured {
         state: control.mission.state(),

@@ -168,12 +168,17 @@ pub enum VehicleRequest {
 /// Operator commands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OperatorCommand {
+    /// Arm on the ground; the mission stays idle until `Start`.
+    Arm,
     /// Arm, take off and fly the plan.
     Start,
     /// Stop the mission and land. Always accepted.
     Abort,
     /// Land now (same as abort, but the outcome says "landed on request").
     Land,
+    /// The operator force-disarmed the vehicle (the runtime sends the disarm): the mission
+    /// ends at once and commands nothing more. Always accepted.
+    Kill,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -199,6 +204,8 @@ pub enum Outcome {
     /// PX4 left OFFBOARD (pilot or autopilot failsafe); the mission stopped.
     Stopped(String),
     ArmingFailed(String),
+    /// Force-disarmed by the operator.
+    Killed,
 }
 
 impl std::fmt::Display for Outcome {
@@ -210,6 +217,7 @@ impl std::fmt::Display for Outcome {
             Outcome::Failsafe(r) => write!(f, "failsafe: {r}"),
             Outcome::Stopped(r) => write!(f, "stopped: {r}"),
             Outcome::ArmingFailed(r) => write!(f, "arming failed: {r}"),
+            Outcome::Killed => f.write_str("killed (force disarm)"),
         }
     }
 }
@@ -432,6 +440,19 @@ impl Mission {
     /// Applies an operator command. Abort is always accepted.
     pub fn command(&mut self, now_s: f64, cmd: OperatorCommand) -> Result<(), Refused> {
         match cmd {
+            OperatorCommand::Arm => match self.state {
+                MissionState::Idle | MissionState::Done { .. } | MissionState::Stopped { .. } => {
+                    self.pending.requests.push(VehicleRequest::Arm);
+                    self.event(now_s, "arm requested (on the ground; start flies the plan)".into());
+                    Ok(())
+                }
+                _ => Err(Refused(format!("a mission is already running (state {})", self.state.name()))),
+            },
+            OperatorCommand::Kill => {
+                self.avoidance.reset();
+                self.transition(now_s, MissionState::Done { outcome: Outcome::Killed });
+                Ok(())
+            }
             OperatorCommand::Start => match self.state {
                 MissionState::Idle | MissionState::Done { .. } | MissionState::Stopped { .. } => {
                     if self.params.gates.is_empty() {

@@ -373,3 +373,22 @@ fn runtime_failsafe_lands_or_holds() {
     idle.failsafe(0.0, "camera stalled");
     assert_eq!(idle.state(), &MissionState::Idle);
 }
+
+#[test]
+fn arm_on_the_ground_then_start_and_kill_from_the_air() {
+    let mut m = mission_with(params(), true);
+    assert!(m.command(0.0, OperatorCommand::Arm).is_ok());
+    assert_eq!(m.state().name(), "idle", "arming alone does not fly");
+    let out = m.step(0.1, &StepInput { vehicle: VehicleState::default(), tags: &[], obstacle: None });
+    assert_eq!(out.requests, vec![VehicleRequest::Arm]);
+    assert!(out.setpoint.is_none());
+
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    let refused = m.command(2.1, OperatorCommand::Arm).expect_err("flying");
+    assert!(refused.0.contains("already running"), "{refused}");
+    assert!(m.command(2.2, OperatorCommand::Kill).is_ok());
+    assert_eq!(m.outcome(), Some(&Outcome::Killed));
+    let out = m.step(2.3, &StepInput { vehicle: VehicleState::default(), tags: &[], obstacle: None });
+    assert!(out.setpoint.is_none() && out.requests.is_empty(), "a killed mission commands nothing");
+    assert!(m.command(2.4, OperatorCommand::Kill).is_ok(), "kill is idempotent");
+}

@@ -1,13 +1,24 @@
-//! `air keygen`: the shared 32-byte MAVLink 2 signing key of the ground link, as 64 hex
-//! digits in a file only its owner can read (mode 0600).
+//! The shared 32-byte MAVLink 2 signing key of the ground link, as 64 hex digits in a file
+//! only its owner can read (mode 0600). `air keygen` writes it; `air` and `gcs-tui` read it.
 
 use std::io::{Read, Write};
-use std::os::unix::fs::OpenOptionsExt;
+use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-/// Writes a new key; refuses to replace an existing file unless `force`.
+/// Where both ends look for the key when none is named:
+/// `$XDG_CONFIG_HOME/ibvs-drone/ground.key`, else `~/.config/ibvs-drone/ground.key`.
+pub fn default_key_path() -> std::path::PathBuf {
+    let base = std::env::var_os("XDG_CONFIG_HOME")
+        .filter(|v| !v.is_empty())
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".config")))
+        .unwrap_or_else(|| std::path::PathBuf::from("."));
+    base.join("ibvs-drone").join("ground.key")
+}
+
+/// Writes a new key (and its folder, mode 0700 where it is created); refuses to replace an existing file unless `force`.
 pub fn write_key(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
         bail!("{} exists; pass --force to replace it (both ends then need the new key)", path.display());
@@ -17,6 +28,13 @@ pub fn write_key(path: &Path, force: bool) -> Result<()> {
     let hex: String = key.iter().map(|b| format!("{b:02x}")).collect();
     if force && path.exists() {
         std::fs::remove_file(path).with_context(|| format!("replacing {}", path.display()))?;
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(dir)
+            .with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let mut f = std::fs::OpenOptions::new()
         .write(true)
