@@ -265,7 +265,7 @@ impl Server {
                 self.send(peer, AUTOPILOT_COMPONENT, sys_status(a).into());
                 self.send(peer, AUTOPILOT_COMPONENT, extended_sys_state(a).into());
             }
-            self.send(peer, AIR_COMPONENT, air_heartbeat().into());
+            self.send(peer, AIR_COMPONENT, crate::px4_link::companion_heartbeat().into());
             let stats = {
                 let s = lock(&self.shared);
                 IBVS_LINK_STATS_DATA {
@@ -416,17 +416,6 @@ fn px4_heartbeat(a: &AutopilotState) -> MavMessage {
         autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
         base_mode,
         system_status: if a.armed { MavState::MAV_STATE_ACTIVE } else { MavState::MAV_STATE_STANDBY },
-        mavlink_version: 3,
-    })
-}
-
-fn air_heartbeat() -> MavMessage {
-    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
 }

@@ -60,6 +60,19 @@ impl Default for LinkParams {
     }
 }
 
+/// The companion computer's HEARTBEAT (ONBOARD_CONTROLLER, autopilot INVALID), on the PX4
+/// link and on the ground link alike.
+pub fn companion_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Something the link wants the runtime to know.
 #[derive(Debug, Clone, PartialEq)]
 pub enum LinkEvent {
@@ -267,17 +280,6 @@ impl Px4Link {
         }
     }
 
-    fn heartbeat(&self) -> MavMessage {
-        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        })
-    }
-
     // MAVLink marks BODY_NED deprecated for BODY_FRD; PX4's offboard uses frame 8.
     #[allow(deprecated)]
     fn setpoint(&self, time_boot_ms: u32, sp: &BodyVelocitySetpoint) -> MavMessage {
@@ -322,7 +324,7 @@ impl Px4Link {
     pub fn poll(&mut self, now_s: f64) -> Vec<MavMessage> {
         let mut out = Vec::new();
         if now_s >= self.next_heartbeat_s {
-            out.push(self.heartbeat());
+            out.push(companion_heartbeat());
             self.next_heartbeat_s = now_s + 1.0;
         }
         // Autopilot heartbeat watchdog.
