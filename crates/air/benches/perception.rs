@@ -1,6 +1,7 @@
 //! Perception benchmarks, run with `cargo bench -p air --bench perception`:
 //! - AprilTag detection per 640x480 frame: this crate's wrapper against a bare call of the
-//!   C detector on the same frame (same settings), to show what the wrapper costs;
+//!   C detector on the same frame (same settings), to show what the wrapper costs; and the
+//!   wrapper at `air sim`'s decimation 2 on one and two threads;
 //! - depth pre-processing (640x480 RGB → 256x256 normalized NCHW) and post-processing
 //!   (256x256 map → mask analysis → report, plus the resize aligned with the frame);
 //! - inference on 2 threads with a network of MiDaS small's shape and cost (about 21 M
@@ -91,6 +92,15 @@ fn detection(c: &mut Criterion) {
     let mut g = c.benchmark_group("detect_640x480");
     g.bench_function("bare_c", |b| b.iter(|| black_box(bare.detect())));
     g.bench_function("wrapper", |b| b.iter(|| black_box(wrapper.detect(black_box(&gray), f.width, f.height, &[]))));
+    // The settings `air sim` flies with (decimation 2), on one and on two threads.
+    for threads in [1, 2] {
+        let cfg = DetectorConfig { decimation: 2.0, threads, min_decision_margin: 0.0, ..DetectorConfig::default() };
+        let mut d = TagDetector::new(cfg).expect("detector");
+        assert_eq!(d.detect(&gray, f.width, f.height, &[]).len(), 1);
+        g.bench_function(format!("wrapper_decimate2_threads{threads}"), |b| {
+            b.iter(|| black_box(d.detect(black_box(&gray), f.width, f.height, &[])))
+        });
+    }
     g.finish();
 }
 

@@ -1,4 +1,5 @@
-//! Simulator benchmarks: rendered 640x480 frames per second (one core and all cores), and
+//! Simulator benchmarks: rendered 640x480 frames per second (one core, with and without
+//! adaptive sampling, and all cores), and
 //! lockstep simulated seconds per wall second with rendering at 30 Hz.
 //!
 //! Run with `cargo bench -p sim --bench sim`. Frames per second = 1 / (time per frame);
@@ -26,6 +27,10 @@ fn render(c: &mut Criterion) {
     g.sample_size(30);
     r.threads = 1;
     g.bench_function("one_core", |b| b.iter(|| r.render(black_box(&pose), &fx)));
+    // The same without adaptive sampling (every pixel traced), for the ratio.
+    r.adaptive = false;
+    g.bench_function("one_core_every_pixel", |b| b.iter(|| r.render(black_box(&pose), &fx)));
+    r.adaptive = true;
     r.threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     g.bench_function("all_cores", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     g.finish();

@@ -122,7 +122,13 @@ struct Hit {
     on_tag: bool,
     /// Index of the shape hit (`u32::MAX` for the room).
     shape: u32,
+    /// Which surface patch was hit (shape, face, and floor tile): four block corners with
+    /// one id see one convex patch, so the block between them can be interpolated.
+    surface: u64,
 }
+
+/// `Hit::surface` of a miss.
+const NO_SURFACE: u64 = u64::MAX;
 
 /// The arena turned into shapes, plus the room.
 #[derive(Debug, Clone)]
@@ -253,7 +259,7 @@ impl Scene {
         }
         let (t, axis, sign) = best?;
         if !shade {
-            return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: u32::MAX });
+            return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: u32::MAX, surface: NO_SURFACE });
         }
         let p = o + d * t;
         let mut normal = Vector3::zeros();
@@ -263,7 +269,14 @@ impl Scene {
             (2, false) => &CEILING,
             _ => &WALL,
         };
-        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0 })
+        // Room faces are 1 << 62 | face; the floor adds its checker tile.
+        let mut surface = (1u64 << 62) | (axis as u64 * 2 + u64::from(sign > 0.0));
+        if material.texture == Texture::Checker {
+            let cx = (p.x / self.floor_tile_m).floor() as i64 as u64 & 0xFFFF;
+            let cy = (p.y / self.floor_tile_m).floor() as i64 as u64 & 0xFFFF;
+            surface |= (cx << 8) | (cy << 24);
+        }
+        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: u32::MAX, surface })
     }
 
     fn shape_hit(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64, shade: bool) -> Option<Hit> {
@@ -291,10 +304,10 @@ impl Scene {
                     return None;
                 }
                 if !shade {
-                    return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: 0 });
+                    return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: 0, surface: 0 });
                 }
                 let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
-                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0 })
+                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0, surface: 0 })
             }
         }
     }
@@ -302,7 +315,7 @@ impl Scene {
     /// Nearest hit among the room and the listed shapes.
     /// Geometry first, then shading of the winner only.
     fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> Hit {
-        let miss = Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false, shape: u32::MAX };
+        let miss = Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false, shape: u32::MAX, surface: NO_SURFACE };
         let mut best_t = self.room_hit(o, d, false).map_or(f64::INFINITY, |h| h.t);
         let mut best_shape = None;
         for &i in candidates {
@@ -313,10 +326,46 @@ impl Scene {
         }
         match best_shape {
             None => self.room_hit(o, d, true).unwrap_or(miss),
-            Some(i) => self
-                .shape_hit(&self.shapes[i as usize], o, d, f64::INFINITY, true)
-                .map_or(miss, |h| Hit { shape: i, ..h }),
+            Some(i) => self.shape_hit(&self.shapes[i as usize], o, d, f64::INFINITY, true).map_or(miss, |h| Hit {
+                shape: i,
+                surface: (u64::from(i) << 8) | h.surface,
+                ..h
+            }),
         }
+    }
+
+    /// The colour where ray `o + t d` meets the tag printed on box `shape`, if it meets the
+    /// printed square in front of the camera. Only for rays nothing else can block (the
+    /// caller checks that no other shape reaches the pixel): then the tag's face plane is
+    /// what the ray sees, and this is `trace` without the slab tests.
+    fn decal_colour(&self, shape: u32, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<[f64; 3]> {
+        let Some(Shape::Box(b)) = self.shapes.get(shape as usize) else { return None };
+        let decal = b.decal.as_ref()?;
+        let rel = o - b.centre;
+        let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
+        let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
+        if ld[0] <= 1e-12 {
+            return None;
+        }
+        let t = (-b.half[0] - lo[0]) / ld[0];
+        if t <= 1e-9 {
+            return None;
+        }
+        let half = decal.printed_m / 2.0;
+        let u = lo[1] + ld[1] * t - decal.centre_u;
+        let up = lo[2] + ld[2] * t - decal.centre_up;
+        if u.abs() > half || up.abs() > half {
+            return None;
+        }
+        let n = decal.pattern.cells as f64;
+        let col = (((u + half) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+        let row = (((half - up) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+        let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
+        // The face's outward normal is -n.
+        let normal = Vector3::new(-b.cos, -b.sin, 0.0);
+        let lit = self.ambient + (1.0 - self.ambient) * normal.dot(&self.light_dir).max(0.0);
+        let k = v * lit.max(0.6) * self.brightness;
+        Some([k, k, k])
     }
 
     /// Whether the four corner rays of a pixel land in one cell of the tag on `shape` (then
@@ -416,8 +465,10 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
     if t_near <= 1e-9 || t_near >= t_max {
         return None;
     }
+    // Face id: the axis and side it was entered through.
+    let face = axis_near as u64 * 2 + u64::from(sign_near > 0.0);
     if !shade {
-        return Some(Hit { t: t_near, colour: [0.0; 3], on_tag: false, shape: 0 });
+        return Some(Hit { t: t_near, colour: [0.0; 3], on_tag: false, shape: 0, surface: face });
     }
     let local_normal = {
         let mut n = [0.0; 3];
@@ -446,10 +497,10 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
             let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
             let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
             let k = v * lit.max(0.6) * scene.brightness;
-            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0 });
+            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0, surface: face });
         }
     }
-    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0 })
+    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0, surface: face })
 }
 
 /// Smooth value noise in [0, 1] on a unit lattice that repeats every `period` cells.
@@ -480,11 +531,21 @@ pub struct Renderer {
     centre_rays: Vec<(f64, f64)>,
     /// Rays at pixel corners: (width + 1) x (height + 1), corner (i, j) at (i - 0.5, j - 0.5).
     corner_rays: Vec<(f64, f64)>,
+    /// Rays at every `BLOCK`-th pixel centre, (width / BLOCK + 1) x (height / BLOCK + 1).
+    grid_rays: Vec<(f64, f64)>,
+    /// The normalized rectangle each block covers, row by row of blocks.
+    block_footprints: Vec<Rect>,
     /// Samples per axis over a pixel that sees a tag.
     pub supersample: usize,
     /// Worker threads for one frame.
     pub threads: usize,
+    /// Interpolate `BLOCK` x `BLOCK` blocks whose corners see one convex surface patch with
+    /// nothing else in front and no tag (adaptive sampling); off traces every pixel.
+    pub adaptive: bool,
 }
+
+/// Edge of the blocks of adaptive sampling, pixels.
+pub const BLOCK: usize = 4;
 
 impl Renderer {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
@@ -497,8 +558,27 @@ impl Renderer {
             .flat_map(|j| (0..=w).map(move |i| (i, j)))
             .map(|(i, j)| intrinsics.pixel_to_normalized(i as f64 - 0.5, j as f64 - 0.5))
             .collect();
+        let grid_rays = (0..=h / BLOCK)
+            .flat_map(|j| (0..=w / BLOCK).map(move |i| (i * BLOCK, j * BLOCK)))
+            .map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64))
+            .collect();
         let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
-        Renderer { intrinsics, scene: Scene::new(arena), centre_rays, corner_rays, supersample: 4, threads }
+        let mut r = Renderer {
+            intrinsics,
+            scene: Scene::new(arena),
+            centre_rays,
+            corner_rays,
+            grid_rays,
+            block_footprints: Vec::new(),
+            supersample: 4,
+            threads,
+            adaptive: true,
+        };
+        r.block_footprints = (0..h / BLOCK)
+            .flat_map(|j| (0..w / BLOCK).map(move |i| (i, j)))
+            .map(|(i, j)| r.footprint(i * BLOCK, j * BLOCK, BLOCK, BLOCK))
+            .collect();
+        r
     }
 
     pub fn intrinsics(&self) -> &CameraIntrinsics {
@@ -506,48 +586,60 @@ impl Renderer {
     }
 
     /// For each shape, the rectangle (x0, x1, y0, y1) in undistorted normalized image
-    /// coordinates that contains its image, or `None` when it is wholly behind the camera.
-    /// Exact for boxes (the image of a convex box is the hull of its corners' images);
-    /// working before distortion avoids the lens model's behaviour far outside the image.
-    fn normalized_bounds(&self, pose: &CameraPose) -> Vec<Option<(f64, f64, f64, f64)>> {
-        let inf = f64::INFINITY;
-        self.scene
-            .shapes
-            .iter()
-            .map(|s| {
-                let corners: Vec<Vector3<f64>> = match s {
-                    Shape::Box(b) => {
-                        let r = (b.half[0].powi(2) + b.half[1].powi(2)).sqrt();
-                        bbox_corners(b.centre, r, b.half[2])
+    /// coordinates that contains its image, or `None` when it is wholly behind the camera;
+    /// and the same for the tag printed on it, if any. Exact for boxes and tags (the image
+    /// of a convex polytope is the hull of its corners' images); a cylinder is bounded by
+    /// the prism on a circumscribed 16-gon. Working before distortion avoids the lens
+    /// model's behaviour far outside the image.
+    fn normalized_bounds(&self, pose: &CameraPose) -> (Vec<Option<Rect>>, Vec<Option<Rect>>) {
+        let mut shapes = Vec::with_capacity(self.scene.shapes.len());
+        let mut decals = Vec::with_capacity(self.scene.shapes.len());
+        for s in &self.scene.shapes {
+            let (corners, decal): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = match s {
+                Shape::Box(b) => {
+                    let local = |n: f64, u: f64, up: f64| {
+                        b.centre + Vector3::new(n * b.cos - u * b.sin, n * b.sin + u * b.cos, -up)
+                    };
+                    let mut c = Vec::with_capacity(8);
+                    for sn in [-1.0, 1.0] {
+                        for su in [-1.0, 1.0] {
+                            for sup in [-1.0, 1.0] {
+                                c.push(local(sn * b.half[0], su * b.half[1], sup * b.half[2]));
+                            }
+                        }
                     }
-                    Shape::Cylinder { x, y, radius, height, .. } => bbox_corners(
-                        Vector3::new(*x, *y, -height / 2.0),
-                        radius * std::f64::consts::SQRT_2,
-                        height / 2.0,
-                    ),
-                };
-                let cam: Vec<Vector3<f64>> = corners.iter().map(|c| pose.to_camera(c)).collect();
-                if cam.iter().all(|p| p.z <= 0.0) {
-                    return None;
+                    let d = b.decal.as_ref().map_or(Vec::new(), |d| {
+                        let h = d.printed_m / 2.0;
+                        [(-h, -h), (-h, h), (h, -h), (h, h)]
+                            .iter()
+                            .map(|(du, dup)| local(-b.half[0], d.centre_u + du, d.centre_up + dup))
+                            .collect()
+                    });
+                    (c, d)
                 }
-                if cam.iter().any(|p| p.z < 0.05) {
-                    // Straddles the camera plane: no useful bound.
-                    return Some((-inf, inf, -inf, inf));
+                Shape::Cylinder { x, y, radius, height, .. } => {
+                    let k = 16;
+                    let r = radius / (std::f64::consts::PI / k as f64).cos();
+                    let c = (0..k)
+                        .flat_map(|i| {
+                            let a = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
+                            let (px, py) = (x + r * a.cos(), y + r * a.sin());
+                            [Vector3::new(px, py, 0.0), Vector3::new(px, py, -height)]
+                        })
+                        .collect();
+                    (c, Vec::new())
                 }
-                let mut b = (inf, -inf, inf, -inf);
-                for p in &cam {
-                    let (x, y) = (p.x / p.z, p.y / p.z);
-                    b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
-                }
-                Some(b)
-            })
-            .collect()
+            };
+            shapes.push(project_bounds(pose, &corners));
+            decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal) });
+        }
+        (shapes, decals)
     }
 
     /// Renders the RGB frame and the depth buffer seen from `pose`.
     pub fn render(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
-        let bounds = self.normalized_bounds(pose);
+        let (bounds, decals) = self.normalized_bounds(pose);
         // Front to back, so that the nearest hit is found early and farther shapes exit
         // their slab test at once.
         let mut order: Vec<u32> =
@@ -557,11 +649,12 @@ impl Renderer {
             Shape::Cylinder { x, y, .. } => ((x - pose.position.x).powi(2) + (y - pose.position.y).powi(2)).sqrt(),
         };
         order.sort_by(|a, b| dist(*a).total_cmp(&dist(*b)));
-        let bounds = &bounds;
-        let order = &order;
+        let (bounds, decals, order) = (&bounds, &decals, &order);
         // Linear colour in [0..3] and z-depth in [3], one pixel per element.
         let mut lin = vec![[0f32; 4]; w * h];
-        for_bands("render", self.threads, &mut lin, w, |v0, band| self.render_rows(pose, bounds, order, v0, band));
+        for_bands("render", self.threads, &mut lin, w, |v0, band| {
+            self.render_rows(pose, bounds, decals, order, v0, band)
+        });
         let image = post_process(&lin, w, h, &self.intrinsics, fx, self.threads);
         (image, DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() })
     }
@@ -569,92 +662,225 @@ impl Renderer {
     fn render_rows(
         &self,
         pose: &CameraPose,
-        bounds: &[Option<(f64, f64, f64, f64)>],
+        bounds: &[Option<Rect>],
+        decals: &[Option<Rect>],
+        order: &[u32],
+        v0: usize,
+        out: &mut [[f32; 4]],
+    ) {
+        let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
+        let rows = out.len() / w.max(1);
+        let aligned = [w, h, v0, rows].iter().all(|n| n.is_multiple_of(BLOCK));
+        if self.adaptive && aligned {
+            return self.render_blocks(pose, bounds, decals, order, v0, out);
+        }
+        let mut row_shapes: Vec<u32> = Vec::new();
+        for (dv, row) in out.chunks_mut(w).enumerate() {
+            let v = v0 + dv;
+            let (fx0, fx1, fy0, fy1) = self.footprint(0, v, w, 1);
+            row_shapes.clear();
+            row_shapes.extend(order.iter().copied().filter(|&i| overlaps(bounds[i as usize], (fx0, fx1, fy0, fy1))));
+            for (u, px) in row.iter_mut().enumerate() {
+                *px = self.pixel(pose, u, v, bounds, &row_shapes);
+            }
+        }
+    }
+
+    /// Adaptive sampling: trace the corners of `BLOCK` x `BLOCK` blocks; a block whose four
+    /// corners hit one convex surface patch (one box face, the cylinder side, one room face
+    /// and floor tile), no tag, and whose footprint no other shape's bounds reach is
+    /// interpolated (colour bilinearly, depth as 1/z, which is linear across a plane); every
+    /// other block is traced pixel by pixel. Blocks sit at fixed image positions, so the
+    /// result does not depend on the thread count.
+    fn render_blocks(
+        &self,
+        pose: &CameraPose,
+        bounds: &[Option<Rect>],
+        decals: &[Option<Rect>],
         order: &[u32],
         v0: usize,
         out: &mut [[f32; 4]],
     ) {
         let w = self.intrinsics.width as usize;
+        let gw = w / BLOCK + 1;
+        let r = &pose.r_world_cam;
+        let o = pose.position;
+        let mut cands: Vec<u32> = Vec::new();
+        let trace_grid_row = |j: usize, cands: &mut Vec<u32>| -> Vec<Hit> {
+            (0..gw)
+                .map(|i| {
+                    let (x, y) = self.grid_rays[j * gw + i];
+                    cands.clear();
+                    cands.extend(order.iter().copied().filter(|&k| overlaps(bounds[k as usize], (x, x, y, y))));
+                    self.scene.trace(&o, &(r * Vector3::new(x, y, 1.0)), cands)
+                })
+                .collect()
+        };
+        let mut top = trace_grid_row(v0 / BLOCK, &mut cands);
+        let rows = out.len() / w;
+        for jb in 0..rows / BLOCK {
+            let vb = v0 + jb * BLOCK;
+            let bottom = trace_grid_row(vb / BLOCK + 1, &mut cands);
+            for ib in 0..w / BLOCK {
+                let ub = ib * BLOCK;
+                let fp = self.block_footprints[(vb / BLOCK) * (w / BLOCK) + ib];
+                cands.clear();
+                cands.extend(order.iter().copied().filter(|&k| overlaps(bounds[k as usize], fp)));
+                let c = [&top[ib], &top[ib + 1], &bottom[ib], &bottom[ib + 1]];
+                let uniform = c[0].surface != NO_SURFACE
+                    && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
+                    && cands.iter().all(|&k| k == c[0].shape)
+                    && decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
+                for dv in 0..BLOCK {
+                    let row = &mut out[(jb * BLOCK + dv) * w..(jb * BLOCK + dv + 1) * w];
+                    for du in 0..BLOCK {
+                        row[ub + du] = if uniform {
+                            let (a, b) = (du as f64 / BLOCK as f64, dv as f64 / BLOCK as f64);
+                            let k = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
+                            let mut px = [0f32; 4];
+                            for ch in 0..3 {
+                                px[ch] = (0..4).map(|q| k[q] * c[q].colour[ch]).sum::<f64>() as f32;
+                            }
+                            px[3] = (1.0 / (0..4).map(|q| k[q] / c[q].t).sum::<f64>()) as f32;
+                            px
+                        } else {
+                            self.pixel(pose, ub + du, vb + dv, bounds, &cands)
+                        };
+                    }
+                }
+            }
+            top = bottom;
+        }
+    }
+
+    /// The rectangle in normalized coordinates that pixels `u0..u0+nu` x `v0..v0+nv` cover
+    /// (from the corner rays along its border).
+    fn footprint(&self, u0: usize, v0: usize, nu: usize, nv: usize) -> Rect {
+        let w = self.intrinsics.width as usize;
+        let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let mut take = |i: usize, j: usize| {
+            let (x, y) = self.corner_rays[j * (w + 1) + i];
+            b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+        };
+        for i in u0..=u0 + nu {
+            take(i, v0);
+            take(i, v0 + nv);
+        }
+        for j in v0..=v0 + nv {
+            take(u0, j);
+            take(u0 + nu, j);
+        }
+        b
+    }
+
+    /// One pixel traced at its centre (supersampled where it straddles a tag cell edge):
+    /// linear colour and z-depth. `shapes` must include every shape that reaches it.
+    fn pixel(&self, pose: &CameraPose, u: usize, v: usize, bounds: &[Option<Rect>], shapes: &[u32]) -> [f32; 4] {
+        let w = self.intrinsics.width as usize;
         let r = &pose.r_world_cam;
         let o = pose.position;
         let dir = |x: f64, y: f64| r * Vector3::new(x, y, 1.0);
-        let mut row_shapes: Vec<u32> = Vec::new();
-        let mut pixel_shapes: Vec<u32> = Vec::new();
         let n = self.supersample.max(1);
-        for (dv, row) in out.chunks_mut(w).enumerate() {
-            let v = v0 + dv;
-            // The row's footprint in normalized y: its corner rays above and below.
-            let (ry0, ry1) = self.corner_rays[v * (w + 1)..(v + 2) * (w + 1)]
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.1), hi.max(c.1)));
-            row_shapes.clear();
-            row_shapes.extend(
-                order.iter().copied().filter(|&i| bounds[i as usize].is_some_and(|b| ry1 >= b.2 && ry0 <= b.3)),
+        let c00 = self.corner_rays[v * (w + 1) + u];
+        let c10 = self.corner_rays[v * (w + 1) + u + 1];
+        let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
+        let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
+        let (px0, px1) = (c00.0.min(c01.0), c10.0.max(c11.0));
+        let (py0, py1) = (c00.1.min(c10.1), c01.1.max(c11.1));
+        // At most a handful of shapes reach one pixel: keep them on the stack.
+        let mut mine = [0u32; 16];
+        let mut m = 0;
+        for &i in shapes {
+            if overlaps(bounds[i as usize], (px0, px1, py0, py1)) {
+                if m == mine.len() {
+                    m = usize::MAX;
+                    break;
+                }
+                mine[m] = i;
+                m += 1;
+            }
+        }
+        let pixel_shapes: &[u32] = if m == usize::MAX { shapes } else { &mine[..m] };
+        let (x, y) = self.centre_rays[v * w + u];
+        let hit = self.scene.trace(&o, &dir(x, y), pixel_shapes);
+        let edge = hit.on_tag
+            && n > 1
+            && !self.scene.same_tag_cell(
+                &o,
+                &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
+                hit.shape,
             );
-            for u in 0..w {
-                let c00 = self.corner_rays[v * (w + 1) + u];
-                let c10 = self.corner_rays[v * (w + 1) + u + 1];
-                let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
-                let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
-                let (px0, px1) = (c00.0.min(c01.0), c10.0.max(c11.0));
-                let (py0, py1) = (c00.1.min(c10.1), c01.1.max(c11.1));
-                pixel_shapes.clear();
-                pixel_shapes.extend(row_shapes.iter().copied().filter(|&i| {
-                    bounds[i as usize].is_some_and(|b| px1 >= b.0 && px0 <= b.1 && py1 >= b.2 && py0 <= b.3)
-                }));
-                let (x, y) = self.centre_rays[v * w + u];
-                let hit = self.scene.trace(&o, &dir(x, y), &pixel_shapes);
-                row[u][3] = hit.t as f32;
-                let edge = hit.on_tag
-                    && n > 1
-                    && !self.scene.same_tag_cell(
-                        &o,
-                        &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
-                        hit.shape,
-                    );
-                let colour = if edge {
-                    // Box filter over the pixel footprint, rays interpolated from the corners.
-                    let mut acc = [0.0; 3];
-                    for j in 0..n {
-                        let b = (j as f64 + 0.5) / n as f64;
-                        for i in 0..n {
-                            let a = (i as f64 + 0.5) / n as f64;
-                            let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
-                            let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
-                            let hs = self.scene.trace(&o, &dir(sx, sy), &pixel_shapes);
-                            for c in 0..3 {
-                                acc[c] += hs.colour[c];
-                            }
-                        }
+        let colour = if edge {
+            // Box filter over the pixel footprint, rays interpolated from the corners. With
+            // nothing but the tag's own box reaching the pixel, a sample that lands on the
+            // printed square is read off the tag directly.
+            let alone = pixel_shapes == [hit.shape];
+            let mut acc = [0.0; 3];
+            for j in 0..n {
+                let b = (j as f64 + 0.5) / n as f64;
+                for i in 0..n {
+                    let a = (i as f64 + 0.5) / n as f64;
+                    let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
+                    let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
+                    let d = dir(sx, sy);
+                    let colour = match alone.then(|| self.scene.decal_colour(hit.shape, &o, &d)).flatten() {
+                        Some(c) => c,
+                        None => self.scene.trace(&o, &d, pixel_shapes).colour,
+                    };
+                    for c in 0..3 {
+                        acc[c] += colour[c];
                     }
-                    acc.map(|c| c / (n * n) as f64)
-                } else {
-                    hit.colour
-                };
-                row[u][..3].copy_from_slice(&colour.map(|c| c as f32));
+                }
             }
-        }
+            acc.map(|c| c / (n * n) as f64)
+        } else {
+            hit.colour
+        };
+        [colour[0] as f32, colour[1] as f32, colour[2] as f32, hit.t as f32]
     }
 }
 
-fn bbox_corners(c: Vector3<f64>, r: f64, half_up: f64) -> Vec<Vector3<f64>> {
-    let mut out = Vec::with_capacity(8);
-    for dx in [-r, r] {
-        for dy in [-r, r] {
-            for dz in [-half_up, half_up] {
-                out.push(c + Vector3::new(dx, dy, dz));
+/// Whether a shape's bounds reach the rectangle (x0, x1, y0, y1).
+fn overlaps(bounds: Option<Rect>, r: Rect) -> bool {
+    bounds.is_some_and(|b| r.1 >= b.0 && r.0 <= b.1 && r.3 >= b.2 && r.2 <= b.3)
+}
+
+/// A rectangle (x0, x1, y0, y1) in undistorted normalized image coordinates.
+type Rect = (f64, f64, f64, f64);
+
+/// The rectangle that holds the image of the convex hull of `corners` (`None`: wholly
+/// behind the camera). The part behind the near plane z = 5 cm is clipped off: the hull of
+/// the corners in front and of every corner-to-corner segment's crossing of the plane is
+/// the clipped solid's hull, so the bound stays exact for a box near or beside the camera.
+fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<Rect> {
+    const NEAR: f64 = 0.05;
+    let cam: Vec<Vector3<f64>> = corners.iter().map(|c| pose.to_camera(c)).collect();
+    let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut take = |x: f64, y: f64, z: f64| {
+        let (x, y) = (x / z, y / z);
+        b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+    };
+    let mut any = false;
+    for (i, p) in cam.iter().enumerate() {
+        if p.z >= NEAR {
+            take(p.x, p.y, p.z);
+            any = true;
+        }
+        for q in &cam[i + 1..] {
+            if (p.z - NEAR) * (q.z - NEAR) < 0.0 {
+                let s = (NEAR - p.z) / (q.z - p.z);
+                take(p.x + s * (q.x - p.x), p.y + s * (q.y - p.y), NEAR);
             }
         }
     }
-    out
+    any.then_some(b)
 }
 
-/// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
-/// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
-/// are where the geometry puts them.
-/// Runs `job(first_row, rows)` over bands of whole rows of `data` (rows of `row_len`
-/// elements) on up to `threads` named threads. Deterministic: the result never depends on
-/// how many threads ran. If a worker cannot start, the whole job runs on this thread.
+/// Runs `job(first_row, rows)` over bands of `BAND_ROWS` whole rows of `data` (rows of
+/// `row_len` elements) on up to `threads` named threads, the bands dealt out in turn so
+/// that the cheap (walls, ceiling) and costly (floor, gates, tags) parts of a frame are
+/// shared evenly. Deterministic: the result never depends on how many threads ran. If a
+/// worker cannot start, its bands run on this thread.
 fn for_bands<T: Send>(
     name: &str,
     threads: usize,
@@ -663,34 +889,61 @@ fn for_bands<T: Send>(
     job: impl Fn(usize, &mut [T]) + Sync,
 ) {
     let rows = data.len() / row_len.max(1);
-    let threads = threads.clamp(1, rows.max(1));
-    let rows_per = rows.div_ceil(threads).max(1);
+    let threads = threads.clamp(1, rows.div_ceil(BAND_ROWS).max(1));
     let mut failed = false;
-    std::thread::scope(|scope| {
-        let mut bands = data.chunks_mut(rows_per * row_len).enumerate();
-        let first = bands.next();
-        let mut handles = Vec::new();
-        for (k, band) in bands {
-            let job = &job;
-            match std::thread::Builder::new()
-                .name(format!("{name}-{k}"))
-                .spawn_scoped(scope, move || job(k * rows_per, band))
-            {
-                Ok(h) => handles.push(h),
-                Err(_) => failed = true,
+    {
+        let mut dealt: Vec<Bands<T>> = (0..threads).map(|_| Vec::new()).collect();
+        for (k, band) in data.chunks_mut(BAND_ROWS * row_len.max(1)).enumerate() {
+            dealt[k % threads].push((k * BAND_ROWS, band));
+        }
+        let slots: Vec<std::sync::Mutex<Option<Bands<T>>>> =
+            dealt.into_iter().map(|b| std::sync::Mutex::new(Some(b))).collect();
+        let take = |i: usize| slots[i].lock().ok().and_then(|mut s| s.take());
+        let run = |bands: Bands<T>| {
+            for (v0, band) in bands {
+                job(v0, band);
+            }
+        };
+        std::thread::scope(|scope| {
+            let mut handles = Vec::new();
+            for i in 1..threads {
+                let (take, run) = (&take, &run);
+                let spawned = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, move || {
+                    if let Some(b) = take(i) {
+                        run(b);
+                    }
+                });
+                if let Ok(h) = spawned {
+                    handles.push(h);
+                }
+            }
+            if let Some(b) = take(0) {
+                run(b);
+            }
+            for h in handles {
+                failed |= h.join().is_err();
+            }
+        });
+        // The bands of a worker that could not start run here.
+        for i in 0..threads {
+            if let Some(b) = take(i) {
+                run(b);
             }
         }
-        if let Some((_, band)) = first {
-            job(0, band);
-        }
-        for h in handles {
-            failed |= h.join().is_err();
-        }
-    });
+    }
     if failed {
-        job(0, data);
+        // A worker panicked part-way: do the whole job again on this thread.
+        for (k, band) in data.chunks_mut(BAND_ROWS * row_len.max(1)).enumerate() {
+            job(k * BAND_ROWS, band);
+        }
     }
 }
+
+/// One thread's share of [`for_bands`]: (first row, rows) pairs.
+type Bands<'a, T> = Vec<(usize, &'a mut [T])>;
+
+/// Rows per band of [`for_bands`]; a multiple of [`BLOCK`].
+const BAND_ROWS: usize = 2 * BLOCK;
 
 /// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
 /// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
@@ -704,8 +957,11 @@ fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: 
     let blur_len = du.hypot(dv);
     let taps = if blur_len > 0.5 { (blur_len.ceil() as usize + 1).min(32) } else { 1 };
     // Irwin-Hall of four 16-bit uniforms: mean 2, variance 1/3.
-    let noise_scale = fx.noise_sigma * 3f64.sqrt();
+    let noise_scale = (fx.noise_sigma * 3f64.sqrt()) as f32;
+    let inv_u16 = 1.0 / 65535.0f32;
     let gain = fx.exposure as f32 * 255.0;
+    // Linear values above this saturate.
+    let white = 1.0 / fx.exposure.max(1e-6) as f32;
     let mut out = RgbImage::new(w, h);
     for_bands("post", threads, &mut out.data, w * 3, |v0, band| {
         for (dv_row, row) in band.chunks_mut(w * 3).enumerate() {
@@ -730,17 +986,64 @@ fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: 
                 };
                 let n = if fx.noise_sigma > 0.0 {
                     let r = rng.next_u64();
-                    let s: f64 = (0..4).map(|k| ((r >> (16 * k)) & 0xFFFF) as f64 / 65535.0).sum();
-                    ((s - 2.0) * noise_scale) as f32
+                    let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+                    (s as f32 * inv_u16 - 2.0) * noise_scale
                 } else {
                     0.0
                 };
                 for c in 0..3 {
-                    let g = p[c].clamp(0.0, 1.0 / fx.exposure.max(1e-6) as f32) * gain + n;
+                    let g = p[c].clamp(0.0, white) * gain + n;
                     row[u * 3 + c] = (g + 0.5).clamp(0.0, 255.0) as u8;
                 }
             }
         }
     });
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shortcut that reads supersamples off the tag gives what a full trace gives.
+    #[test]
+    fn decal_shortcut_matches_the_trace() {
+        let arena = Arena::paper_default();
+        let scene = Scene::new(&arena);
+        let (shape, b) = scene
+            .shapes
+            .iter()
+            .enumerate()
+            .find_map(|(i, s)| match s {
+                Shape::Box(b) if b.decal.is_some() => Some((i as u32, b.clone())),
+                _ => None,
+            })
+            .expect("a tagged panel");
+        let decal = b.decal.as_ref().expect("decal");
+        let mut rng = common::rng::SplitMix64::new(7);
+        let mut checked = 0;
+        for _ in 0..2000 {
+            // From 1-3 m in front of the face, toward a random point of the printed square
+            // (and a little beyond it).
+            let n = Vector3::new(b.cos, b.sin, 0.0);
+            let u = Vector3::new(-b.sin, b.cos, 0.0);
+            let face = b.centre - n * b.half[0];
+            let h = decal.printed_m * 0.6;
+            let target = face + u * (decal.centre_u + (rng.next_f64() * 2.0 - 1.0) * h)
+                - Vector3::z() * (decal.centre_up + (rng.next_f64() * 2.0 - 1.0) * h);
+            let o = face - n * (1.0 + 2.0 * rng.next_f64()) + u * (rng.next_f64() - 0.5)
+                - Vector3::z() * (rng.next_f64() - 0.5);
+            let d = target - o;
+            let traced = scene.trace(&o, &d, &[shape]);
+            match scene.decal_colour(shape, &o, &d) {
+                Some(c) => {
+                    assert!(traced.on_tag, "the shortcut saw the tag where the trace did not");
+                    assert_eq!(c, traced.colour);
+                    checked += 1;
+                }
+                None => assert!(!traced.on_tag, "the trace saw the tag where the shortcut did not"),
+            }
+        }
+        assert!(checked > 1000, "{checked}");
+    }
 }

@@ -97,3 +97,46 @@ fn depth_buffer_is_z_depth() {
     let _ = expected_floor;
     assert!(depth.data.iter().all(|d| d.is_finite() && *d > 0.0), "the room encloses every ray");
 }
+
+/// Adaptive sampling (interpolating blocks whose corners see one surface patch) against
+/// tracing every pixel, over views along the default mission: the tags come out the same
+/// (identical detections), the rest of the image within a grey level on average, depth
+/// within a fraction of a percent.
+#[test]
+fn adaptive_sampling_matches_tracing_every_pixel() {
+    let arena = Arena::paper_default();
+    let cam = CameraIntrinsics::d435i_640x480();
+    let mut exact = Renderer::new(cam.clone(), &arena);
+    exact.adaptive = false;
+    let fast = Renderer::new(cam, &arena);
+    let mut poses: Vec<CameraPose> = [1.0, 2.0, 3.5].iter().map(|d| pose_facing_tag(&arena, *d, 0.3, 0.05)).collect();
+    // Toward the cylinders and gate 2 after gate 1, and a turn to a wall.
+    for (x, y, yaw) in [(4.0, 0.0, 0.0), (4.2, -0.3, 0.4), (5.5, 0.4, -0.2), (2.0, 0.0, 1.6)] {
+        poses.push(CameraPose::from_body(Vector3::new(x, y, -1.2), 0.0, 0.0, yaw, &CameraMount::default()));
+    }
+    for (k, pose) in poses.iter().enumerate() {
+        let fx = Effects { noise_sigma: 0.0, seed: k as u64, ..Effects::default() };
+        let ((a, da), (b, db)) = (exact.render(pose, &fx), fast.render(pose, &fx));
+        let (ga, gb) = (a.to_gray(), b.to_gray());
+        let diffs: Vec<f64> = ga.iter().zip(&gb).map(|(p, q)| (f64::from(*p) - f64::from(*q)).abs()).collect();
+        let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
+        assert!(mean < 1.0, "pose {k}: mean grey difference {mean:.3}");
+        let mut rel: Vec<f64> = da
+            .data
+            .iter()
+            .zip(&db.data)
+            .filter(|(p, _)| p.is_finite())
+            .map(|(p, q)| (f64::from(*p) - f64::from(*q)).abs() / f64::from(*p))
+            .collect();
+        rel.sort_by(f64::total_cmp);
+        let p99 = rel[rel.len() * 99 / 100];
+        assert!(p99 < 0.005, "pose {k}: depth p99 relative difference {p99:.5}");
+        let (ta, tb) = (detect(&ga, a.width, a.height), detect(&gb, b.width, b.height));
+        assert_eq!(ta.len(), tb.len(), "pose {k}");
+        assert!(k >= 3 || !ta.is_empty(), "pose {k} faces the tag");
+        eprintln!("pose {k}: mean grey difference {mean:.3}, depth p99 relative {p99:.5}, {} tags", ta.len());
+        for (p, q) in ta.iter().zip(&tb) {
+            assert_eq!((p.id, p.corners), (q.id, q.corners), "pose {k}: the tag is traced pixel by pixel");
+        }
+    }
+}
