@@ -1,6 +1,7 @@
 //! Flying the simulated mission: the lockstep form (simulated time, deterministic), and
 //! the summary both forms end with.
 
+use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -9,9 +10,10 @@ use serde::Serialize;
 
 use common::camera::CameraIntrinsics;
 use common::config::Config;
-use common::mission::{MissionState, OperatorCommand, Outcome};
+use common::frames::BodyVelocitySetpoint;
+use common::mission::{MissionState, OperatorCommand, Outcome, VehicleRequest};
 use sim::arena::Arena;
-use sim::lockstep::{Lockstep, LockstepOptions, SimCamera};
+use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
 use sim::vehicle::{Collision, GateCrossing};
 
 use crate::control::{ControlLoop, GrayView};
@@ -37,7 +39,8 @@ pub struct SimOptions {
     pub depth_rate_hz: f64,
     /// Time from a frame to its depth result, s (the network runs in parallel).
     pub depth_latency_s: f64,
-    /// Time from a frame to its setpoint, s (detection, IBVS, transport).
+    /// Time from a frame to its setpoint, s (detection, IBVS, transport). Longer than a
+    /// frame period, the next frame is rendered while this one is processed.
     pub processing_latency_s: f64,
     /// When the operator starts the mission, s after boot.
     pub start_at_s: f64,
@@ -57,7 +60,7 @@ impl SimOptions {
             camera_rate_hz: 30.0,
             depth_rate_hz: 10.0,
             depth_latency_s: 0.1,
-            processing_latency_s: 0.03,
+            processing_latency_s: 0.04,
             start_at_s: 3.0,
         }
     }
@@ -217,6 +220,37 @@ pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool)
 }
 
 /// Flies the mission in simulated time. `progress` receives human-readable lines.
+/// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
+/// setpoint and request to the link in the step that reaches its departure time.
+fn fly_frame(
+    ls: &mut Lockstep,
+    link: &mut Px4Link,
+    outbox: &mut VecDeque<(f64, Option<BodyVelocitySetpoint>, Vec<VehicleRequest>)>,
+    t: f64,
+    period: f64,
+) {
+    let chunks = 10;
+    for j in 1..=chunks {
+        let target = t + period * j as f64 / chunks as f64;
+        while outbox.front().is_some_and(|(at, _, _)| *at <= target + 1e-12) {
+            let Some((_, setpoint, requests)) = outbox.pop_front() else { break };
+            match setpoint {
+                Some(sp) => link.set_command(ls.now_s(), sp),
+                None => link.stop_stream(),
+            }
+            for r in &requests {
+                link.request(*r);
+            }
+        }
+        for m in ls.advance(target - ls.now_s()) {
+            link.on_message(ls.now_s(), 1, &m);
+        }
+        for m in link.poll(ls.now_s()) {
+            ls.send(m);
+        }
+    }
+}
+
 pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result<Summary> {
     let wall = Instant::now();
     let mut ls = Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() });
@@ -242,6 +276,15 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
     let mut next_status_s = 0.0;
     let mut timed_out = false;
 
+    // When the setpoint of frame k leaves after frame k + 1 is taken (latency longer than
+    // a frame period), frame k + 1 does not depend on frame k's control step, and the two
+    // run at once: the renderer on one thread, detection and the mission on this one. The
+    // data flow is the same either way, so a seed still replays bit for bit.
+    let overlap = opts.processing_latency_s >= period - 1e-9;
+    // Setpoints and requests waiting for their departure time.
+    let mut outbox: VecDeque<(f64, Option<BodyVelocitySetpoint>, Vec<VehicleRequest>)> = VecDeque::new();
+    let mut frame = camera.capture(&ls.px4.vehicle, 0.0, 0);
+
     loop {
         let t = frames as f64 * period;
         if t > opts.max_time_s {
@@ -256,7 +299,6 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
                 r.map_or_else(|e| format!("refused: {e}"), |_| "accepted".into())
             ));
         }
-        let frame = camera.capture(&ls.px4.vehicle, t, frames);
         // Depth runs beside the control loop; its result arrives after its latency.
         if frames % depth_every == 0 {
             pending_depth.push((t + opts.depth_latency_s, obstacles.report(&midas.map(&frame.depth), t)));
@@ -268,36 +310,43 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
             depth_results += 1;
             r
         });
-
-        let t0 = Instant::now();
-        let gray = frame.rgb.to_gray();
-        let view = GrayView { data: &gray, width: frame.rgb.width, height: frame.rgb.height };
-        let step = control.step(t, view, link.vehicle_state(), link.tilt(), obstacle.as_ref());
-        latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
-
-        // The setpoint leaves after the processing latency; the vehicle flies meanwhile.
-        let chunks = 10;
-        let send_at = t + opts.processing_latency_s;
-        let mut sent = false;
-        for j in 1..=chunks {
-            let target = t + period * j as f64 / chunks as f64;
-            if !sent && target >= send_at {
-                sent = true;
-                match step.output.setpoint {
-                    Some(sp) => link.set_command(ls.now_s(), sp),
-                    None => link.stop_stream(),
-                }
-                for r in &step.output.requests {
-                    link.request(*r);
-                }
-            }
-            for m in ls.advance(target - ls.now_s()) {
-                link.on_message(ls.now_s(), 1, &m);
-            }
-            for m in link.poll(ls.now_s()) {
-                ls.send(m);
-            }
+        // What the autopilot has reported by the time of this frame.
+        let (vehicle, tilt) = (link.vehicle_state(), link.tilt());
+        let mut control_step = |frame: &Frame| {
+            let t0 = Instant::now();
+            let gray = frame.rgb.to_gray();
+            let view = GrayView { data: &gray, width: frame.rgb.width, height: frame.rgb.height };
+            let step = control.step(t, view, vehicle, tilt, obstacle.as_ref());
+            (step, t0.elapsed().as_secs_f64() * 1000.0)
+        };
+        let (step, next_frame) = if overlap {
+            fly_frame(&mut ls, &mut link, &mut outbox, t, period);
+            let sequence = frames + 1;
+            let (vehicle_now, next_t) = (&ls.px4.vehicle, t + period);
+            let camera = &mut camera;
+            std::thread::scope(|scope| {
+                let render = std::thread::Builder::new()
+                    .name("lockstep-render".into())
+                    .spawn_scoped(scope, move || camera.capture(vehicle_now, next_t, sequence));
+                let step = control_step(&frame);
+                let next = match render {
+                    Ok(h) => h.join().map_err(|_| anyhow::anyhow!("the lockstep renderer panicked")),
+                    Err(e) => Err(anyhow::anyhow!("cannot start the lockstep renderer: {e}")),
+                };
+                next.map(|n| (step, n))
+            })?
+        } else {
+            let step = control_step(&frame);
+            outbox.push_back((t + opts.processing_latency_s, step.0.output.setpoint, step.0.output.requests.clone()));
+            fly_frame(&mut ls, &mut link, &mut outbox, t, period);
+            (step, camera.capture(&ls.px4.vehicle, t + period, frames + 1))
+        };
+        let (step, latency_ms) = step;
+        latencies_ms.push(latency_ms);
+        if overlap {
+            outbox.push_back((t + opts.processing_latency_s, step.output.setpoint, step.output.requests.clone()));
         }
+        frame = next_frame;
         for ev in link.take_events() {
             if let Some(l) = log.as_mut() {
                 l.event(t, &format!("link: {ev:?}"))?;

@@ -49,15 +49,33 @@ pub const AIR_COMPONENT: u8 = 191;
 pub const GCS_SYSTEM: u8 = 255;
 pub const GCS_COMPONENT: u8 = 190;
 
-/// Parses `HOST:PORT` (a name or an address), resolving names; the error says what is expected.
+/// Parses `HOST:PORT` (a name or an address), resolving names (IPv4 preferred); the error
+/// says what is expected.
 pub fn parse_socket_addr(text: &str) -> anyhow::Result<std::net::SocketAddr> {
     use std::net::ToSocketAddrs;
     let t = text.trim();
     if !t.contains(':') {
         anyhow::bail!("`{t}` is not HOST:PORT (e.g. 127.0.0.1:14600)");
     }
-    t.to_socket_addrs()
+    let all: Vec<std::net::SocketAddr> = t
+        .to_socket_addrs()
         .map_err(|e| anyhow::anyhow!("cannot resolve `{t}`: {e} (expected HOST:PORT, e.g. 127.0.0.1:14600)"))?
-        .next()
+        .collect();
+    // IPv4 first: `localhost` must meet `air`'s default 127.0.0.1.
+    all.iter()
+        .find(|a| a.is_ipv4())
+        .or(all.first())
+        .copied()
         .ok_or_else(|| anyhow::anyhow!("`{t}` resolves to no address"))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn addresses_parse_and_bad_ones_say_what_is_expected() {
+        assert_eq!(super::parse_socket_addr("localhost:14600").expect("resolves").to_string(), "127.0.0.1:14600");
+        assert!(super::parse_socket_addr("[::1]:5").expect("v6").is_ipv6());
+        let e = super::parse_socket_addr("14600").expect_err("no host").to_string();
+        assert!(e.contains("HOST:PORT"), "{e}");
+    }
 }

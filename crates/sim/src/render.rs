@@ -649,30 +649,21 @@ impl Renderer {
             Shape::Cylinder { x, y, .. } => ((x - pose.position.x).powi(2) + (y - pose.position.y).powi(2)).sqrt(),
         };
         order.sort_by(|a, b| dist(*a).total_cmp(&dist(*b)));
-        let (bounds, decals, order) = (&bounds, &decals, &order);
+        let vis = Visible { bounds, decals, order };
         // Linear colour in [0..3] and z-depth in [3], one pixel per element.
         let mut lin = vec![[0f32; 4]; w * h];
-        for_bands("render", self.threads, &mut lin, w, |v0, band| {
-            self.render_rows(pose, bounds, decals, order, v0, band)
-        });
+        for_bands("render", self.threads, &mut lin, w, |v0, band| self.render_rows(pose, &vis, v0, band));
         let image = post_process(&lin, w, h, &self.intrinsics, fx, self.threads);
         (image, DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() })
     }
 
-    fn render_rows(
-        &self,
-        pose: &CameraPose,
-        bounds: &[Option<Rect>],
-        decals: &[Option<Rect>],
-        order: &[u32],
-        v0: usize,
-        out: &mut [[f32; 4]],
-    ) {
+    fn render_rows(&self, pose: &CameraPose, vis: &Visible, v0: usize, out: &mut [[f32; 4]]) {
+        let (bounds, order) = (&vis.bounds[..], &vis.order[..]);
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
         let rows = out.len() / w.max(1);
         let aligned = [w, h, v0, rows].iter().all(|n| n.is_multiple_of(BLOCK));
         if self.adaptive && aligned {
-            return self.render_blocks(pose, bounds, decals, order, v0, out);
+            return self.render_blocks(pose, vis, v0, out);
         }
         let mut row_shapes: Vec<u32> = Vec::new();
         for (dv, row) in out.chunks_mut(w).enumerate() {
@@ -692,15 +683,8 @@ impl Renderer {
     /// interpolated (colour bilinearly, depth as 1/z, which is linear across a plane); every
     /// other block is traced pixel by pixel. Blocks sit at fixed image positions, so the
     /// result does not depend on the thread count.
-    fn render_blocks(
-        &self,
-        pose: &CameraPose,
-        bounds: &[Option<Rect>],
-        decals: &[Option<Rect>],
-        order: &[u32],
-        v0: usize,
-        out: &mut [[f32; 4]],
-    ) {
+    fn render_blocks(&self, pose: &CameraPose, vis: &Visible, v0: usize, out: &mut [[f32; 4]]) {
+        let (bounds, decals, order) = (&vis.bounds[..], &vis.decals[..], &vis.order[..]);
         let w = self.intrinsics.width as usize;
         let gw = w / BLOCK + 1;
         let r = &pose.r_world_cam;
@@ -731,21 +715,26 @@ impl Renderer {
                     && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
                     && cands.iter().all(|&k| k == c[0].shape)
                     && decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
-                for dv in 0..BLOCK {
-                    let row = &mut out[(jb * BLOCK + dv) * w..(jb * BLOCK + dv + 1) * w];
-                    for du in 0..BLOCK {
-                        row[ub + du] = if uniform {
-                            let (a, b) = (du as f64 / BLOCK as f64, dv as f64 / BLOCK as f64);
-                            let k = [(1.0 - a) * (1.0 - b), a * (1.0 - b), (1.0 - a) * b, a * b];
-                            let mut px = [0f32; 4];
-                            for ch in 0..3 {
-                                px[ch] = (0..4).map(|q| k[q] * c[q].colour[ch]).sum::<f64>() as f32;
-                            }
-                            px[3] = (1.0 / (0..4).map(|q| k[q] / c[q].t).sum::<f64>()) as f32;
-                            px
-                        } else {
-                            self.pixel(pose, ub + du, vb + dv, bounds, &cands)
-                        };
+                if uniform {
+                    // Corner values: linear colour and inverse depth (linear across a plane).
+                    let v: [[f32; 4]; 4] =
+                        c.map(|h| [h.colour[0] as f32, h.colour[1] as f32, h.colour[2] as f32, (1.0 / h.t) as f32]);
+                    for dv in 0..BLOCK {
+                        let b = dv as f32 / BLOCK as f32;
+                        let row = &mut out[(jb * BLOCK + dv) * w + ub..(jb * BLOCK + dv) * w + ub + BLOCK];
+                        let left: [f32; 4] = std::array::from_fn(|ch| v[0][ch] + b * (v[2][ch] - v[0][ch]));
+                        let right: [f32; 4] = std::array::from_fn(|ch| v[1][ch] + b * (v[3][ch] - v[1][ch]));
+                        for (du, px) in row.iter_mut().enumerate() {
+                            let a = du as f32 / BLOCK as f32;
+                            let q: [f32; 4] = std::array::from_fn(|ch| left[ch] + a * (right[ch] - left[ch]));
+                            *px = [q[0], q[1], q[2], 1.0 / q[3]];
+                        }
+                    }
+                } else {
+                    for dv in 0..BLOCK {
+                        for du in 0..BLOCK {
+                            out[(jb * BLOCK + dv) * w + ub + du] = self.pixel(pose, ub + du, vb + dv, bounds, &cands);
+                        }
                     }
                 }
             }
@@ -843,6 +832,14 @@ impl Renderer {
 /// Whether a shape's bounds reach the rectangle (x0, x1, y0, y1).
 fn overlaps(bounds: Option<Rect>, r: Rect) -> bool {
     bounds.is_some_and(|b| r.1 >= b.0 && r.0 <= b.1 && r.3 >= b.2 && r.2 <= b.3)
+}
+
+/// What one frame can see: each shape's and each tag's bounds, and the shapes in view
+/// from near to far.
+struct Visible {
+    bounds: Vec<Option<Rect>>,
+    decals: Vec<Option<Rect>>,
+    order: Vec<u32>,
 }
 
 /// A rectangle (x0, x1, y0, y1) in undistorted normalized image coordinates.
