@@ -33,8 +33,11 @@ impl Link {
         let bind = if target.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
         let socket = UdpSocket::bind(bind).context("opening a UDP socket")?;
         socket.set_nonblocking(true)?;
+        // Each ground station signs on its own link id (air's is 1), so two of them at once
+        // are two signing streams, and neither one's timestamps look like replays of the other's.
+        let link_id = 2 + (std::process::id() % 253) as u8;
         let codec = match key {
-            Some(k) => Codec::signed(k, 2, GCS_SYSTEM, GCS_COMPONENT),
+            Some(k) => Codec::signed(k, link_id, GCS_SYSTEM, GCS_COMPONENT),
             None => Codec::insecure(GCS_SYSTEM, GCS_COMPONENT),
         };
         Ok(Link { socket, target, codec, next_heartbeat_s: 0.0 })

@@ -76,7 +76,7 @@ pub fn draw(f: &mut Frame, app: &App, now_s: f64, theme: Theme) {
         return;
     }
     let [top, middle, events, footer] =
-        Layout::vertical([Constraint::Length(5), Constraint::Length(10), Constraint::Min(3), Constraint::Length(1)])
+        Layout::vertical([Constraint::Length(6), Constraint::Length(10), Constraint::Min(3), Constraint::Length(1)])
             .areas(area);
     let [link, vehicle, mission] =
         Layout::horizontal([Constraint::Length(24), Constraint::Length(22), Constraint::Min(32)]).areas(top);
@@ -117,6 +117,7 @@ fn draw_link(f: &mut Frame, area: Rect, app: &App, now_s: f64, theme: Theme) {
         (s.ground_rx_unsigned + s.ground_rx_bad_signature + s.ground_rx_malformed).to_string()
     });
     lines.push(Line::from(format!("rej air {rejected} here {}", app.rx.rx_rejected())));
+    lines.push(Line::from(format!("air hb {}", age(app.air_heartbeat_s, now_s))));
     let t = Block::bordered().title(Line::from(format!(" Link {} ", app.target.trim_start_matches("udp:"))));
     f.render_widget(Paragraph::new(lines).block(t), area);
 }
@@ -145,6 +146,7 @@ fn draw_vehicle(f: &mut Frame, area: Rect, app: &App, now_s: f64, theme: Theme) 
         Line::from(vec![armed, Span::raw(format!(" {}", groundlink::px4::mode_name(v.custom_mode)))]),
         Line::from(battery),
         Line::from(format!("{alt}{ground}")),
+        Line::from(format!("r {:+.0} p {:+.0} y {:+.0} deg", v.roll_deg, v.pitch_deg, v.yaw_deg)),
     ];
     f.render_widget(Paragraph::new(lines).block(block), area);
 }
@@ -171,6 +173,17 @@ fn draw_mission(f: &mut Frame, area: Rect, app: &App, now_s: f64, theme: Theme) 
         Line::from(first),
         second,
         Line::from(format!("v {:+.2} {:+.2} {:+.2} r {:+.2}", s.command[0], s.command[1], s.command[2], s.command[3])),
+        Line::from(match &app.air_stats {
+            Some((_, l)) => {
+                let hb = if l.autopilot_heartbeat_age_ms == u32::MAX {
+                    "never".to_string()
+                } else {
+                    format!("{:.1} s", f64::from(l.autopilot_heartbeat_age_ms) / 1000.0)
+                };
+                format!("setpoints {:.0} Hz  PX4 hb {hb}", l.setpoint_rate_hz)
+            }
+            None => String::new(),
+        }),
     ];
     f.render_widget(Paragraph::new(lines).block(block), area);
 }

@@ -65,17 +65,25 @@ fn flying_app(signed: bool) -> App {
                 ..Default::default()
             };
             feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::HEARTBEAT(hb).into());
+            feed(&mut app, t, AIR_COMPONENT, MavMessage::HEARTBEAT(HEARTBEAT_DATA::default()).into());
             let sys = SYS_STATUS_DATA { voltage_battery: 16_300, battery_remaining: 87, ..Default::default() };
             feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::SYS_STATUS(sys).into());
             let ext =
                 EXTENDED_SYS_STATE_DATA { landed_state: MavLandedState::MAV_LANDED_STATE_IN_AIR, ..Default::default() };
             feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::EXTENDED_SYS_STATE(ext).into());
-            let stats = IBVS_LINK_STATS_DATA { ground_rx_ok: i, ground_rx_bad_signature: 2, ..Default::default() };
+            let stats = IBVS_LINK_STATS_DATA {
+                ground_rx_ok: i,
+                ground_rx_bad_signature: 2,
+                setpoint_rate_hz: 30.0,
+                autopilot_heartbeat_age_ms: 400,
+                ..Default::default()
+            };
             feed(&mut app, t, AIR_COMPONENT, Ibvs::IBVS_LINK_STATS(stats).into());
         }
         let pos = LOCAL_POSITION_NED_DATA { z: -1.2, ..Default::default() };
         feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::LOCAL_POSITION_NED(pos).into());
-        feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::ATTITUDE(ATTITUDE_DATA::default()).into());
+        let att = ATTITUDE_DATA { roll: 0.05, pitch: -0.1, yaw: 0.3, ..Default::default() };
+        feed(&mut app, t, AUTOPILOT_COMPONENT, MavMessage::ATTITUDE(att).into());
         for (_, text) in texts.iter().filter(|(at, _)| *at == i) {
             let st = STATUSTEXT_DATA { severity: MavSeverity::MAV_SEVERITY_INFO, text: (*text).into() };
             feed(&mut app, t, AIR_COMPONENT, MavMessage::STATUSTEXT(st).into());
@@ -131,6 +139,9 @@ fn main_screen() {
         "signed",
         "rej air 2",
         "alt 1.20 m air",
+        "y +17 deg",
+        "setpoints 30 Hz  PX4 hb 0.4 s",
+        "air hb 0.1 s",
     ] {
         assert!(t.contains(want), "main screen shows {want:?}:\n{t}");
     }
