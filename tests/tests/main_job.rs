@@ -1,27 +1,26 @@
 //! The main job as the README runs it: `air sim` in real time, the simulated PX4 on
 //! loopback over UDP, the default arena end to end.
 
-use tests::run;
+use std::process::Command;
+
+use tests::bin;
 
 #[test]
 fn air_sim_flies_the_default_arena_in_real_time() {
     let dir = std::env::temp_dir().join(format!("ibvs-main-job-{}", std::process::id()));
     let json = dir.with_extension("json");
-    let (code, out, err) = run(
-        "air",
-        "air",
-        &[
-            "sim",
-            "--headless",
-            "--run-dir",
-            dir.to_str().expect("utf8"),
-            "--summary-json",
-            json.to_str().expect("utf8"),
-            "--max-time-s",
-            "150",
-        ],
-    );
-    assert_eq!(code, 0, "{out}\n{err}");
+    // As the README runs it (ground link open), but with its key in a folder of its own.
+    let output = Command::new(bin("air", "air"))
+        .args(["sim", "--headless", "--max-time-s", "150"])
+        .arg("--run-dir")
+        .arg(&dir)
+        .arg("--summary-json")
+        .arg(&json)
+        .env("XDG_CONFIG_HOME", dir.with_extension("config"))
+        .output()
+        .expect("air sim");
+    let (out, err) = (String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert!(output.status.success(), "{out}\n{err}");
     assert!(out.contains("outcome:") && out.contains("run folder:"), "{out}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("summary")).expect("json");
     assert_eq!(s["mode"], "real-time");
@@ -32,4 +31,9 @@ fn air_sim_flies_the_default_arena_in_real_time() {
     for f in ["config.toml", "telemetry.csv", "events.log", "summary.json"] {
         assert!(dir.join(f).exists(), "{f} in the run folder");
     }
+    assert!(
+        dir.with_extension("config").join("ibvs-drone/ground.key").exists()
+            || err.contains("ground link is not opened"),
+        "the ground link was opened with a fresh key:\n{err}"
+    );
 }
