@@ -572,7 +572,9 @@ pub fn run(
         {
             mission_started = true;
             let r = control.mission.command(clock.now_s(), OperatorCommand::Start);
-            mission_start_s = Some(clock.now_s());
+            if r.is_ok() {
+                mission_start_s = Some(clock.now_s());
+            }
             progress(&format!(
                 "[{:7.2} s] start: {}",
                 clock.now_s() - started_s,
@@ -620,7 +622,11 @@ pub fn run(
             }
         }
         if let Some(g) = &ground {
-            let l = lock(&link);
+            // Copied out so the link's mutex is not held while the snapshot is built.
+            let (autopilot, setpoints_sent) = {
+                let l = lock(&link);
+                (l.autopilot, l.setpoints_sent)
+            };
             let now = clock.now_s();
             g.publish(Snapshot {
                 status: crate::ground::mission_status(
@@ -637,10 +643,10 @@ pub fn run(
                     rates.depth_hz,
                     rates.camera_hz,
                 ),
-                autopilot: l.autopilot,
-                autopilot_heartbeat_age_s: l.autopilot.heartbeat_s.map(|h| now - h),
+                autopilot,
+                autopilot_heartbeat_age_s: autopilot.heartbeat_s.map(|h| now - h),
                 frames_dropped: camera.frames.dropped(),
-                setpoint_rate_hz: rates.setpoints(now, l.setpoints_sent),
+                setpoint_rate_hz: rates.setpoints(now, setpoints_sent),
             });
         }
         log.row(&step.row(t, m, obstacle.as_ref(), vehicle))?;
