@@ -226,7 +226,10 @@ struct Server {
 impl Server {
     fn turn(&mut self) {
         let mut buf = [0u8; 2048];
-        while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
+        // At most 64 datagrams a turn: a flood (say, from a wrong key) cannot starve what
+        // air sends.
+        for _ in 0..64 {
+            let Ok((n, from)) = self.socket.recv_from(&mut buf) else { break };
             self.receive(&buf[..n], from);
         }
         let peer = lock(&self.shared).peer;
