@@ -49,7 +49,7 @@ impl BareDetector {
             (*td).quad_decimate = 1.0;
             (*td).quad_sigma = 0.0;
             (*td).nthreads = 1;
-            (*td).refine_edges = true;
+            (*td).refine_edges = 1;
             let im = apriltag_sys::image_u8_create_alignment(w as u32, h as u32, 96);
             let stride = (*im).stride as usize;
             for y in 0..h {

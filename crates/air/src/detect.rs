@@ -32,6 +32,12 @@ pub struct DetectorConfig {
     pub min_decision_margin: f32,
     /// Largest number of corrected bits accepted (0..=2 for tag36h11).
     pub max_hamming: u8,
+    /// Smallest difference between the white and the black of a candidate quad's
+    /// neighbourhood, grey levels (the C library's `qtp.min_white_black_diff`, default 5
+    /// there). Regions with less contrast are not segmented at all, which removes most of
+    /// the candidate quads that floor and wall texture make; a printed tag has about 200
+    /// levels at nominal exposure, so 25 still finds one at an eighth of that.
+    pub min_white_black_diff: u8,
 }
 
 impl Default for DetectorConfig {
@@ -44,6 +50,7 @@ impl Default for DetectorConfig {
             refine_edges: true,
             min_decision_margin: 20.0,
             max_hamming: 1,
+            min_white_black_diff: 25,
         }
     }
 }
@@ -66,7 +73,31 @@ impl DetectorConfig {
         if self.max_hamming > 2 {
             return Err(format!("detector.max_hamming = {} must be 0, 1 or 2 for tag36h11", self.max_hamming));
         }
+        if self.min_white_black_diff > 128 {
+            return Err(format!(
+                "detector.min_white_black_diff = {} must be in 0..=128 grey levels (a tag with less contrast than \
+                 that between its black and white is still a tag)",
+                self.min_white_black_diff
+            ));
+        }
         Ok(())
+    }
+}
+
+/// Sets the C detector's `qtp.min_white_black_diff`. The `apriltag` crate's
+/// `set_thresholds` would write every quad threshold, and it stores an angle where the C
+/// code expects that angle's cosine (`cos_critical_rad`), so this one field is written
+/// directly.
+#[allow(unsafe_code)]
+fn with_min_white_black_diff(detector: apriltag::Detector, diff: u8) -> apriltag::Detector {
+    let ptr = detector.into_raw();
+    // SAFETY: `into_raw` hands over the only pointer to a live, valid apriltag_detector_t
+    // (of the apriltag-sys copy the `apriltag` crate links, which is this crate's
+    // apriltag-sys); one plain int field is written, and `from_raw` takes ownership back,
+    // so the detector is destroyed exactly once, by its Drop.
+    unsafe {
+        (*ptr.as_ptr()).qtp.min_white_black_diff = std::ffi::c_int::from(diff);
+        apriltag::Detector::from_raw(ptr.as_ptr())
     }
 }
 
@@ -105,6 +136,7 @@ impl TagDetector {
         inner.set_sigma(config.blur_sigma);
         inner.set_thread_number(config.threads);
         inner.set_refine_edges(config.refine_edges);
+        let inner = with_min_white_black_diff(inner, config.min_white_black_diff);
         Ok(TagDetector { inner, config, image: None })
     }
 

@@ -33,7 +33,8 @@ impl TagPattern {
             }
             let result = if id < (*fam).ncodes {
                 let black_cells = (*fam).width_at_border as usize;
-                let im = sys::apriltag_to_image(fam, id);
+                // id < ncodes (587), so it fits the C int.
+                let im = sys::apriltag_to_image(fam, id.try_into().unwrap_or(0));
                 if im.is_null() {
                     None
                 } else {
