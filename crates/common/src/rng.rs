@@ -39,6 +39,15 @@ impl SplitMix64 {
         (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
     }
 
+    /// Approximately standard normal: the sum of four 16-bit uniforms from one draw
+    /// (Irwin-Hall), scaled to unit variance. Bounded at ±2√3; a few times cheaper than
+    /// [`SplitMix64::normal`], for per-pixel noise.
+    pub fn approx_normal(&mut self) -> f64 {
+        let r = self.next_u64();
+        let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
+        (s as f64 / 65535.0 - 2.0) * 3f64.sqrt()
+    }
+
     /// An independent stream derived from this one (for per-subsystem noise).
     pub fn fork(&mut self) -> SplitMix64 {
         SplitMix64::new(self.next_u64())
@@ -56,6 +65,23 @@ mod tests {
         for _ in 0..100 {
             assert_eq!(a.next_u64(), b.next_u64());
         }
+    }
+
+    #[test]
+    fn approx_normal_has_unit_moments_and_bounds() {
+        let mut r = SplitMix64::new(3);
+        let n = 100_000;
+        let (mut s, mut ss) = (0.0, 0.0);
+        for _ in 0..n {
+            let g = r.approx_normal();
+            assert!(g.abs() <= 2.0 * 3f64.sqrt() + 1e-12, "{g}");
+            s += g;
+            ss += g * g;
+        }
+        let mean = s / n as f64;
+        let var = ss / n as f64 - mean * mean;
+        assert!(mean.abs() < 0.01, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.02, "variance {var}");
     }
 
     #[test]

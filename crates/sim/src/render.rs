@@ -127,8 +127,31 @@ struct Hit {
     surface: u64,
 }
 
+/// Where a ray enters a shape: the geometry that shading the winner needs, so that the
+/// nearest shape's slab test is not run twice.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    t: f64,
+    /// A box's face: axis * 2 + whether the ray entered through the positive side.
+    face: u8,
+    /// Ray origin and direction in the box's frame (n, u, up).
+    lo: [f64; 3],
+    ld: [f64; 3],
+}
+
 /// `Hit::surface` of a miss.
 const NO_SURFACE: u64 = u64::MAX;
+
+/// What a ray that meets nothing sees.
+const MISS: Hit = Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false, shape: u32::MAX, surface: NO_SURFACE };
+
+/// `Hit::surface` of the room: this bit, the face (axis * 2 + whether the ray runs toward
+/// +axis) in the low byte, and on the floor the checker tile above it.
+const ROOM_SURFACE: u64 = 1 << 62;
+/// The bits of a surface id that name a room face (the tile left out).
+const ROOM_FACE_BITS: u64 = (1 << 63) | ROOM_SURFACE | 0xFF;
+/// The floor (z = 0, reached by rays running toward +z), any tile.
+const FLOOR_SURFACE: u64 = ROOM_SURFACE | (2 * 2 + 1);
 
 /// The arena turned into shapes, plus the room.
 #[derive(Debug, Clone)]
@@ -153,6 +176,15 @@ struct NoiseTable {
 const NOISE_CELLS: usize = 64;
 const NOISE_RES: usize = 4;
 const NOISE_N: usize = NOISE_CELLS * NOISE_RES;
+const _: () = assert!(NOISE_N.is_power_of_two());
+
+/// `x.floor() as i64` without the library call that `floor` is on a baseline x86-64 target
+/// (no SSE4.1), for the values a scene has (far inside the i64 range).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - i64::from(i as f64 > x)
+}
 
 impl NoiseTable {
     fn new() -> NoiseTable {
@@ -168,11 +200,12 @@ impl NoiseTable {
     /// Noise in [0, 1] at lattice coordinates (x, y).
     fn at(&self, x: f64, y: f64) -> f64 {
         let (fx, fy) = (x * NOISE_RES as f64, y * NOISE_RES as f64);
-        let (xi, yi) = (fx.floor(), fy.floor());
-        let (ax, ay) = (fx - xi, fy - yi);
-        let m = NOISE_N as i64;
-        let (x0, y0) = ((xi as i64).rem_euclid(m) as usize, (yi as i64).rem_euclid(m) as usize);
-        let (x1, y1) = ((x0 + 1) % NOISE_N, (y0 + 1) % NOISE_N);
+        let (xi, yi) = (floor_i64(fx), floor_i64(fy));
+        let (ax, ay) = (fx - xi as f64, fy - yi as f64);
+        // NOISE_N is a power of two: masking is the Euclidean remainder.
+        const MASK: i64 = NOISE_N as i64 - 1;
+        let (x0, y0) = ((xi & MASK) as usize, (yi & MASK) as usize);
+        let (x1, y1) = ((x0 + 1) & MASK as usize, (y0 + 1) & MASK as usize);
         let s = |x: usize, y: usize| f64::from(self.samples[y * NOISE_N + x]);
         let top = s(x0, y0) * (1.0 - ax) + s(x1, y0) * ax;
         let bottom = s(x0, y1) * (1.0 - ax) + s(x1, y1) * ax;
@@ -180,6 +213,8 @@ impl NoiseTable {
     }
 }
 
+/// Lattice of the floor's value noise, metres.
+const FLOOR_NOISE_M: f64 = 0.05;
 const FLOOR: Material = Material { colour: [0.55, 0.52, 0.48], texture: Texture::Checker };
 const WALL: Material = Material { colour: [0.70, 0.72, 0.74], texture: Texture::Grain(0.08) };
 const CEILING: Material = Material { colour: [0.8, 0.8, 0.8], texture: Texture::Plain };
@@ -216,15 +251,34 @@ impl Scene {
         }
     }
 
+    /// The size of the finest detail of the texture `hit` landed on, metres (the lattice
+    /// of its value noise; infinite for a plain surface).
+    fn detail_m(&self, hit: &Hit) -> f64 {
+        let material = match self.shapes.get(hit.shape as usize) {
+            Some(Shape::Box(b)) => &b.material,
+            Some(Shape::Cylinder { material, .. }) => material,
+            None if hit.surface & ROOM_FACE_BITS == FLOOR_SURFACE => &FLOOR,
+            None if hit.surface & ROOM_FACE_BITS == ROOM_SURFACE | (2 * 2) => &CEILING,
+            None => &WALL,
+        };
+        match material.texture {
+            Texture::Plain => f64::INFINITY,
+            Texture::Checker => FLOOR_NOISE_M,
+            Texture::Grain(scale) => scale,
+        }
+    }
+
+    /// The floor's checker at (x, y): 1 on even tiles, 0.62 on odd ones.
+    fn checker(&self, x: f64, y: f64) -> f64 {
+        let (cx, cy) = (floor_i64(x / self.floor_tile_m), floor_i64(y / self.floor_tile_m));
+        if (cx + cy) & 1 == 0 { 1.0 } else { 0.62 }
+    }
+
     fn shade(&self, m: &Material, p: &Vector3<f64>, normal: &Vector3<f64>) -> [f64; 3] {
         let tex = match m.texture {
             Texture::Plain => 1.0,
             Texture::Checker => {
-                let tile = self.floor_tile_m;
-                let cx = (p.x / tile).floor() as i64;
-                let cy = (p.y / tile).floor() as i64;
-                let base = if (cx + cy).rem_euclid(2) == 0 { 1.0 } else { 0.62 };
-                base * (0.92 + 0.08 * self.noise.at(p.x / 0.05, p.y / 0.05))
+                self.checker(p.x, p.y) * (0.92 + 0.08 * self.noise.at(p.x / FLOOR_NOISE_M, p.y / FLOOR_NOISE_M))
             }
             Texture::Grain(scale) => {
                 // Choose the two coordinates that vary on this surface.
@@ -244,8 +298,8 @@ impl Scene {
         [m.colour[0] * k, m.colour[1] * k, m.colour[2] * k]
     }
 
-    /// The room hit (floor, ceiling or a wall) from inside the room.
-    fn room_hit(&self, o: &Vector3<f64>, d: &Vector3<f64>, shade: bool) -> Option<Hit> {
+    /// Where a ray from inside the room leaves it: (t, axis, sign of the ray along it).
+    fn room_exit(&self, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<(f64, usize, f64)> {
         let mut best: Option<(f64, usize, f64)> = None;
         for axis in 0..3 {
             if d[axis].abs() < 1e-12 {
@@ -257,10 +311,11 @@ impl Scene {
                 best = Some((t, axis, d[axis].signum()));
             }
         }
-        let (t, axis, sign) = best?;
-        if !shade {
-            return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: u32::MAX, surface: NO_SURFACE });
-        }
+        best
+    }
+
+    /// The shaded room hit (floor, ceiling or a wall) of [`Scene::room_exit`]'s answer.
+    fn room_hit(&self, o: &Vector3<f64>, d: &Vector3<f64>, (t, axis, sign): (f64, usize, f64)) -> Hit {
         let p = o + d * t;
         let mut normal = Vector3::zeros();
         normal[axis] = -sign;
@@ -269,20 +324,20 @@ impl Scene {
             (2, false) => &CEILING,
             _ => &WALL,
         };
-        // Room faces are 1 << 62 | face; the floor adds its checker tile.
-        let mut surface = (1u64 << 62) | (axis as u64 * 2 + u64::from(sign > 0.0));
+        let mut surface = ROOM_SURFACE | (axis as u64 * 2 + u64::from(sign > 0.0));
         if material.texture == Texture::Checker {
-            let cx = (p.x / self.floor_tile_m).floor() as i64 as u64 & 0xFFFF;
-            let cy = (p.y / self.floor_tile_m).floor() as i64 as u64 & 0xFFFF;
+            let cx = floor_i64(p.x / self.floor_tile_m) as u64 & 0xFFFF;
+            let cy = floor_i64(p.y / self.floor_tile_m) as u64 & 0xFFFF;
             surface |= (cx << 8) | (cy << 24);
         }
-        Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: u32::MAX, surface })
+        Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: u32::MAX, surface }
     }
 
-    fn shape_hit(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64, shade: bool) -> Option<Hit> {
+    /// Where the ray `o + t d` enters shape `s` before `t_max`, if it does.
+    fn shape_entry(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Entry> {
         match s {
-            Shape::Box(b) => box_hit(self, b, o, d, t_max, shade),
-            Shape::Cylinder { x, y, radius, height, material } => {
+            Shape::Box(b) => box_entry(b, o, d, t_max),
+            Shape::Cylinder { x, y, radius, height, .. } => {
                 let (ox, oy) = (o.x - x, o.y - y);
                 let a = d.x * d.x + d.y * d.y;
                 if a < 1e-14 {
@@ -294,43 +349,44 @@ impl Scene {
                 if disc < 0.0 {
                     return None;
                 }
-                let sq = disc.sqrt();
-                let t = (-bq - sq) / a;
+                let t = (-bq - disc.sqrt()) / a;
                 if t <= 1e-9 || t >= t_max {
                     return None;
                 }
-                let p = o + d * t;
-                if p.z > 0.0 || p.z < -height {
-                    return None;
-                }
-                if !shade {
-                    return Some(Hit { t, colour: [0.0; 3], on_tag: false, shape: 0, surface: 0 });
-                }
-                let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
-                Some(Hit { t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0, surface: 0 })
+                let z = o.z + d.z * t;
+                (z <= 0.0 && z >= -height).then_some(Entry { t, face: 0, lo: [0.0; 3], ld: [0.0; 3] })
             }
         }
+    }
+
+    /// The shaded hit of shape `i` at its entry `e` (from [`Scene::shape_entry`]).
+    fn shade_entry(&self, i: u32, e: &Entry, o: &Vector3<f64>, d: &Vector3<f64>) -> Hit {
+        let h = match &self.shapes[i as usize] {
+            Shape::Box(b) => box_shade(self, b, e, o, d),
+            Shape::Cylinder { x, y, radius, material, .. } => {
+                let p = o + d * e.t;
+                let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
+                Hit { t: e.t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0, surface: 0 }
+            }
+        };
+        Hit { shape: i, surface: (u64::from(i) << 8) | h.surface, ..h }
     }
 
     /// Nearest hit among the room and the listed shapes.
     /// Geometry first, then shading of the winner only.
     fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> Hit {
-        let miss = Hit { t: f64::INFINITY, colour: [0.0; 3], on_tag: false, shape: u32::MAX, surface: NO_SURFACE };
-        let mut best_t = self.room_hit(o, d, false).map_or(f64::INFINITY, |h| h.t);
-        let mut best_shape = None;
+        let room = self.room_exit(o, d);
+        let mut best_t = room.map_or(f64::INFINITY, |r| r.0);
+        let mut best = None;
         for &i in candidates {
-            if let Some(h) = self.shape_hit(&self.shapes[i as usize], o, d, best_t, false) {
-                best_t = h.t;
-                best_shape = Some(i);
+            if let Some(e) = self.shape_entry(&self.shapes[i as usize], o, d, best_t) {
+                best_t = e.t;
+                best = Some((i, e));
             }
         }
-        match best_shape {
-            None => self.room_hit(o, d, true).unwrap_or(miss),
-            Some(i) => self.shape_hit(&self.shapes[i as usize], o, d, f64::INFINITY, true).map_or(miss, |h| Hit {
-                shape: i,
-                surface: (u64::from(i) << 8) | h.surface,
-                ..h
-            }),
+        match best {
+            None => room.map_or(MISS, |r| self.room_hit(o, d, r)),
+            Some((i, e)) => self.shade_entry(i, &e, o, d),
         }
     }
 
@@ -357,9 +413,9 @@ impl Scene {
         if u.abs() > half || up.abs() > half {
             return None;
         }
-        let n = decal.pattern.cells as f64;
-        let col = (((u + half) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
-        let row = (((half - up) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+        let (n, cells) = (decal.pattern.cells as f64, decal.pattern.cells as i64);
+        let col = floor_i64(((u + half) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
+        let row = floor_i64(((half - up) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
         let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
         // The face's outward normal is -n.
         let normal = Vector3::new(-b.cos, -b.sin, 0.0);
@@ -389,10 +445,7 @@ impl Scene {
             if u.abs() > half || up.abs() > half {
                 return None;
             }
-            Some((
-                (((u + half) / decal.printed_m) * n).floor() as i64,
-                (((half - up) / decal.printed_m) * n).floor() as i64,
-            ))
+            Some((floor_i64(((u + half) / decal.printed_m) * n), floor_i64(((half - up) / decal.printed_m) * n)))
         };
         let first = cell(&corners[0]);
         first.is_some() && corners[1..].iter().all(|c| cell(c) == first)
@@ -430,7 +483,8 @@ fn gate_boxes(g: &Gate) -> Vec<YawBox> {
     ]
 }
 
-fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64, shade: bool) -> Option<Hit> {
+/// Where the ray `o + t d` enters box `b` before `t_max` (slab test in the box's frame).
+fn box_entry(b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Entry> {
     // World -> local (n, u, up): n = (cos, sin, 0), u = (-sin, cos, 0), up = -z.
     let rel = o - b.centre;
     let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
@@ -466,10 +520,14 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
         return None;
     }
     // Face id: the axis and side it was entered through.
-    let face = axis_near as u64 * 2 + u64::from(sign_near > 0.0);
-    if !shade {
-        return Some(Hit { t: t_near, colour: [0.0; 3], on_tag: false, shape: 0, surface: face });
-    }
+    Some(Entry { t: t_near, face: axis_near as u8 * 2 + u8::from(sign_near > 0.0), lo, ld })
+}
+
+/// The shaded hit of box `b` at its entry `e`.
+fn box_shade(scene: &Scene, b: &YawBox, e: &Entry, o: &Vector3<f64>, d: &Vector3<f64>) -> Hit {
+    let (t_near, lo, ld) = (e.t, e.lo, e.ld);
+    let (axis_near, sign_near) = (usize::from(e.face / 2), if e.face % 2 == 1 { 1.0 } else { -1.0 });
+    let face = u64::from(e.face);
     let local_normal = {
         let mut n = [0.0; 3];
         n[axis_near] = sign_near;
@@ -491,16 +549,16 @@ fn box_hit(scene: &Scene, b: &YawBox, o: &Vector3<f64>, d: &Vector3<f64>, t_max:
         let half = decal.printed_m / 2.0;
         if u.abs() <= half && up.abs() <= half {
             // Cell (row from the top, column from the left as the drone sees it).
-            let n = decal.pattern.cells as f64;
-            let col = (((u + half) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
-            let row = (((half - up) / decal.printed_m) * n).floor().clamp(0.0, n - 1.0) as usize;
+            let (n, cells) = (decal.pattern.cells as f64, decal.pattern.cells as i64);
+            let col = floor_i64(((u + half) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
+            let row = floor_i64(((half - up) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
             let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
             let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
             let k = v * lit.max(0.6) * scene.brightness;
-            return Some(Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0, surface: face });
+            return Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0, surface: face };
         }
     }
-    Some(Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0, surface: face })
+    Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0, surface: face }
 }
 
 /// Smooth value noise in [0, 1] on a unit lattice that repeats every `period` cells.
@@ -535,6 +593,14 @@ pub struct Renderer {
     grid_rays: Vec<(f64, f64)>,
     /// The normalized rectangle each block covers, row by row of blocks.
     block_footprints: Vec<Rect>,
+    /// The same for the coarse blocks (`2 * BLOCK` square).
+    coarse_footprints: Vec<Rect>,
+    /// Unit-variance sensor noise samples (more than a row's worth); each row of a frame
+    /// reads a stretch of it from a start its seed picks, which costs a load per pixel
+    /// instead of a random draw.
+    sensor_noise: Vec<f32>,
+    /// The linear frame buffer, kept between frames.
+    scratch: Scratch,
     /// Samples per axis over a pixel that sees a tag.
     pub supersample: usize,
     /// Worker threads for one frame.
@@ -544,8 +610,44 @@ pub struct Renderer {
     pub adaptive: bool,
 }
 
+/// A buffer a renderer reuses from frame to frame (a clone starts without one).
+#[derive(Debug, Default)]
+struct Scratch(std::sync::Mutex<Vec<[f32; 4]>>);
+
+impl Clone for Scratch {
+    fn clone(&self) -> Self {
+        Scratch::default()
+    }
+}
+
+impl Scratch {
+    /// The buffer, `n` long (last frame's contents, zero beyond them); a renderer used
+    /// from two threads at once gives the second a new one.
+    fn take(&self, n: usize) -> Vec<[f32; 4]> {
+        let mut v = self.0.try_lock().map(|mut g| std::mem::take(&mut *g)).unwrap_or_default();
+        v.resize(n, [0.0; 4]);
+        v
+    }
+
+    fn put(&self, v: Vec<[f32; 4]>) {
+        if let Ok(mut g) = self.0.try_lock() {
+            *g = v;
+        }
+    }
+}
+
 /// Edge of the blocks of adaptive sampling, pixels.
 pub const BLOCK: usize = 4;
+
+/// A shape counts as behind a block's surface patch when its nearest point is farther
+/// than this times the patch's farthest corner. The margin covers what the corners miss:
+/// the lens bends a block's edges a little, and a cylinder's side bulges toward the camera
+/// (which only brings the patch nearer).
+const BEHIND_MARGIN: f64 = 1.05;
+
+/// A coarse block is filled from its corners only where its diagonal on the surface is at
+/// most this fraction of the texture's finest detail.
+const COARSE_DETAIL: f64 = 0.5;
 
 impl Renderer {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
@@ -570,6 +672,12 @@ impl Renderer {
             corner_rays,
             grid_rays,
             block_footprints: Vec::new(),
+            coarse_footprints: Vec::new(),
+            scratch: Scratch::default(),
+            sensor_noise: {
+                let mut rng = common::rng::SplitMix64::new(0x5E_4503);
+                (0..(1 << 16).max(4 * w)).map(|_| rng.approx_normal() as f32).collect()
+            },
             supersample: 4,
             threads,
             adaptive: true,
@@ -577,6 +685,11 @@ impl Renderer {
         r.block_footprints = (0..h / BLOCK)
             .flat_map(|j| (0..w / BLOCK).map(move |i| (i, j)))
             .map(|(i, j)| r.footprint(i * BLOCK, j * BLOCK, BLOCK, BLOCK))
+            .collect();
+        let c = 2 * BLOCK;
+        r.coarse_footprints = (0..h / c)
+            .flat_map(|j| (0..w / c).map(move |i| (i, j)))
+            .map(|(i, j)| r.footprint(i * c, j * c, c, c))
             .collect();
         r
     }
@@ -591,9 +704,10 @@ impl Renderer {
     /// of a convex polytope is the hull of its corners' images); a cylinder is bounded by
     /// the prism on a circumscribed 16-gon. Working before distortion avoids the lens
     /// model's behaviour far outside the image.
-    fn normalized_bounds(&self, pose: &CameraPose) -> (Vec<Option<Rect>>, Vec<Option<Rect>>) {
-        let mut shapes = Vec::with_capacity(self.scene.shapes.len());
-        let mut decals = Vec::with_capacity(self.scene.shapes.len());
+    fn normalized_bounds(&self, pose: &CameraPose) -> Visible {
+        let n = self.scene.shapes.len();
+        let (mut bounds, mut nearest, mut decals) =
+            (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
         for s in &self.scene.shapes {
             let (corners, decal): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = match s {
                 Shape::Box(b) => {
@@ -630,40 +744,64 @@ impl Renderer {
                     (c, Vec::new())
                 }
             };
-            shapes.push(project_bounds(pose, &corners));
-            decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal) });
+            let b = project_bounds(pose, &corners);
+            bounds.push(b.map(|(r, _)| r));
+            nearest.push(b.map_or(f64::INFINITY, |(_, z)| z));
+            decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal).map(|(r, _)| r) });
         }
-        (shapes, decals)
+        // Front to back, so that the nearest hit is found early and farther shapes exit
+        // their slab test at once.
+        let mut order: Vec<u32> = (0..n as u32).filter(|&i| bounds[i as usize].is_some()).collect();
+        order.sort_by(|a, b| nearest[*a as usize].total_cmp(&nearest[*b as usize]));
+        Visible { bounds, nearest, decals, order }
     }
 
     /// Renders the RGB frame and the depth buffer seen from `pose`.
     pub fn render(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
-        let (bounds, decals) = self.normalized_bounds(pose);
-        // Front to back, so that the nearest hit is found early and farther shapes exit
-        // their slab test at once.
-        let mut order: Vec<u32> =
-            (0..self.scene.shapes.len() as u32).filter(|&i| bounds[i as usize].is_some()).collect();
-        let dist = |i: u32| match &self.scene.shapes[i as usize] {
-            Shape::Box(b) => (b.centre - pose.position).norm(),
-            Shape::Cylinder { x, y, .. } => ((x - pose.position.x).powi(2) + (y - pose.position.y).powi(2)).sqrt(),
-        };
-        order.sort_by(|a, b| dist(*a).total_cmp(&dist(*b)));
-        let vis = Visible { bounds, decals, order };
-        // Linear colour in [0..3] and z-depth in [3], one pixel per element.
-        let mut lin = vec![[0f32; 4]; w * h];
-        for_bands("render", self.threads, &mut lin, w, |v0, band| self.render_rows(pose, &vis, v0, band));
-        let image = post_process(&lin, w, h, &self.intrinsics, fx, self.threads);
-        (image, DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() })
+        let pose = *pose;
+        let vis = self.normalized_bounds(&pose);
+        let mut coarse = Vec::new();
+        if self.adaptive && [w, h].iter().all(|n| n.is_multiple_of(2 * BLOCK)) {
+            // The corners of the coarse blocks, traced once (bands share their edges).
+            let (gw, cw) = (w / BLOCK + 1, w / (2 * BLOCK) + 1);
+            coarse = vec![MISS; cw * (h / (2 * BLOCK) + 1)];
+            self.in_bands("grid", &mut coarse, cw, |j0, rows| {
+                let mut cands = Vec::new();
+                for (dj, row) in rows.chunks_mut(cw).enumerate() {
+                    for (i, hit) in row.iter_mut().enumerate() {
+                        let (x, y) = self.grid_rays[2 * (j0 + dj) * gw + 2 * i];
+                        *hit = self.trace_ray(&pose, &vis, x, y, &mut cands);
+                    }
+                }
+            });
+        }
+        // Linear colour in [0..3] and z-depth in [3], one pixel per element. Every pixel is
+        // written, so last frame's buffer serves as it is.
+        let mut lin = self.scratch.take(w * h);
+        self.in_bands("render", &mut lin, w, |v0, band| self.render_rows(&pose, &vis, &coarse, v0, band));
+        let depth = DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() };
+        let image = post_process(&lin, w, h, &self.intrinsics, fx, self);
+        self.scratch.put(lin);
+        (image, depth)
     }
 
-    fn render_rows(&self, pose: &CameraPose, vis: &Visible, v0: usize, out: &mut [[f32; 4]]) {
+    /// The hit of the ray through undistorted normalized point (x, y) (`cands` is scratch).
+    fn trace_ray(&self, pose: &CameraPose, vis: &Visible, x: f64, y: f64, cands: &mut Vec<u32>) -> Hit {
+        cands.clear();
+        cands.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], (x, x, y, y))));
+        self.scene.trace(&pose.position, &(pose.r_world_cam * Vector3::new(x, y, 1.0)), cands)
+    }
+
+    /// Rows `v0..` of the linear frame; `coarse` holds the hits at the corners of the coarse
+    /// blocks (`2 * BLOCK` square), row by row, when sampling is adaptive.
+    fn render_rows(&self, pose: &CameraPose, vis: &Visible, coarse: &[Hit], v0: usize, out: &mut [[f32; 4]]) {
         let (bounds, order) = (&vis.bounds[..], &vis.order[..]);
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
         let rows = out.len() / w.max(1);
-        let aligned = [w, h, v0, rows].iter().all(|n| n.is_multiple_of(BLOCK));
-        if self.adaptive && aligned {
-            return self.render_blocks(pose, vis, v0, out);
+        let aligned = [w, h, v0, rows].iter().all(|n| n.is_multiple_of(2 * BLOCK));
+        if self.adaptive && aligned && !coarse.is_empty() {
+            return self.render_blocks(pose, vis, coarse, v0, out);
         }
         let mut row_shapes: Vec<u32> = Vec::new();
         for (dv, row) in out.chunks_mut(w).enumerate() {
@@ -677,69 +815,185 @@ impl Renderer {
         }
     }
 
-    /// Adaptive sampling: trace the corners of `BLOCK` x `BLOCK` blocks; a block whose four
-    /// corners hit one convex surface patch (one box face, the cylinder side, one room face
-    /// and floor tile), no tag, and whose footprint no other shape's bounds reach is
-    /// interpolated (colour bilinearly, depth as 1/z, which is linear across a plane); every
-    /// other block is traced pixel by pixel. Blocks sit at fixed image positions, so the
-    /// result does not depend on the thread count.
-    fn render_blocks(&self, pose: &CameraPose, vis: &Visible, v0: usize, out: &mut [[f32; 4]]) {
-        let (bounds, decals, order) = (&vis.bounds[..], &vis.decals[..], &vis.order[..]);
+    /// Adaptive sampling, coarse to fine: trace the corners of `2 * BLOCK` square blocks;
+    /// a block that [`Renderer::fill_block`] can fill from its corners is done; any other is
+    /// split into four `BLOCK` blocks (five more traces, shared with the neighbours), which
+    /// are filled the same way or, failing that, traced pixel by pixel. Blocks sit at fixed
+    /// image positions, so the result does not depend on the thread count.
+    fn render_blocks(&self, pose: &CameraPose, vis: &Visible, coarse_hits: &[Hit], v0: usize, out: &mut [[f32; 4]]) {
         let w = self.intrinsics.width as usize;
         let gw = w / BLOCK + 1;
-        let r = &pose.r_world_cam;
-        let o = pose.position;
         let mut cands: Vec<u32> = Vec::new();
-        let trace_grid_row = |j: usize, cands: &mut Vec<u32>| -> Vec<Hit> {
-            (0..gw)
-                .map(|i| {
-                    let (x, y) = self.grid_rays[j * gw + i];
-                    cands.clear();
-                    cands.extend(order.iter().copied().filter(|&k| overlaps(bounds[k as usize], (x, x, y, y))));
-                    self.scene.trace(&o, &(r * Vector3::new(x, y, 1.0)), cands)
-                })
-                .collect()
+        // The fine grid point (i, j) (every BLOCK pixels), traced once.
+        let trace_at = |i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
+            let (x, y) = self.grid_rays[j * gw + i];
+            self.trace_ray(pose, vis, x, y, cands)
         };
-        let mut top = trace_grid_row(v0 / BLOCK, &mut cands);
+        let cw = w / (2 * BLOCK) + 1;
+        let get = |row: &mut Vec<Option<Hit>>, i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
+            *row[i].get_or_insert_with(|| trace_at(i, j, cands))
+        };
         let rows = out.len() / w;
-        for jb in 0..rows / BLOCK {
-            let vb = v0 + jb * BLOCK;
-            let bottom = trace_grid_row(vb / BLOCK + 1, &mut cands);
-            for ib in 0..w / BLOCK {
-                let ub = ib * BLOCK;
-                let fp = self.block_footprints[(vb / BLOCK) * (w / BLOCK) + ib];
-                cands.clear();
-                cands.extend(order.iter().copied().filter(|&k| overlaps(bounds[k as usize], fp)));
-                let c = [&top[ib], &top[ib + 1], &bottom[ib], &bottom[ib + 1]];
-                let uniform = c[0].surface != NO_SURFACE
-                    && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
-                    && cands.iter().all(|&k| k == c[0].shape)
-                    && decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
-                if uniform {
-                    // Corner values: linear colour and inverse depth (linear across a plane).
-                    let v: [[f32; 4]; 4] =
-                        c.map(|h| [h.colour[0] as f32, h.colour[1] as f32, h.colour[2] as f32, (1.0 / h.t) as f32]);
-                    for dv in 0..BLOCK {
-                        let b = dv as f32 / BLOCK as f32;
-                        let row = &mut out[(jb * BLOCK + dv) * w + ub..(jb * BLOCK + dv) * w + ub + BLOCK];
-                        let left: [f32; 4] = std::array::from_fn(|ch| v[0][ch] + b * (v[2][ch] - v[0][ch]));
-                        let right: [f32; 4] = std::array::from_fn(|ch| v[1][ch] + b * (v[3][ch] - v[1][ch]));
-                        for (du, px) in row.iter_mut().enumerate() {
-                            let a = du as f32 / BLOCK as f32;
-                            let q: [f32; 4] = std::array::from_fn(|ch| left[ch] + a * (right[ch] - left[ch]));
-                            *px = [q[0], q[1], q[2], 1.0 / q[3]];
-                        }
-                    }
-                } else {
-                    for dv in 0..BLOCK {
-                        for du in 0..BLOCK {
-                            out[(jb * BLOCK + dv) * w + ub + du] = self.pixel(pose, ub + du, vb + dv, bounds, &cands);
+        let coarse = 2 * BLOCK;
+        // Fine grid rows at the top, middle and bottom of the current row of coarse blocks.
+        let mut grid: [Vec<Option<Hit>>; 3] = std::array::from_fn(|_| vec![None; gw]);
+        for jc in 0..rows / coarse {
+            let vc = v0 + jc * coarse;
+            let j0 = vc / BLOCK;
+            if jc == 0 {
+                for i in (0..gw).step_by(2) {
+                    grid[0][i] = coarse_hits.get((j0 / 2) * cw + i / 2).copied();
+                }
+            } else {
+                // The bottom row of the blocks above is this row's top.
+                grid.swap(0, 2);
+            }
+            grid[1].fill(None);
+            grid[2].fill(None);
+            for i in (0..gw).step_by(2) {
+                grid[2][i] = coarse_hits.get((j0 / 2 + 1) * cw + i / 2).copied();
+            }
+            for ic in 0..w / coarse {
+                let (uc, i0) = (ic * coarse, 2 * ic);
+                let corners = [i0, i0 + 2].map(|i| grid[0][i].unwrap_or(MISS));
+                let corners = [corners[0], corners[1], grid[2][i0].unwrap_or(MISS), grid[2][i0 + 2].unwrap_or(MISS)];
+                let fp = self.coarse_footprints[(vc / coarse) * (w / coarse) + ic];
+                let g = [(i0, j0), (i0 + 2, j0), (i0, j0 + 2), (i0 + 2, j0 + 2)];
+                if self.fill_block(pose, vis, &corners, g, fp, (uc, vc), (uc, jc * coarse), coarse, w, out, &mut cands)
+                {
+                    continue;
+                }
+                for (dj, di) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    let (i, ub, vb) = (i0 + di, uc + di * BLOCK, vc + dj * BLOCK);
+                    let [g0, g1, g2] = &mut grid;
+                    let (upper, lower) = if dj == 0 { (g0, g1) } else { (g1, g2) };
+                    let (jt, jb) = (j0 + dj, j0 + dj + 1);
+                    let c = [
+                        get(upper, i, jt, &mut cands),
+                        get(upper, i + 1, jt, &mut cands),
+                        get(lower, i, jb, &mut cands),
+                        get(lower, i + 1, jb, &mut cands),
+                    ];
+                    let fp = self.block_footprints[(vb / BLOCK) * (w / BLOCK) + i];
+                    let local = (ub, jc * coarse + dj * BLOCK);
+                    let g = [(i, jt), (i + 1, jt), (i, jb), (i + 1, jb)];
+                    if !self.fill_block(pose, vis, &c, g, fp, (ub, vb), local, BLOCK, w, out, &mut cands) {
+                        for dv in 0..BLOCK {
+                            for du in 0..BLOCK {
+                                out[(local.1 + dv) * w + ub + du] =
+                                    self.pixel(pose, ub + du, vb + dv, &vis.bounds, &cands);
+                            }
                         }
                     }
                 }
             }
-            top = bottom;
         }
+    }
+
+    /// Fills the `n` x `n` block at image pixel `at` (at `local` in `out`, rows of `w`) from
+    /// its corner hits `c` at fine grid points `grid` (top-left, top-right, bottom-left,
+    /// bottom-right; the right and bottom ones are the first pixels of the next blocks) and
+    /// footprint `fp`, when that is exact enough:
+    /// - the corners hit one convex surface patch (one box face, the cylinder side, one room
+    ///   face and floor tile), no tag, and no other shape that could be in front reaches
+    ///   the block: colour is interpolated bilinearly and depth as 1/z (linear across a
+    ///   plane);
+    /// - the corners are on the floor, on different tiles, with nothing in front: the
+    ///   checker and the depth are exact at every pixel, the rest of the shading is
+    ///   interpolated.
+    ///
+    /// Otherwise it returns false and leaves `cands` holding the shapes that reach the block.
+    #[allow(clippy::too_many_arguments)]
+    fn fill_block(
+        &self,
+        pose: &CameraPose,
+        vis: &Visible,
+        c: &[Hit; 4],
+        grid: [(usize, usize); 4],
+        fp: Rect,
+        at: (usize, usize),
+        local: (usize, usize),
+        n: usize,
+        w: usize,
+        out: &mut [[f32; 4]],
+        cands: &mut Vec<u32>,
+    ) -> bool {
+        cands.clear();
+        cands.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], fp)));
+        // A shape whose nearest point is beyond the patch cannot hide any of it.
+        let far = c.iter().map(|h| h.t).fold(0.0, f64::max) * BEHIND_MARGIN;
+        if !cands.iter().all(|&k| k == c[0].shape || vis.nearest[k as usize] > far) {
+            return false;
+        }
+        let (o, r) = (pose.position, &pose.r_world_cam);
+        let gw = w / BLOCK + 1;
+        let points: [Vector3<f64>; 4] = std::array::from_fn(|k| {
+            let (x, y) = self.grid_rays[grid[k].1 * gw + grid[k].0];
+            o + r * Vector3::new(x, y, 1.0) * c[k].t
+        });
+        // Interpolated shading keeps texture detail only where the block spans a fraction
+        // of it; finer blocks (`BLOCK`) are left to the tests' tolerance.
+        if n > BLOCK
+            && c[0].surface != NO_SURFACE
+            && (points[0] - points[3]).norm().max((points[1] - points[2]).norm())
+                > COARSE_DETAIL * self.scene.detail_m(&c[0])
+        {
+            return false;
+        }
+        let rows = |dv: usize| (local.1 + dv) * w + local.0..(local.1 + dv) * w + local.0 + n;
+        let uniform = c[0].surface != NO_SURFACE
+            && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
+            && vis.decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
+        if uniform {
+            let v: [[f32; 4]; 4] =
+                c.map(|h| [h.colour[0] as f32, h.colour[1] as f32, h.colour[2] as f32, (1.0 / h.t) as f32]);
+            let step = 1.0 / n as f32;
+            for dv in 0..n {
+                let b = dv as f32 * step;
+                let left: [f32; 4] = std::array::from_fn(|ch| v[0][ch] + b * (v[2][ch] - v[0][ch]));
+                let right: [f32; 4] = std::array::from_fn(|ch| v[1][ch] + b * (v[3][ch] - v[1][ch]));
+                let delta: [f32; 4] = std::array::from_fn(|ch| (right[ch] - left[ch]) * step);
+                for (du, px) in out[rows(dv)].iter_mut().enumerate() {
+                    let a = du as f32;
+                    *px = [
+                        left[0] + a * delta[0],
+                        left[1] + a * delta[1],
+                        left[2] + a * delta[2],
+                        1.0 / (left[3] + a * delta[3]),
+                    ];
+                }
+            }
+            return true;
+        }
+        if !c.iter().all(|h| h.surface & ROOM_FACE_BITS == FLOOR_SURFACE) {
+            return false;
+        }
+        let floor_z = self.scene.room_max.z;
+        let ray = |u: usize, v: usize| {
+            let (x, y) = self.centre_rays[v * w + u];
+            r * Vector3::new(x, y, 1.0)
+        };
+        // The shading apart from the checker, at the corners.
+        let v: [[f32; 4]; 4] = std::array::from_fn(|k| {
+            let base = self.scene.checker(points[k].x, points[k].y);
+            [c[k].colour[0] / base, c[k].colour[1] / base, c[k].colour[2] / base, 0.0].map(|x| x as f32)
+        });
+        for dv in 0..n {
+            for du in 0..n {
+                let (u, vp) = (at.0 + du, at.1 + dv);
+                let d = ray(u, vp);
+                let px = &mut out[(local.1 + dv) * w + local.0 + du];
+                if d.z <= 1e-9 {
+                    *px = self.pixel(pose, u, vp, &vis.bounds, cands);
+                    continue;
+                }
+                let t = (floor_z - o.z) / d.z;
+                let base = self.scene.checker(o.x + d.x * t, o.y + d.y * t) as f32;
+                let q = bilinear(&v, du, dv, n);
+                *px = [q[0] * base, q[1] * base, q[2] * base, t as f32];
+            }
+        }
+        true
     }
 
     /// The rectangle in normalized coordinates that pixels `u0..u0+nu` x `v0..v0+nv` cover
@@ -829,6 +1083,26 @@ impl Renderer {
     }
 }
 
+/// A grey level rounded to the nearest 8-bit value (saturating). Adding 2^23 leaves the
+/// rounded integer in the low mantissa bits, which is much cheaper than a float-to-int
+/// conversion with Rust's saturation checks in the post-processing loop.
+#[inline]
+fn quantize(g: f32) -> u8 {
+    ((g.clamp(0.0, 255.0) + 8_388_608.0).to_bits() & 0xFF) as u8
+}
+
+/// Bilinear interpolation at pixel (du, dv) of a block between its corner values
+/// (top-left, top-right, bottom-left, bottom-right).
+#[inline]
+fn bilinear(v: &[[f32; 4]; 4], du: usize, dv: usize, n: usize) -> [f32; 4] {
+    let (a, b) = (du as f32 / n as f32, dv as f32 / n as f32);
+    std::array::from_fn(|ch| {
+        let left = v[0][ch] + b * (v[2][ch] - v[0][ch]);
+        let right = v[1][ch] + b * (v[3][ch] - v[1][ch]);
+        left + a * (right - left)
+    })
+}
+
 /// Whether a shape's bounds reach the rectangle (x0, x1, y0, y1).
 fn overlaps(bounds: Option<Rect>, r: Rect) -> bool {
     bounds.is_some_and(|b| r.1 >= b.0 && r.0 <= b.1 && r.3 >= b.2 && r.2 <= b.3)
@@ -838,6 +1112,9 @@ fn overlaps(bounds: Option<Rect>, r: Rect) -> bool {
 /// from near to far.
 struct Visible {
     bounds: Vec<Option<Rect>>,
+    /// The smallest camera z of each shape (its nearest point's depth; infinite when out
+    /// of view).
+    nearest: Vec<f64>,
     decals: Vec<Option<Rect>>,
     order: Vec<u32>,
 }
@@ -845,17 +1122,20 @@ struct Visible {
 /// A rectangle (x0, x1, y0, y1) in undistorted normalized image coordinates.
 type Rect = (f64, f64, f64, f64);
 
-/// The rectangle that holds the image of the convex hull of `corners` (`None`: wholly
-/// behind the camera). The part behind the near plane z = 5 cm is clipped off: the hull of
-/// the corners in front and of every corner-to-corner segment's crossing of the plane is
-/// the clipped solid's hull, so the bound stays exact for a box near or beside the camera.
-fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<Rect> {
+/// The rectangle that holds the image of the convex hull of `corners`, and the hull's
+/// smallest camera z (`None`: wholly behind the camera). The part behind the near plane
+/// z = 5 cm is clipped off: the hull of the corners in front and of every corner-to-corner
+/// segment's crossing of the plane is the clipped solid's hull, so the bound stays exact
+/// for a box near or beside the camera.
+fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<(Rect, f64)> {
     const NEAR: f64 = 0.05;
     let cam: Vec<Vector3<f64>> = corners.iter().map(|c| pose.to_camera(c)).collect();
     let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut z_min = f64::INFINITY;
     let mut take = |x: f64, y: f64, z: f64| {
         let (x, y) = (x / z, y / z);
         b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+        z_min = z_min.min(z);
     };
     let mut any = false;
     for (i, p) in cam.iter().enumerate() {
@@ -870,127 +1150,132 @@ fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<Rect> {
             }
         }
     }
-    any.then_some(b)
+    any.then_some((b, z_min))
 }
 
-/// Runs `job(first_row, rows)` over bands of `BAND_ROWS` whole rows of `data` (rows of
-/// `row_len` elements) on up to `threads` named threads, the bands dealt out in turn so
-/// that the cheap (walls, ceiling) and costly (floor, gates, tags) parts of a frame are
-/// shared evenly. Deterministic: the result never depends on how many threads ran. If a
-/// worker cannot start, its bands run on this thread.
-fn for_bands<T: Send>(
-    name: &str,
-    threads: usize,
-    data: &mut [T],
-    row_len: usize,
-    job: impl Fn(usize, &mut [T]) + Sync,
-) {
-    let rows = data.len() / row_len.max(1);
-    let threads = threads.clamp(1, rows.div_ceil(BAND_ROWS).max(1));
-    let mut failed = false;
-    {
-        let mut dealt: Vec<Bands<T>> = (0..threads).map(|_| Vec::new()).collect();
-        for (k, band) in data.chunks_mut(BAND_ROWS * row_len.max(1)).enumerate() {
-            dealt[k % threads].push((k * BAND_ROWS, band));
-        }
-        let slots: Vec<std::sync::Mutex<Option<Bands<T>>>> =
-            dealt.into_iter().map(|b| std::sync::Mutex::new(Some(b))).collect();
-        let take = |i: usize| slots[i].lock().ok().and_then(|mut s| s.take());
-        let run = |bands: Bands<T>| {
-            for (v0, band) in bands {
-                job(v0, band);
+impl Renderer {
+    /// Runs `job(first_row, rows)` over bands of `BAND_ROWS` whole rows of `data` (rows of
+    /// `row_len` elements) on up to `threads` named threads. Each thread takes the next
+    /// band not yet taken, so a thread that shares its core with other work (the control
+    /// loop, in lockstep) does less of the frame instead of holding the others up.
+    /// Deterministic: a band's result depends on its rows only, never on which thread ran
+    /// it. If a worker cannot start, the others (this thread at least) take its share; if
+    /// one panics, the whole job runs again on this thread.
+    ///
+    /// The helpers are started per call. Helpers kept for the renderer's life were tried
+    /// and made `air sim --lockstep --headless` slower on the 2-core machine this was
+    /// measured on (about 4.0x real time against 4.8x, more CPU time too): with the control
+    /// loop beside the renderer, a third always-ready thread costs more in shared-core
+    /// slowdown than it saves.
+    fn in_bands<T: Send>(&self, name: &str, data: &mut [T], row_len: usize, job: impl Fn(usize, &mut [T]) + Sync) {
+        let row_len = row_len.max(1);
+        let rows = data.len() / row_len;
+        let threads = self.threads.clamp(1, rows.div_ceil(BAND_ROWS).max(1));
+        if threads == 1 {
+            for (k, band) in data.chunks_mut(BAND_ROWS * row_len).enumerate() {
+                job(k * BAND_ROWS, band);
             }
-        };
-        std::thread::scope(|scope| {
-            let mut handles = Vec::new();
-            for i in 1..threads {
-                let (take, run) = (&take, &run);
-                let spawned = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, move || {
-                    if let Some(b) = take(i) {
-                        run(b);
-                    }
-                });
-                if let Ok(h) = spawned {
-                    handles.push(h);
+            return;
+        }
+        let mut failed = false;
+        {
+            let queue: std::sync::Mutex<Vec<(usize, &mut [T])>> = std::sync::Mutex::new(
+                data.chunks_mut(BAND_ROWS * row_len).enumerate().map(|(k, b)| (k * BAND_ROWS, b)).rev().collect(),
+            );
+            let next = || queue.lock().ok().and_then(|mut q| q.pop());
+            let run = || {
+                while let Some((v0, band)) = next() {
+                    job(v0, band);
                 }
-            }
-            if let Some(b) = take(0) {
-                run(b);
-            }
-            for h in handles {
-                failed |= h.join().is_err();
-            }
-        });
-        // The bands of a worker that could not start run here.
-        for i in 0..threads {
-            if let Some(b) = take(i) {
-                run(b);
-            }
+            };
+            std::thread::scope(|scope| {
+                let mut handles = Vec::new();
+                for i in 1..threads {
+                    let run = &run;
+                    if let Ok(h) = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, run) {
+                        handles.push(h);
+                    }
+                }
+                run();
+                for h in handles {
+                    failed |= h.join().is_err();
+                }
+            });
+            // A poisoned queue (a worker panicked while holding it) leaves bands behind.
+            failed |= queue.lock().map_or(true, |q| !q.is_empty());
         }
-    }
-    if failed {
-        // A worker panicked part-way: do the whole job again on this thread.
-        for (k, band) in data.chunks_mut(BAND_ROWS * row_len.max(1)).enumerate() {
-            job(k * BAND_ROWS, band);
+        if failed {
+            for (k, band) in data.chunks_mut(BAND_ROWS * row_len).enumerate() {
+                job(k * BAND_ROWS, band);
+            }
         }
     }
 }
 
-/// One thread's share of [`for_bands`]: (first row, rows) pairs.
-type Bands<'a, T> = Vec<(usize, &'a mut [T])>;
-
-/// Rows per band of [`for_bands`]; a multiple of [`BLOCK`].
+/// Rows per band of [`Renderer::in_bands`]; a multiple of [`BLOCK`].
 const BAND_ROWS: usize = 2 * BLOCK;
 
 /// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
 /// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
 /// are where the geometry puts them. Noise is seeded per row, so any thread count gives
 /// the same image.
-fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects, threads: usize) -> RgbImage {
+fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects, r: &Renderer) -> RgbImage {
     // Image motion during the exposure from the camera's rotation (small-angle): rotation
     // about camera y moves the image along u, about x along v.
     let du = -k.fx * fx.angular_velocity_cam.y * fx.exposure_time_s;
     let dv = k.fy * fx.angular_velocity_cam.x * fx.exposure_time_s;
     let blur_len = du.hypot(dv);
     let taps = if blur_len > 0.5 { (blur_len.ceil() as usize + 1).min(32) } else { 1 };
-    // Irwin-Hall of four 16-bit uniforms: mean 2, variance 1/3.
-    let noise_scale = (fx.noise_sigma * 3f64.sqrt()) as f32;
-    let inv_u16 = 1.0 / 65535.0f32;
+    let sigma = fx.noise_sigma as f32;
     let gain = fx.exposure as f32 * 255.0;
     // Linear values above this saturate.
     let white = 1.0 / fx.exposure.max(1e-6) as f32;
+    // Where each tap samples, relative to the pixel (nearest pixel along the blur).
+    let offsets: Vec<(isize, isize)> = (0..taps)
+        .map(|t| {
+            let s = if taps == 1 { 0.0 } else { t as f64 / (taps - 1) as f64 - 0.5 };
+            ((s * du + 0.5).floor() as isize, (s * dv + 0.5).floor() as isize)
+        })
+        .collect();
+    let inv_taps = 1.0 / taps as f32;
     let mut out = RgbImage::new(w, h);
-    for_bands("post", threads, &mut out.data, w * 3, |v0, band| {
-        for (dv_row, row) in band.chunks_mut(w * 3).enumerate() {
+    let table = &r.sensor_noise[..];
+    r.in_bands("post", &mut out.data, w * 3, |v0, band| {
+        let mut blurred = vec![[0f32; 3]; if taps == 1 { 0 } else { w }];
+        for (dv_row, row) in band.chunks_exact_mut(w * 3).enumerate() {
             let v = v0 + dv_row;
+            // The row's noise: a stretch of the table from a seeded start.
             let mut rng = common::rng::SplitMix64::new(fx.seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            for u in 0..w {
-                let p = if taps == 1 {
-                    let q = lin[v * w + u];
-                    [q[0], q[1], q[2]]
-                } else {
-                    let mut acc = [0f32; 3];
-                    for t in 0..taps {
-                        let s = t as f64 / (taps - 1) as f64 - 0.5;
-                        let su = (u as f64 + s * du + 0.5).clamp(0.0, (w - 1) as f64) as usize;
-                        let sv = (v as f64 + s * dv + 0.5).clamp(0.0, (h - 1) as f64) as usize;
-                        let q = lin[sv * w + su];
-                        for c in 0..3 {
-                            acc[c] += q[c];
-                        }
+            let start = (rng.next_u64() % (table.len() - w + 1) as u64) as usize;
+            let noise = &table[start..start + w];
+            if taps > 1 {
+                blurred.fill([0.0; 3]);
+                for &(ou, ov) in &offsets {
+                    let sv = (v as isize + ov).clamp(0, h as isize - 1) as usize;
+                    let src = &lin[sv * w..(sv + 1) * w];
+                    for (u, acc) in blurred.iter_mut().enumerate() {
+                        let q = src[(u as isize + ou).clamp(0, w as isize - 1) as usize];
+                        acc[0] += q[0] * inv_taps;
+                        acc[1] += q[1] * inv_taps;
+                        acc[2] += q[2] * inv_taps;
                     }
-                    acc.map(|c| c / taps as f32)
-                };
-                let n = if fx.noise_sigma > 0.0 {
-                    let r = rng.next_u64();
-                    let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
-                    (s as f32 * inv_u16 - 2.0) * noise_scale
-                } else {
-                    0.0
-                };
-                for c in 0..3 {
-                    let g = p[c].clamp(0.0, white) * gain + n;
-                    row[u * 3 + c] = (g + 0.5).clamp(0.0, 255.0) as u8;
+                }
+            }
+            let sharp = &lin[v * w..(v + 1) * w];
+            let pixels = row.chunks_exact_mut(3).zip(noise);
+            if taps == 1 {
+                for ((px, n), q) in pixels.zip(sharp) {
+                    let n = n * sigma;
+                    px[0] = quantize(q[0].min(white) * gain + n);
+                    px[1] = quantize(q[1].min(white) * gain + n);
+                    px[2] = quantize(q[2].min(white) * gain + n);
+                }
+            } else {
+                for ((px, n), q) in pixels.zip(&blurred) {
+                    let n = n * sigma;
+                    px[0] = quantize(q[0].min(white) * gain + n);
+                    px[1] = quantize(q[1].min(white) * gain + n);
+                    px[2] = quantize(q[2].min(white) * gain + n);
                 }
             }
         }
