@@ -3,6 +3,7 @@
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::time::Instant;
 
 use anyhow::Result;
@@ -14,7 +15,7 @@ use common::frames::BodyVelocitySetpoint;
 use common::mission::{MissionState, OperatorCommand, Outcome, VehicleRequest};
 use sim::arena::Arena;
 use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
-use sim::vehicle::{Collision, GateCrossing};
+use sim::vehicle::{Collision, GateCrossing, Vehicle};
 
 use crate::control::{ControlLoop, GrayView};
 use crate::detect::DetectorConfig;
@@ -222,6 +223,75 @@ pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool)
 /// Flies the mission in simulated time. `progress` receives human-readable lines.
 /// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
 /// setpoint and request to the link in the step that reaches its departure time.
+/// The lockstep camera on a thread of its own for the whole run: a frame is asked for
+/// with the vehicle's pose and collected later, so that rendering overlaps the control
+/// step. Starting a thread per frame instead costs about 2 ms a frame here (the new thread
+/// waits to be placed on the idle core).
+struct CameraThread {
+    jobs: Option<SyncSender<CaptureJob>>,
+    frames: Receiver<Frame>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+/// What [`CameraThread`] renders from: the body pose and rates at the frame's time.
+struct CaptureJob {
+    position: nalgebra::Vector3<f64>,
+    rpy: [f64; 3],
+    rates: nalgebra::Vector3<f64>,
+    time_s: f64,
+    sequence: u64,
+}
+
+impl CameraThread {
+    fn start(mut camera: SimCamera) -> Result<CameraThread> {
+        let (jobs, job_rx) = sync_channel::<CaptureJob>(1);
+        let (frame_tx, frames) = sync_channel::<Frame>(1);
+        let handle = std::thread::Builder::new()
+            .name("lockstep-render".into())
+            .spawn(move || {
+                while let Ok(j) = job_rx.recv() {
+                    let frame = camera.capture_at(j.position, j.rpy, j.rates, j.time_s, j.sequence);
+                    if frame_tx.send(frame).is_err() {
+                        break;
+                    }
+                }
+            })
+            .map_err(|e| anyhow::anyhow!("cannot start the lockstep renderer: {e}"))?;
+        Ok(CameraThread { jobs: Some(jobs), frames, handle: Some(handle) })
+    }
+
+    /// Starts rendering what the camera on `vehicle` sees at `time_s`.
+    fn request(&self, vehicle: &Vehicle, time_s: f64, sequence: u64) -> Result<()> {
+        let (roll, pitch, yaw) = vehicle.euler();
+        let job = CaptureJob {
+            position: vehicle.body.position,
+            rpy: [roll, pitch, yaw],
+            rates: vehicle.body.rates,
+            time_s,
+            sequence,
+        };
+        self.jobs
+            .as_ref()
+            .and_then(|j| j.send(job).ok())
+            .ok_or_else(|| anyhow::anyhow!("the lockstep renderer stopped (it panicked)"))
+    }
+
+    /// The frame last asked for.
+    fn collect(&self) -> Result<Frame> {
+        self.frames.recv().map_err(|_| anyhow::anyhow!("the lockstep renderer stopped (it panicked)"))
+    }
+}
+
+impl Drop for CameraThread {
+    fn drop(&mut self) {
+        // Closing the queue ends the thread's loop.
+        self.jobs = None;
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 fn fly_frame(
     ls: &mut Lockstep,
     link: &mut Px4Link,
@@ -254,7 +324,7 @@ fn fly_frame(
 pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result<Summary> {
     let wall = Instant::now();
     let mut ls = Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() });
-    let mut camera = SimCamera::new(opts.intrinsics.clone(), &opts.arena, opts.config.camera.mount(), opts.seed ^ 0xCA);
+    let camera = SimCamera::new(opts.intrinsics.clone(), &opts.arena, opts.config.camera.mount(), opts.seed ^ 0xCA);
     let mut midas = MidasLike::new(MidasLikeParams::default(), opts.seed ^ 0xDE);
     let obstacles = ObstacleDetector { mask: opts.config.avoidance.mask, decision: opts.config.avoidance.decision };
     let mut link = Px4Link::new(LinkParams::default());
@@ -283,7 +353,9 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
     let overlap = opts.processing_latency_s >= period - 1e-9;
     // Setpoints and requests waiting for their departure time.
     let mut outbox: VecDeque<(f64, Option<BodyVelocitySetpoint>, Vec<VehicleRequest>)> = VecDeque::new();
-    let mut frame = camera.capture(&ls.px4.vehicle, 0.0, 0);
+    let camera = CameraThread::start(camera)?;
+    camera.request(&ls.px4.vehicle, 0.0, 0)?;
+    let mut frame = camera.collect()?;
 
     loop {
         let t = frames as f64 * period;
@@ -299,49 +371,40 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
                 r.map_or_else(|e| format!("refused: {e}"), |_| "accepted".into())
             ));
         }
-        // Depth runs beside the control loop; its result arrives after its latency.
-        if frames % depth_every == 0 {
-            pending_depth.push((t + opts.depth_latency_s, obstacles.report(&midas.map(&frame.depth), t)));
-        }
-        let ready = pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
-        let obstacle = ready.map(|i| {
-            let r = pending_depth[i].1;
-            pending_depth.drain(..=i);
-            depth_results += 1;
-            r
-        });
         // What the autopilot has reported by the time of this frame.
         let (vehicle, tilt) = (link.vehicle_state(), link.tilt());
-        let mut control_step = |frame: &Frame| {
+        // Depth runs beside the control loop (its result arrives after its latency), then
+        // detection and the mission.
+        let mut perceive = |frame: &Frame| {
+            if frames % depth_every == 0 {
+                pending_depth.push((t + opts.depth_latency_s, obstacles.report(&midas.map(&frame.depth), t)));
+            }
+            let ready = pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
+            let obstacle = ready.map(|i| {
+                let r = pending_depth[i].1;
+                pending_depth.drain(..=i);
+                depth_results += 1;
+                r
+            });
             let t0 = Instant::now();
             let gray = frame.rgb.to_gray();
             let view = GrayView { data: &gray, width: frame.rgb.width, height: frame.rgb.height };
             let step = control.step(t, view, vehicle, tilt, obstacle.as_ref());
-            (step, t0.elapsed().as_secs_f64() * 1000.0)
+            (step, t0.elapsed().as_secs_f64() * 1000.0, obstacle)
         };
         let (step, next_frame) = if overlap {
             fly_frame(&mut ls, &mut link, &mut outbox, t, period);
-            let sequence = frames + 1;
-            let (vehicle_now, next_t) = (&ls.px4.vehicle, t + period);
-            let camera = &mut camera;
-            std::thread::scope(|scope| {
-                let render = std::thread::Builder::new()
-                    .name("lockstep-render".into())
-                    .spawn_scoped(scope, move || camera.capture(vehicle_now, next_t, sequence));
-                let step = control_step(&frame);
-                let next = match render {
-                    Ok(h) => h.join().map_err(|_| anyhow::anyhow!("the lockstep renderer panicked")),
-                    Err(e) => Err(anyhow::anyhow!("cannot start the lockstep renderer: {e}")),
-                };
-                next.map(|n| (step, n))
-            })?
+            camera.request(&ls.px4.vehicle, t + period, frames + 1)?;
+            let step = perceive(&frame);
+            (step, camera.collect()?)
         } else {
-            let step = control_step(&frame);
+            let step = perceive(&frame);
             outbox.push_back((t + opts.processing_latency_s, step.0.output.setpoint, step.0.output.requests.clone()));
             fly_frame(&mut ls, &mut link, &mut outbox, t, period);
-            (step, camera.capture(&ls.px4.vehicle, t + period, frames + 1))
+            camera.request(&ls.px4.vehicle, t + period, frames + 1)?;
+            (step, camera.collect()?)
         };
-        let (step, latency_ms) = step;
+        let (step, latency_ms, obstacle) = step;
         latencies_ms.push(latency_ms);
         if overlap {
             outbox.push_back((t + opts.processing_latency_s, step.output.setpoint, step.output.requests.clone()));

@@ -69,7 +69,7 @@ impl MidasLike {
         let shift = self.rng.uniform(-p.shift_jitter, p.shift_jitter);
         let data = blurred
             .iter()
-            .map(|v| ((f64::from(*v) * scale) * (1.0 + p.noise * self.rng.normal()) + shift) as f32)
+            .map(|v| ((f64::from(*v) * scale) * (1.0 + p.noise * self.rng.approx_normal()) + shift) as f32)
             .collect();
         DepthMap { width: p.width, height: p.height, data }
     }
