@@ -649,6 +649,11 @@ const BEHIND_MARGIN: f64 = 1.05;
 /// most this fraction of the texture's finest detail.
 const COARSE_DETAIL: f64 = 0.5;
 
+/// How far (linear colour, where 1/255 is a grey level at nominal exposure) a coarse
+/// block's centre may be from what interpolating its corners predicts for it to be
+/// filled anyway.
+const CENTRE_TOLERANCE: f64 = 1.0 / 255.0;
+
 impl Renderer {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
         let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
@@ -708,6 +713,7 @@ impl Renderer {
         let n = self.scene.shapes.len();
         let (mut bounds, mut nearest, mut decals) =
             (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut hulls = Vec::with_capacity(n);
         for s in &self.scene.shapes {
             let (corners, decal): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = match s {
                 Shape::Box(b) => {
@@ -744,16 +750,17 @@ impl Renderer {
                     (c, Vec::new())
                 }
             };
-            let b = project_bounds(pose, &corners);
-            bounds.push(b.map(|(r, _)| r));
-            nearest.push(b.map_or(f64::INFINITY, |(_, z)| z));
-            decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal).map(|(r, _)| r) });
+            let p = project_bounds(pose, &corners);
+            bounds.push(p.as_ref().map(|p| p.rect));
+            nearest.push(p.as_ref().map_or(f64::INFINITY, |p| p.z_min));
+            hulls.push(p.map_or(Vec::new(), |p| p.hull));
+            decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal).map(|p| p.rect) });
         }
         // Front to back, so that the nearest hit is found early and farther shapes exit
         // their slab test at once.
         let mut order: Vec<u32> = (0..n as u32).filter(|&i| bounds[i as usize].is_some()).collect();
         order.sort_by(|a, b| nearest[*a as usize].total_cmp(&nearest[*b as usize]));
-        Visible { bounds, nearest, decals, order }
+        Visible { bounds, nearest, hulls, decals, order }
     }
 
     /// Renders the RGB frame and the depth buffer seen from `pose`.
@@ -859,8 +866,11 @@ impl Renderer {
                 let corners = [corners[0], corners[1], grid[2][i0].unwrap_or(MISS), grid[2][i0 + 2].unwrap_or(MISS)];
                 let fp = self.coarse_footprints[(vc / coarse) * (w / coarse) + ic];
                 let g = [(i0, j0), (i0 + 2, j0), (i0, j0 + 2), (i0 + 2, j0 + 2)];
-                if self.fill_block(pose, vis, &corners, g, fp, (uc, vc), (uc, jc * coarse), coarse, w, out, &mut cands)
-                {
+                let mut scratch = Vec::new();
+                let [_, middle, _] = &mut grid;
+                let mut centre = || get(middle, i0 + 1, j0 + 1, &mut scratch);
+                let (at, local) = ((uc, vc), (uc, jc * coarse));
+                if self.fill_block(pose, vis, &corners, g, fp, at, local, coarse, w, out, &mut cands, &mut centre) {
                     continue;
                 }
                 for (dj, di) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
@@ -877,7 +887,8 @@ impl Renderer {
                     let fp = self.block_footprints[(vb / BLOCK) * (w / BLOCK) + i];
                     let local = (ub, jc * coarse + dj * BLOCK);
                     let g = [(i, jt), (i + 1, jt), (i, jb), (i + 1, jb)];
-                    if !self.fill_block(pose, vis, &c, g, fp, (ub, vb), local, BLOCK, w, out, &mut cands) {
+                    let mut unused = || MISS;
+                    if !self.fill_block(pose, vis, &c, g, fp, (ub, vb), local, BLOCK, w, out, &mut cands, &mut unused) {
                         for dv in 0..BLOCK {
                             for du in 0..BLOCK {
                                 out[(local.1 + dv) * w + ub + du] =
@@ -902,6 +913,10 @@ impl Renderer {
     ///   checker and the depth are exact at every pixel, the rest of the shading is
     ///   interpolated.
     ///
+    /// A block larger than `BLOCK` is filled only where it spans under `COARSE_DETAIL` of
+    /// the texture's finest detail, or where `centre` (its centre's hit, traced on demand)
+    /// is what interpolation predicts within `CENTRE_TOLERANCE`.
+    ///
     /// Otherwise it returns false and leaves `cands` holding the shapes that reach the block.
     #[allow(clippy::too_many_arguments)]
     fn fill_block(
@@ -917,9 +932,15 @@ impl Renderer {
         w: usize,
         out: &mut [[f32; 4]],
         cands: &mut Vec<u32>,
+        centre: &mut dyn FnMut() -> Hit,
     ) -> bool {
         cands.clear();
-        cands.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], fp)));
+        cands.extend(
+            vis.order
+                .iter()
+                .copied()
+                .filter(|&k| overlaps(vis.bounds[k as usize], fp) && hull_overlaps(&vis.hulls[k as usize], fp)),
+        );
         // A shape whose nearest point is beyond the patch cannot hide any of it.
         let far = c.iter().map(|h| h.t).fold(0.0, f64::max) * BEHIND_MARGIN;
         if !cands.iter().all(|&k| k == c[0].shape || vis.nearest[k as usize] > far) {
@@ -931,19 +952,30 @@ impl Renderer {
             let (x, y) = self.grid_rays[grid[k].1 * gw + grid[k].0];
             o + r * Vector3::new(x, y, 1.0) * c[k].t
         });
-        // Interpolated shading keeps texture detail only where the block spans a fraction
-        // of it; finer blocks (`BLOCK`) are left to the tests' tolerance.
-        if n > BLOCK
-            && c[0].surface != NO_SURFACE
-            && (points[0] - points[3]).norm().max((points[1] - points[2]).norm())
-                > COARSE_DETAIL * self.scene.detail_m(&c[0])
-        {
-            return false;
-        }
         let rows = |dv: usize| (local.1 + dv) * w + local.0..(local.1 + dv) * w + local.0 + n;
         let uniform = c[0].surface != NO_SURFACE
             && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
             && vis.decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
+        // Interpolated shading keeps texture detail where the block spans a fraction of
+        // it, or where the block's centre shows that it does; finer blocks (`BLOCK`) are
+        // left to the tests' tolerance.
+        let coarse_ok = |centre: &mut dyn FnMut() -> Hit| {
+            let span = (points[0] - points[3]).norm().max((points[1] - points[2]).norm());
+            if span <= COARSE_DETAIL * self.scene.detail_m(&c[0]) {
+                return true;
+            }
+            let m = centre();
+            uniform
+                && m.surface == c[0].surface
+                && !m.on_tag
+                && (0..3).all(|ch| {
+                    let predicted = c.iter().map(|h| h.colour[ch]).sum::<f64>() / 4.0;
+                    (m.colour[ch] - predicted).abs() <= CENTRE_TOLERANCE
+                })
+        };
+        if n > BLOCK && c[0].surface != NO_SURFACE && !coarse_ok(centre) {
+            return false;
+        }
         if uniform {
             let v: [[f32; 4]; 4] =
                 c.map(|h| [h.colour[0] as f32, h.colour[1] as f32, h.colour[2] as f32, (1.0 / h.t) as f32]);
@@ -1024,6 +1056,13 @@ impl Renderer {
         let o = pose.position;
         let dir = |x: f64, y: f64| r * Vector3::new(x, y, 1.0);
         let n = self.supersample.max(1);
+        // Extra candidates cannot change the nearest hit, so the centre is traced against
+        // all of `shapes`; the pixel's own corners are only needed on a tag.
+        let (x, y) = self.centre_rays[v * w + u];
+        let hit = self.scene.trace(&o, &dir(x, y), shapes);
+        if !hit.on_tag || n == 1 {
+            return [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32];
+        }
         let c00 = self.corner_rays[v * (w + 1) + u];
         let c10 = self.corner_rays[v * (w + 1) + u + 1];
         let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
@@ -1044,15 +1083,11 @@ impl Renderer {
             }
         }
         let pixel_shapes: &[u32] = if m == usize::MAX { shapes } else { &mine[..m] };
-        let (x, y) = self.centre_rays[v * w + u];
-        let hit = self.scene.trace(&o, &dir(x, y), pixel_shapes);
-        let edge = hit.on_tag
-            && n > 1
-            && !self.scene.same_tag_cell(
-                &o,
-                &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
-                hit.shape,
-            );
+        let edge = !self.scene.same_tag_cell(
+            &o,
+            &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
+            hit.shape,
+        );
         let colour = if edge {
             // Box filter over the pixel footprint, rays interpolated from the corners. With
             // nothing but the tag's own box reaching the pixel, a sample that lands on the
@@ -1115,6 +1150,8 @@ struct Visible {
     /// The smallest camera z of each shape (its nearest point's depth; infinite when out
     /// of view).
     nearest: Vec<f64>,
+    /// Each shape's image: the convex hull of its projected corners.
+    hulls: Vec<Vec<(f64, f64)>>,
     decals: Vec<Option<Rect>>,
     order: Vec<u32>,
 }
@@ -1127,21 +1164,18 @@ type Rect = (f64, f64, f64, f64);
 /// z = 5 cm is clipped off: the hull of the corners in front and of every corner-to-corner
 /// segment's crossing of the plane is the clipped solid's hull, so the bound stays exact
 /// for a box near or beside the camera.
-fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<(Rect, f64)> {
+fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<Projected> {
     const NEAR: f64 = 0.05;
     let cam: Vec<Vector3<f64>> = corners.iter().map(|c| pose.to_camera(c)).collect();
-    let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut points = Vec::with_capacity(2 * cam.len());
     let mut z_min = f64::INFINITY;
     let mut take = |x: f64, y: f64, z: f64| {
-        let (x, y) = (x / z, y / z);
-        b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+        points.push((x / z, y / z));
         z_min = z_min.min(z);
     };
-    let mut any = false;
     for (i, p) in cam.iter().enumerate() {
         if p.z >= NEAR {
             take(p.x, p.y, p.z);
-            any = true;
         }
         for q in &cam[i + 1..] {
             if (p.z - NEAR) * (q.z - NEAR) < 0.0 {
@@ -1150,7 +1184,61 @@ fn project_bounds(pose: &CameraPose, corners: &[Vector3<f64>]) -> Option<(Rect, 
             }
         }
     }
-    any.then_some((b, z_min))
+    if points.is_empty() {
+        return None;
+    }
+    let rect =
+        points.iter().fold((f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY), |b, &(x, y)| {
+            (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y))
+        });
+    Some(Projected { rect, z_min, hull: convex_hull(points) })
+}
+
+/// The image of a convex solid: its bounding rectangle, its convex hull (counter-clockwise
+/// in x right, y down... any consistent orientation; see [`hull_overlaps`]) and the depth
+/// of its nearest point.
+struct Projected {
+    rect: Rect,
+    z_min: f64,
+    hull: Vec<(f64, f64)>,
+}
+
+/// The convex hull of `points` (Andrew's monotone chain), with cross((b - a), (p - a)) >= 0
+/// for every edge a -> b and every point p inside.
+fn convex_hull(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(points.len() + 1);
+    for pass in [&points[..], &points.iter().rev().copied().collect::<Vec<_>>()[..]] {
+        let start = hull.len();
+        for &p in pass {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+/// Whether the convex `hull` (from [`convex_hull`]) reaches the rectangle `r`: the
+/// separating-axis test with the hull's edges (the rectangle's own axes are the bounding
+/// rectangle test, done by the caller). Fewer than three points: assumed to.
+fn hull_overlaps(hull: &[(f64, f64)], r: Rect) -> bool {
+    if hull.len() < 3 {
+        return true;
+    }
+    let corners = [(r.0, r.2), (r.1, r.2), (r.0, r.3), (r.1, r.3)];
+    (0..hull.len()).all(|i| {
+        let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+        // All four corners strictly outside this edge separate the two.
+        !corners.iter().all(|c| (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0) < -1e-12)
+    })
 }
 
 impl Renderer {
