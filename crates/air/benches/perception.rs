@@ -50,6 +50,7 @@ impl BareDetector {
             (*td).quad_sigma = 0.0;
             (*td).nthreads = 1;
             (*td).refine_edges = 1;
+            (*td).qtp.min_white_black_diff = i32::from(DetectorConfig::default().min_white_black_diff);
             let im = apriltag_sys::image_u8_create_alignment(w as u32, h as u32, 96);
             let stride = (*im).stride as usize;
             for y in 0..h {
