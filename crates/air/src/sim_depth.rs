@@ -75,31 +75,59 @@ impl MidasLike {
     }
 }
 
-/// Separable box blur with clamped borders.
+/// Separable box blur with clamped borders: a running sum along each row, then each
+/// column, so the cost does not grow with the radius.
 fn box_blur(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
-    if r == 0 {
+    if r == 0 || w == 0 || h == 0 {
         return src.to_vec();
     }
-    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
-        let mut out = vec![0f32; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let mut acc = 0f32;
-                let mut n = 0f32;
-                for k in 0..=2 * r {
-                    let o = k as isize - r as isize;
-                    let (xx, yy) = if horizontal {
-                        ((x as isize + o).clamp(0, w as isize - 1) as usize, y)
-                    } else {
-                        (x, (y as isize + o).clamp(0, h as isize - 1) as usize)
-                    };
-                    acc += src[yy * w + xx];
-                    n += 1.0;
+    let n = (2 * r + 1) as f64;
+    // One line of `len` samples, `at(i)` the i-th, written through `put(i, mean)`.
+    let line = |len: usize, at: &dyn Fn(usize) -> f32, put: &mut dyn FnMut(usize, f32)| {
+        let clamped = |k: isize| f64::from(at(k.clamp(0, len as isize - 1) as usize));
+        let mut sum: f64 = (-(r as isize)..=r as isize).map(clamped).sum();
+        for i in 0..len {
+            put(i, (sum / n) as f32);
+            sum += clamped(i as isize + r as isize + 1) - clamped(i as isize - r as isize);
+        }
+    };
+    let mut rows = vec![0f32; w * h];
+    for y in 0..h {
+        line(w, &|x| src[y * w + x], &mut |x, v| rows[y * w + x] = v);
+    }
+    let mut out = vec![0f32; w * h];
+    for x in 0..w {
+        line(h, &|y| rows[y * w + x], &mut |y, v| out[y * w + x] = v);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The running-sum blur gives the mean over the clamped window at every pixel.
+    #[test]
+    fn box_blur_is_the_clamped_window_mean() {
+        let (w, h, r) = (13, 7, 2);
+        let mut rng = common::rng::SplitMix64::new(9);
+        let src: Vec<f32> = (0..w * h).map(|_| rng.next_f64() as f32).collect();
+        let at =
+            |x: isize, y: isize| src[(y.clamp(0, h as isize - 1) as usize) * w + x.clamp(0, w as isize - 1) as usize];
+        let out = box_blur(&src, w, h, r);
+        for y in 0..h as isize {
+            for x in 0..w as isize {
+                let mut sum = 0.0;
+                for dy in -(r as isize)..=r as isize {
+                    for dx in -(r as isize)..=r as isize {
+                        sum += f64::from(at(x + dx, y + dy));
+                    }
                 }
-                out[y * w + x] = acc / n;
+                let want = sum / ((2 * r + 1) * (2 * r + 1)) as f64;
+                let got = f64::from(out[y as usize * w + x as usize]);
+                assert!((got - want).abs() < 1e-5, "({x}, {y}): {got} vs {want}");
             }
         }
-        out
-    };
-    pass(&pass(src, true), false)
+        assert_eq!(box_blur(&src, w, h, 0), src);
+    }
 }

@@ -909,6 +909,8 @@ impl Renderer {
     ///   face and floor tile), no tag, and no other shape that could be in front reaches
     ///   the block: colour is interpolated bilinearly and depth as 1/z (linear across a
     ///   plane);
+    /// - the corners are on one tag, and the block's pixels all in one cell of it, with
+    ///   nothing in front: the colour is that cell's, depth as above;
     /// - the corners are on the floor, on different tiles, with nothing in front: the
     ///   checker and the depth are exact at every pixel, the rest of the shading is
     ///   interpolated.
@@ -976,9 +978,29 @@ impl Renderer {
         if n > BLOCK && c[0].surface != NO_SURFACE && !coarse_ok(centre) {
             return false;
         }
-        if uniform {
-            let v: [[f32; 4]; 4] =
-                c.map(|h| [h.colour[0] as f32, h.colour[1] as f32, h.colour[2] as f32, (1.0 / h.t) as f32]);
+        // Inside one cell of a tag the colour is constant (the face is flat and evenly
+        // lit): the block's pixel footprints, from its outer corners, must all be in it.
+        let in_one_cell = || {
+            let (u0, v0) = at;
+            let ray = |i: usize, j: usize| {
+                let (x, y) = self.corner_rays[j * (w + 1) + i];
+                r * Vector3::new(x, y, 1.0)
+            };
+            c.iter().all(|h| h.on_tag && h.surface == c[0].surface)
+                && self.scene.same_tag_cell(
+                    &o,
+                    &[ray(u0, v0), ray(u0 + n, v0), ray(u0, v0 + n), ray(u0 + n, v0 + n)],
+                    c[0].shape,
+                )
+        };
+        if uniform || in_one_cell() {
+            // In one cell, the right and bottom corners (pixels of the next blocks) may be
+            // in the next cell: the colour is the top-left corner's.
+            let colour = |h: &Hit| if uniform { h.colour } else { c[0].colour };
+            let v: [[f32; 4]; 4] = c.map(|h| {
+                let k = colour(&h);
+                [k[0] as f32, k[1] as f32, k[2] as f32, (1.0 / h.t) as f32]
+            });
             let step = 1.0 / n as f32;
             for dv in 0..n {
                 let b = dv as f32 * step;
