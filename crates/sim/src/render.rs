@@ -773,8 +773,8 @@ impl Renderer {
             // The corners of the coarse blocks, traced once (bands share their edges).
             let (gw, cw) = (w / BLOCK + 1, w / (2 * BLOCK) + 1);
             coarse = vec![MISS; cw * (h / (2 * BLOCK) + 1)];
-            self.in_bands("grid", &mut coarse, cw, |j0, rows| {
-                let mut cands = Vec::new();
+            self.in_bands("grid", coarse.chunks_mut(BAND_ROWS * cw).collect(), |k, rows: &mut [Hit]| {
+                let (j0, mut cands) = (k * BAND_ROWS, Vec::new());
                 for (dj, row) in rows.chunks_mut(cw).enumerate() {
                     for (i, hit) in row.iter_mut().enumerate() {
                         let (x, y) = self.grid_rays[2 * (j0 + dj) * gw + 2 * i];
@@ -786,9 +786,33 @@ impl Renderer {
         // Linear colour in [0..3] and z-depth in [3], one pixel per element. Every pixel is
         // written, so last frame's buffer serves as it is.
         let mut lin = self.scratch.take(w * h);
-        self.in_bands("render", &mut lin, w, |v0, band| self.render_rows(&pose, &vis, &coarse, v0, band));
+        let sensor = Sensor::new(&self.intrinsics, fx);
+        let mut image = RgbImage::new(w, h);
+        let table = &self.sensor_noise[..];
+        // Without blur across rows, each band is exposed as soon as it is drawn (while its
+        // rows are still in cache); otherwise once the whole frame is.
+        let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
+        let bands: Vec<_> = lin.chunks_mut(BAND_ROWS * w).zip(image.data.chunks_mut(BAND_ROWS * w * 3)).collect();
+        self.in_bands("render", bands, |k, (lin_band, rgb_band): (&mut [[f32; 4]], &mut [u8])| {
+            let v0 = k * BAND_ROWS;
+            self.render_rows(&pose, &vis, &coarse, v0, lin_band);
+            if fused {
+                let mut blurred = Vec::new();
+                for (dv, row) in rgb_band.chunks_exact_mut(w * 3).enumerate() {
+                    sensor.expose_row(table, v0 + dv, &|_| &lin_band[dv * w..(dv + 1) * w], &mut blurred, row);
+                }
+            }
+        });
+        if !fused {
+            self.in_bands("post", image.data.chunks_mut(BAND_ROWS * w * 3).collect(), |k, band: &mut [u8]| {
+                let mut blurred = Vec::new();
+                for (dv, row) in band.chunks_exact_mut(w * 3).enumerate() {
+                    let row_of = |sv: usize| &lin[sv * w..(sv + 1) * w];
+                    sensor.expose_row(table, k * BAND_ROWS + dv, &row_of, &mut blurred, row);
+                }
+            });
+        }
         let depth = DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() };
-        let image = post_process(&lin, w, h, &self.intrinsics, fx, self);
         self.scratch.put(lin);
         (image, depth)
     }
@@ -1264,133 +1288,140 @@ fn hull_overlaps(hull: &[(f64, f64)], r: Rect) -> bool {
 }
 
 impl Renderer {
-    /// Runs `job(first_row, rows)` over bands of `BAND_ROWS` whole rows of `data` (rows of
-    /// `row_len` elements) on up to `threads` named threads. Each thread takes the next
-    /// band not yet taken, so a thread that shares its core with other work (the control
-    /// loop, in lockstep) does less of the frame instead of holding the others up.
-    /// Deterministic: a band's result depends on its rows only, never on which thread ran
-    /// it. If a worker cannot start, the others (this thread at least) take its share; if
-    /// one panics, the whole job runs again on this thread.
+    /// Runs `job(k, band)` for every band `k` of `bands` on up to `threads` named threads.
+    /// Each thread takes the next band not yet taken, so a thread that shares its core
+    /// with other work (the control loop, in lockstep) does less of the frame instead of
+    /// holding the others up. Deterministic: a band's result depends on its rows only,
+    /// never on which thread ran it. If a worker cannot start, the others (this thread at
+    /// least) take its share; a worker's panic is passed on to the caller.
     ///
     /// The helpers are started per call. Helpers kept for the renderer's life were tried
     /// and made `air sim --lockstep --headless` slower on the 2-core machine this was
     /// measured on (about 4.0x real time against 4.8x, more CPU time too): with the control
     /// loop beside the renderer, a third always-ready thread costs more in shared-core
     /// slowdown than it saves.
-    fn in_bands<T: Send>(&self, name: &str, data: &mut [T], row_len: usize, job: impl Fn(usize, &mut [T]) + Sync) {
-        let row_len = row_len.max(1);
-        let rows = data.len() / row_len;
-        let threads = self.threads.clamp(1, rows.div_ceil(BAND_ROWS).max(1));
+    fn in_bands<B: Send>(&self, name: &str, bands: Vec<B>, job: impl Fn(usize, B) + Sync) {
+        let threads = self.threads.clamp(1, bands.len().max(1));
         if threads == 1 {
-            for (k, band) in data.chunks_mut(BAND_ROWS * row_len).enumerate() {
-                job(k * BAND_ROWS, band);
+            for (k, band) in bands.into_iter().enumerate() {
+                job(k, band);
             }
             return;
         }
-        let mut failed = false;
-        {
-            let queue: std::sync::Mutex<Vec<(usize, &mut [T])>> = std::sync::Mutex::new(
-                data.chunks_mut(BAND_ROWS * row_len).enumerate().map(|(k, b)| (k * BAND_ROWS, b)).rev().collect(),
-            );
-            let next = || queue.lock().ok().and_then(|mut q| q.pop());
-            let run = || {
-                while let Some((v0, band)) = next() {
-                    job(v0, band);
-                }
-            };
-            std::thread::scope(|scope| {
-                let mut handles = Vec::new();
-                for i in 1..threads {
-                    let run = &run;
-                    if let Ok(h) = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, run) {
-                        handles.push(h);
-                    }
-                }
-                run();
-                for h in handles {
-                    failed |= h.join().is_err();
-                }
-            });
-            // A poisoned queue (a worker panicked while holding it) leaves bands behind.
-            failed |= queue.lock().map_or(true, |q| !q.is_empty());
-        }
-        if failed {
-            for (k, band) in data.chunks_mut(BAND_ROWS * row_len).enumerate() {
-                job(k * BAND_ROWS, band);
+        let queue = std::sync::Mutex::new(bands.into_iter().enumerate().rev().collect::<Vec<_>>());
+        let next = || queue.lock().ok().and_then(|mut q| q.pop());
+        let run = || {
+            while let Some((k, band)) = next() {
+                job(k, band);
             }
-        }
+        };
+        std::thread::scope(|scope| {
+            let mut handles = Vec::new();
+            for i in 1..threads {
+                let run = &run;
+                if let Ok(h) = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, run) {
+                    handles.push(h);
+                }
+            }
+            run();
+            for h in handles {
+                if let Err(panic) = h.join() {
+                    std::panic::resume_unwind(panic);
+                }
+            }
+        });
     }
 }
 
 /// Rows per band of [`Renderer::in_bands`]; a multiple of [`BLOCK`].
 const BAND_ROWS: usize = 2 * BLOCK;
 
-/// Motion blur, exposure and noise, then quantization to 8 bits. The response is linear
-/// (as machine-vision cameras are), so a half-covered pixel is half-way grey and edges
-/// are where the geometry puts them. Noise is seeded per row, so any thread count gives
-/// the same image.
-fn post_process(lin: &[[f32; 4]], w: usize, h: usize, k: &CameraIntrinsics, fx: &Effects, r: &Renderer) -> RgbImage {
-    // Image motion during the exposure from the camera's rotation (small-angle): rotation
-    // about camera y moves the image along u, about x along v.
-    let du = -k.fx * fx.angular_velocity_cam.y * fx.exposure_time_s;
-    let dv = k.fy * fx.angular_velocity_cam.x * fx.exposure_time_s;
-    let blur_len = du.hypot(dv);
-    let taps = if blur_len > 0.5 { (blur_len.ceil() as usize + 1).min(32) } else { 1 };
-    let sigma = fx.noise_sigma as f32;
-    let gain = fx.exposure as f32 * 255.0;
-    // Linear values above this saturate.
-    let white = 1.0 / fx.exposure.max(1e-6) as f32;
-    // Where each tap samples, relative to the pixel (nearest pixel along the blur).
-    let offsets: Vec<(isize, isize)> = (0..taps)
-        .map(|t| {
-            let s = if taps == 1 { 0.0 } else { t as f64 / (taps - 1) as f64 - 0.5 };
-            ((s * du + 0.5).floor() as isize, (s * dv + 0.5).floor() as isize)
-        })
-        .collect();
-    let inv_taps = 1.0 / taps as f32;
-    let mut out = RgbImage::new(w, h);
-    let table = &r.sensor_noise[..];
-    r.in_bands("post", &mut out.data, w * 3, |v0, band| {
-        let mut blurred = vec![[0f32; 3]; if taps == 1 { 0 } else { w }];
-        for (dv_row, row) in band.chunks_exact_mut(w * 3).enumerate() {
-            let v = v0 + dv_row;
-            // The row's noise: a stretch of the table from a seeded start.
-            let mut rng = common::rng::SplitMix64::new(fx.seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-            let start = (rng.next_u64() % (table.len() - w + 1) as u64) as usize;
-            let noise = &table[start..start + w];
-            if taps > 1 {
-                blurred.fill([0.0; 3]);
-                for &(ou, ov) in &offsets {
-                    let sv = (v as isize + ov).clamp(0, h as isize - 1) as usize;
-                    let src = &lin[sv * w..(sv + 1) * w];
-                    for (u, acc) in blurred.iter_mut().enumerate() {
-                        let q = src[(u as isize + ou).clamp(0, w as isize - 1) as usize];
-                        acc[0] += q[0] * inv_taps;
-                        acc[1] += q[1] * inv_taps;
-                        acc[2] += q[2] * inv_taps;
-                    }
-                }
+/// Motion blur, exposure and noise, then quantization to 8 bits, row by row. The response
+/// is linear (as machine-vision cameras are), so a half-covered pixel is half-way grey and
+/// edges are where the geometry puts them. Noise is seeded per row, so any thread count
+/// gives the same image.
+struct Sensor {
+    w: usize,
+    h: usize,
+    /// Where each blur tap samples, relative to the pixel (nearest pixel along the blur).
+    offsets: Vec<(isize, isize)>,
+    sigma: f32,
+    gain: f32,
+    /// Linear values above this saturate.
+    white: f32,
+    seed: u64,
+}
+
+impl Sensor {
+    fn new(k: &CameraIntrinsics, fx: &Effects) -> Sensor {
+        // Image motion during the exposure from the camera's rotation (small-angle):
+        // rotation about camera y moves the image along u, about x along v.
+        let du = -k.fx * fx.angular_velocity_cam.y * fx.exposure_time_s;
+        let dv = k.fy * fx.angular_velocity_cam.x * fx.exposure_time_s;
+        let blur_len = du.hypot(dv);
+        let taps = if blur_len > 0.5 { (blur_len.ceil() as usize + 1).min(32) } else { 1 };
+        let offsets = (0..taps)
+            .map(|t| {
+                let s = if taps == 1 { 0.0 } else { t as f64 / (taps - 1) as f64 - 0.5 };
+                ((s * du + 0.5).floor() as isize, (s * dv + 0.5).floor() as isize)
+            })
+            .collect();
+        Sensor {
+            w: k.width as usize,
+            h: k.height as usize,
+            offsets,
+            sigma: fx.noise_sigma as f32,
+            gain: fx.exposure as f32 * 255.0,
+            white: 1.0 / fx.exposure.max(1e-6) as f32,
+            seed: fx.seed,
+        }
+    }
+
+    /// Row `v` of the 8-bit image into `out` (RGB), from the linear rows `row_of(sv)`
+    /// (asked only for the rows the blur reaches) and the noise `table`.
+    fn expose_row<'a>(
+        &self,
+        table: &[f32],
+        v: usize,
+        row_of: &dyn Fn(usize) -> &'a [[f32; 4]],
+        blurred: &mut Vec<[f32; 3]>,
+        out: &mut [u8],
+    ) {
+        let (w, h) = (self.w, self.h);
+        // The row's noise: a stretch of the table from a seeded start.
+        let mut rng = common::rng::SplitMix64::new(self.seed ^ (v as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let start = (rng.next_u64() % (table.len() - w + 1) as u64) as usize;
+        let noise = &table[start..start + w];
+        let (sigma, gain, white) = (self.sigma, self.gain, self.white);
+        let pixels = out.chunks_exact_mut(3).zip(noise);
+        if let [(0, 0)] = self.offsets[..] {
+            for ((px, n), q) in pixels.zip(row_of(v)) {
+                let n = n * sigma;
+                px[0] = quantize(q[0].min(white) * gain + n);
+                px[1] = quantize(q[1].min(white) * gain + n);
+                px[2] = quantize(q[2].min(white) * gain + n);
             }
-            let sharp = &lin[v * w..(v + 1) * w];
-            let pixels = row.chunks_exact_mut(3).zip(noise);
-            if taps == 1 {
-                for ((px, n), q) in pixels.zip(sharp) {
-                    let n = n * sigma;
-                    px[0] = quantize(q[0].min(white) * gain + n);
-                    px[1] = quantize(q[1].min(white) * gain + n);
-                    px[2] = quantize(q[2].min(white) * gain + n);
-                }
-            } else {
-                for ((px, n), q) in pixels.zip(&blurred) {
-                    let n = n * sigma;
-                    px[0] = quantize(q[0].min(white) * gain + n);
-                    px[1] = quantize(q[1].min(white) * gain + n);
-                    px[2] = quantize(q[2].min(white) * gain + n);
-                }
+            return;
+        }
+        let inv_taps = 1.0 / self.offsets.len() as f32;
+        blurred.clear();
+        blurred.resize(w, [0.0; 3]);
+        for &(ou, ov) in &self.offsets {
+            let src = row_of((v as isize + ov).clamp(0, h as isize - 1) as usize);
+            for (u, acc) in blurred.iter_mut().enumerate() {
+                let q = src[(u as isize + ou).clamp(0, w as isize - 1) as usize];
+                acc[0] += q[0] * inv_taps;
+                acc[1] += q[1] * inv_taps;
+                acc[2] += q[2] * inv_taps;
             }
         }
-    });
-    out
+        for ((px, n), q) in pixels.zip(blurred.iter()) {
+            let n = n * sigma;
+            px[0] = quantize(q[0].min(white) * gain + n);
+            px[1] = quantize(q[1].min(white) * gain + n);
+            px[2] = quantize(q[2].min(white) * gain + n);
+        }
+    }
 }
 
 #[cfg(test)]
