@@ -974,10 +974,13 @@ impl Renderer {
         }
         let (o, r) = (pose.position, &pose.r_world_cam);
         let gw = w / BLOCK + 1;
-        let points: [Vector3<f64>; 4] = std::array::from_fn(|k| {
-            let (x, y) = self.grid_rays[grid[k].1 * gw + grid[k].0];
-            o + r * Vector3::new(x, y, 1.0) * c[k].t
-        });
+        // The corners' hit points, wanted only for coarse blocks and the floor.
+        let points = || -> [Vector3<f64>; 4] {
+            std::array::from_fn(|k| {
+                let (x, y) = self.grid_rays[grid[k].1 * gw + grid[k].0];
+                o + r * Vector3::new(x, y, 1.0) * c[k].t
+            })
+        };
         let rows = |dv: usize| (local.1 + dv) * w + local.0..(local.1 + dv) * w + local.0 + n;
         let uniform = c[0].surface != NO_SURFACE
             && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
@@ -986,7 +989,8 @@ impl Renderer {
         // it, or where the block's centre shows that it does; finer blocks (`BLOCK`) are
         // left to the tests' tolerance.
         let coarse_ok = |centre: &mut dyn FnMut() -> Hit| {
-            let span = (points[0] - points[3]).norm().max((points[1] - points[2]).norm());
+            let p = points();
+            let span = (p[0] - p[3]).norm().max((p[1] - p[2]).norm());
             if span <= COARSE_DETAIL * self.scene.detail_m(&c[0]) {
                 return true;
             }
@@ -1052,6 +1056,7 @@ impl Renderer {
             r * Vector3::new(x, y, 1.0)
         };
         // The shading apart from the checker, at the corners.
+        let points = points();
         let v: [[f32; 4]; 4] = std::array::from_fn(|k| {
             let base = self.scene.checker(points[k].x, points[k].y);
             [c[k].colour[0] / base, c[k].colour[1] / base, c[k].colour[2] / base, 0.0].map(|x| x as f32)
@@ -1393,13 +1398,16 @@ impl Sensor {
         let start = (rng.next_u64() % (table.len() - w + 1) as u64) as usize;
         let noise = &table[start..start + w];
         let (sigma, gain, white) = (self.sigma, self.gain, self.white);
+        let expose = |px: &mut [u8], [r, g, b]: [f32; 3], n: f32| {
+            let n = n * sigma;
+            px[0] = quantize(r.min(white) * gain + n);
+            px[1] = quantize(g.min(white) * gain + n);
+            px[2] = quantize(b.min(white) * gain + n);
+        };
         let pixels = out.chunks_exact_mut(3).zip(noise);
         if let [(0, 0)] = self.offsets[..] {
             for ((px, n), q) in pixels.zip(row_of(v)) {
-                let n = n * sigma;
-                px[0] = quantize(q[0].min(white) * gain + n);
-                px[1] = quantize(q[1].min(white) * gain + n);
-                px[2] = quantize(q[2].min(white) * gain + n);
+                expose(px, [q[0], q[1], q[2]], *n);
             }
             return;
         }
@@ -1416,10 +1424,7 @@ impl Sensor {
             }
         }
         for ((px, n), q) in pixels.zip(blurred.iter()) {
-            let n = n * sigma;
-            px[0] = quantize(q[0].min(white) * gain + n);
-            px[1] = quantize(q[1].min(white) * gain + n);
-            px[2] = quantize(q[2].min(white) * gain + n);
+            expose(px, *q, *n);
         }
     }
 }
