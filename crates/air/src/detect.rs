@@ -112,12 +112,21 @@ pub struct Detection {
     pub hamming: u32,
 }
 
-/// A configured detector. Not `Send` (it owns C state): build it on the thread that uses it.
+/// A configured detector. It can move between threads (the lockstep runs it on whichever
+/// of its pool's threads is free) but is used by one at a time (`detect` takes `&mut`).
 pub struct TagDetector {
     inner: apriltag::Detector,
     config: DetectorConfig,
     image: Option<apriltag::Image>,
 }
+
+// SAFETY: the detector and the image are heap objects of the C library that only this
+// value points to (the `apriltag` crate's wrappers are not `Send` because they hold raw
+// pointers, not because of any thread affinity). The C detector keeps no thread-local
+// state; its worker pool, when it has threads, is driven from whichever thread calls
+// `apriltag_detector_detect`. `&mut self` on every use keeps access exclusive.
+#[allow(unsafe_code)]
+unsafe impl Send for TagDetector {}
 
 impl std::fmt::Debug for TagDetector {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

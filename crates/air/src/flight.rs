@@ -3,7 +3,6 @@
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::time::Instant;
 
 use anyhow::Result;
@@ -223,17 +222,7 @@ pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool)
 /// Flies the mission in simulated time. `progress` receives human-readable lines.
 /// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
 /// setpoint and request to the link in the step that reaches its departure time.
-/// The lockstep camera on a thread of its own for the whole run: a frame is asked for
-/// with the vehicle's pose and collected later, so that rendering overlaps the control
-/// step. Starting a thread per frame instead costs about 2 ms a frame here (the new thread
-/// waits to be placed on the idle core).
-struct CameraThread {
-    jobs: Option<SyncSender<CaptureJob>>,
-    frames: Receiver<Frame>,
-    handle: Option<std::thread::JoinHandle<()>>,
-}
-
-/// What [`CameraThread`] renders from: the body pose and rates at the frame's time.
+/// What the lockstep camera renders from: the body pose and rates at the frame's time.
 struct CaptureJob {
     position: nalgebra::Vector3<f64>,
     rpy: [f64; 3],
@@ -242,53 +231,21 @@ struct CaptureJob {
     sequence: u64,
 }
 
-impl CameraThread {
-    fn start(mut camera: SimCamera) -> Result<CameraThread> {
-        let (jobs, job_rx) = sync_channel::<CaptureJob>(1);
-        let (frame_tx, frames) = sync_channel::<Frame>(1);
-        let handle = std::thread::Builder::new()
-            .name("lockstep-render".into())
-            .spawn(move || {
-                while let Ok(j) = job_rx.recv() {
-                    let frame = camera.capture_at(j.position, j.rpy, j.rates, j.time_s, j.sequence);
-                    if frame_tx.send(frame).is_err() {
-                        break;
-                    }
-                }
-            })
-            .map_err(|e| anyhow::anyhow!("cannot start the lockstep renderer: {e}"))?;
-        Ok(CameraThread { jobs: Some(jobs), frames, handle: Some(handle) })
-    }
-
-    /// Starts rendering what the camera on `vehicle` sees at `time_s`.
-    fn request(&self, vehicle: &Vehicle, time_s: f64, sequence: u64) -> Result<()> {
+impl CaptureJob {
+    /// The frame the camera on `vehicle` takes at `time_s`.
+    fn of(vehicle: &Vehicle, time_s: f64, sequence: u64) -> CaptureJob {
         let (roll, pitch, yaw) = vehicle.euler();
-        let job = CaptureJob {
+        CaptureJob {
             position: vehicle.body.position,
             rpy: [roll, pitch, yaw],
             rates: vehicle.body.rates,
             time_s,
             sequence,
-        };
-        self.jobs
-            .as_ref()
-            .and_then(|j| j.send(job).ok())
-            .ok_or_else(|| anyhow::anyhow!("the lockstep renderer stopped (it panicked)"))
-    }
-
-    /// The frame last asked for.
-    fn collect(&self) -> Result<Frame> {
-        self.frames.recv().map_err(|_| anyhow::anyhow!("the lockstep renderer stopped (it panicked)"))
-    }
-}
-
-impl Drop for CameraThread {
-    fn drop(&mut self) {
-        // Closing the queue ends the thread's loop.
-        self.jobs = None;
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
         }
+    }
+
+    fn capture(self, camera: &mut SimCamera) -> Frame {
+        camera.capture_at(self.position, self.rpy, self.rates, self.time_s, self.sequence)
     }
 }
 
@@ -324,7 +281,7 @@ fn fly_frame(
 pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result<Summary> {
     let wall = Instant::now();
     let mut ls = Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() });
-    let camera = SimCamera::new(opts.intrinsics.clone(), &opts.arena, opts.config.camera.mount(), opts.seed ^ 0xCA);
+    let mut camera = SimCamera::new(opts.intrinsics.clone(), &opts.arena, opts.config.camera.mount(), opts.seed ^ 0xCA);
     let mut midas = MidasLike::new(MidasLikeParams::default(), opts.seed ^ 0xDE);
     let obstacles = ObstacleDetector { mask: opts.config.avoidance.mask, decision: opts.config.avoidance.decision };
     let mut link = Px4Link::new(LinkParams::default());
@@ -353,9 +310,16 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
     let overlap = opts.processing_latency_s >= period - 1e-9;
     // Setpoints and requests waiting for their departure time.
     let mut outbox: VecDeque<(f64, Option<BodyVelocitySetpoint>, Vec<VehicleRequest>)> = VecDeque::new();
-    let camera = CameraThread::start(camera)?;
-    camera.request(&ls.px4.vehicle, 0.0, 0)?;
-    let mut frame = camera.collect()?;
+    // The run's threads, one per core (at most four): the control step and the renderer's
+    // bands are tasks of this pool, so a thread done with one takes the other's work and
+    // no third thread competes for the cores.
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("lockstep-{i}"))
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start the lockstep threads: {e}"))?;
+    let mut frame = pool.install(|| CaptureJob::of(&ls.px4.vehicle, 0.0, 0).capture(&mut camera));
 
     loop {
         let t = frames as f64 * period;
@@ -394,15 +358,14 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
         };
         let (step, next_frame) = if overlap {
             fly_frame(&mut ls, &mut link, &mut outbox, t, period);
-            camera.request(&ls.px4.vehicle, t + period, frames + 1)?;
-            let step = perceive(&frame);
-            (step, camera.collect()?)
+            let job = CaptureJob::of(&ls.px4.vehicle, t + period, frames + 1);
+            pool.join(|| perceive(&frame), || job.capture(&mut camera))
         } else {
             let step = perceive(&frame);
             outbox.push_back((t + opts.processing_latency_s, step.0.output.setpoint, step.0.output.requests.clone()));
             fly_frame(&mut ls, &mut link, &mut outbox, t, period);
-            camera.request(&ls.px4.vehicle, t + period, frames + 1)?;
-            (step, camera.collect()?)
+            let job = CaptureJob::of(&ls.px4.vehicle, t + period, frames + 1);
+            (step, pool.install(|| job.capture(&mut camera)))
         };
         let (step, latency_ms, obstacle) = step;
         latencies_ms.push(latency_ms);

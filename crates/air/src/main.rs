@@ -56,6 +56,9 @@ fn sim(a: &air::cli::SimArgs) -> Result<()> {
     let headless = a.headless;
     if !a.lockstep {
         // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
+        // The simulated camera draws its frames on rayon's global pool: name its threads.
+        // (This fails only if the pool already exists, and then it is merely unnamed.)
+        let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
         let truth = std::sync::Arc::new(air::realtime::SimTruth::default());
         let sim_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let (port, sim_thread) =

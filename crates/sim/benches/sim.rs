@@ -25,13 +25,13 @@ fn render(c: &mut Criterion) {
     let fx = Effects { noise_sigma: 2.0, seed: 1, ..Effects::default() };
     let mut g = c.benchmark_group("render_640x480");
     g.sample_size(30);
-    r.threads = 1;
+    r.parallel = false;
     g.bench_function("one_core", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     // The same without adaptive sampling (every pixel traced), for the ratio.
     r.adaptive = false;
     g.bench_function("one_core_every_pixel", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     r.adaptive = true;
-    r.threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    r.parallel = true;
     g.bench_function("all_cores", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     g.finish();
 }

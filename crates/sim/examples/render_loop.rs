@@ -20,7 +20,7 @@ fn main() {
     let arena = Arena::paper_default();
     let pose = CameraPose::from_body(Vector3::new(1.8, 0.0, -1.0), 0.0, 0.0, 0.0, &CameraMount::default());
     let mut r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
-    r.threads = 1;
+    r.parallel = false;
     println!("paper arena, one core: {:.2} ms per frame", time(&r, &pose, n));
     r.supersample = 1;
     println!("  without tag supersampling: {:.2} ms", time(&r, &pose, n));
@@ -28,6 +28,6 @@ fn main() {
     empty.gates.clear();
     empty.obstacles.clear();
     let mut r = Renderer::new(CameraIntrinsics::d435i_640x480(), &empty);
-    r.threads = 1;
+    r.parallel = false;
     println!("  empty room: {:.2} ms", time(&r, &pose, n));
 }

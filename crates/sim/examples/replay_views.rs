@@ -27,7 +27,7 @@ fn main() -> Result<(), String> {
     }
     let arena = Arena::paper_default();
     let mut r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
-    r.threads = 1;
+    r.parallel = false;
     let fx = Effects { noise_sigma: 2.0, seed: 1, ..Effects::default() };
     let t = std::time::Instant::now();
     for p in &poses {

@@ -603,8 +603,9 @@ pub struct Renderer {
     scratch: Scratch,
     /// Samples per axis over a pixel that sees a tag.
     pub supersample: usize,
-    /// Worker threads for one frame.
-    pub threads: usize,
+    /// Split a frame into bands for the threads of the current rayon pool (the global one
+    /// unless the caller installed its own); off draws it on the calling thread alone.
+    pub parallel: bool,
     /// Interpolate `BLOCK` x `BLOCK` blocks whose corners see one convex surface patch with
     /// nothing else in front and no tag (adaptive sampling); off traces every pixel.
     pub adaptive: bool,
@@ -669,7 +670,6 @@ impl Renderer {
             .flat_map(|j| (0..=w / BLOCK).map(move |i| (i * BLOCK, j * BLOCK)))
             .map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64))
             .collect();
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
         let mut r = Renderer {
             intrinsics,
             scene: Scene::new(arena),
@@ -684,7 +684,7 @@ impl Renderer {
                 (0..(1 << 16).max(4 * w)).map(|_| rng.approx_normal() as f32).collect()
             },
             supersample: 4,
-            threads,
+            parallel: true,
             adaptive: true,
         };
         r.block_footprints = (0..h / BLOCK)
@@ -773,7 +773,7 @@ impl Renderer {
             // The corners of the coarse blocks, traced once (bands share their edges).
             let (gw, cw) = (w / BLOCK + 1, w / (2 * BLOCK) + 1);
             coarse = vec![MISS; cw * (h / (2 * BLOCK) + 1)];
-            self.in_bands("grid", coarse.chunks_mut(BAND_ROWS * cw).collect(), |k, rows: &mut [Hit]| {
+            self.in_bands(coarse.chunks_mut(BAND_ROWS * cw).collect(), |k, rows: &mut [Hit]| {
                 let (j0, mut cands) = (k * BAND_ROWS, Vec::new());
                 for (dj, row) in rows.chunks_mut(cw).enumerate() {
                     for (i, hit) in row.iter_mut().enumerate() {
@@ -793,7 +793,7 @@ impl Renderer {
         // rows are still in cache); otherwise once the whole frame is.
         let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
         let bands: Vec<_> = lin.chunks_mut(BAND_ROWS * w).zip(image.data.chunks_mut(BAND_ROWS * w * 3)).collect();
-        self.in_bands("render", bands, |k, (lin_band, rgb_band): (&mut [[f32; 4]], &mut [u8])| {
+        self.in_bands(bands, |k, (lin_band, rgb_band): (&mut [[f32; 4]], &mut [u8])| {
             let v0 = k * BAND_ROWS;
             self.render_rows(&pose, &vis, &coarse, v0, lin_band);
             if fused {
@@ -804,7 +804,7 @@ impl Renderer {
             }
         });
         if !fused {
-            self.in_bands("post", image.data.chunks_mut(BAND_ROWS * w * 3).collect(), |k, band: &mut [u8]| {
+            self.in_bands(image.data.chunks_mut(BAND_ROWS * w * 3).collect(), |k, band: &mut [u8]| {
                 let mut blurred = Vec::new();
                 for (dv, row) in band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |sv: usize| &lin[sv * w..(sv + 1) * w];
@@ -1293,48 +1293,22 @@ fn hull_overlaps(hull: &[(f64, f64)], r: Rect) -> bool {
 }
 
 impl Renderer {
-    /// Runs `job(k, band)` for every band `k` of `bands` on up to `threads` named threads.
-    /// Each thread takes the next band not yet taken, so a thread that shares its core
-    /// with other work (the control loop, in lockstep) does less of the frame instead of
-    /// holding the others up. Deterministic: a band's result depends on its rows only,
-    /// never on which thread ran it. If a worker cannot start, the others (this thread at
-    /// least) take its share; a worker's panic is passed on to the caller.
-    ///
-    /// The helpers are started per call. Helpers kept for the renderer's life were tried
-    /// and made `air sim --lockstep --headless` slower on the 2-core machine this was
-    /// measured on (about 4.0x real time against 4.8x, more CPU time too): with the control
-    /// loop beside the renderer, a third always-ready thread costs more in shared-core
-    /// slowdown than it saves.
-    fn in_bands<B: Send>(&self, name: &str, bands: Vec<B>, job: impl Fn(usize, B) + Sync) {
-        let threads = self.threads.clamp(1, bands.len().max(1));
-        if threads == 1 {
+    /// Runs `job(k, band)` for every band `k` of `bands`: on this thread alone unless
+    /// `parallel`, otherwise as separate tasks of the rayon pool this is called from
+    /// (the global one, a thread per core, unless the caller installed its own). Idle
+    /// threads take the next band not yet taken, so a thread busy with other work of the
+    /// pool (the control loop, in lockstep) does less of the frame instead of holding the
+    /// others up. Deterministic: a band's result depends on its rows only, never on which
+    /// thread ran it. A panic in a band is passed on to the caller.
+    fn in_bands<B: Send>(&self, bands: Vec<B>, job: impl Fn(usize, B) + Sync) {
+        if !self.parallel || bands.len() <= 1 {
             for (k, band) in bands.into_iter().enumerate() {
                 job(k, band);
             }
             return;
         }
-        let queue = std::sync::Mutex::new(bands.into_iter().enumerate().rev().collect::<Vec<_>>());
-        let next = || queue.lock().ok().and_then(|mut q| q.pop());
-        let run = || {
-            while let Some((k, band)) = next() {
-                job(k, band);
-            }
-        };
-        std::thread::scope(|scope| {
-            let mut handles = Vec::new();
-            for i in 1..threads {
-                let run = &run;
-                if let Ok(h) = std::thread::Builder::new().name(format!("{name}-{i}")).spawn_scoped(scope, run) {
-                    handles.push(h);
-                }
-            }
-            run();
-            for h in handles {
-                if let Err(panic) = h.join() {
-                    std::panic::resume_unwind(panic);
-                }
-            }
-        });
+        use rayon::prelude::*;
+        bands.into_par_iter().enumerate().with_max_len(1).for_each(|(k, band)| job(k, band));
     }
 }
 
