@@ -392,13 +392,39 @@ impl Scene {
 
     /// The colour where ray `o + t d` meets the tag printed on box `shape`, if it meets the
     /// printed square in front of the camera. Only for rays nothing else can block (the
-    /// caller checks that no other shape reaches the pixel): then the tag's face plane is
-    /// what the ray sees, and this is `trace` without the slab tests.
+    /// caller checks that no other shape reaches the pixel, or that all are behind it):
+    /// then the tag's face plane is what the ray sees, and this is `trace` without the slab
+    /// tests.
+    #[cfg(test)]
     fn decal_colour(&self, shape: u32, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<[f64; 3]> {
-        let Some(Shape::Box(b)) = self.shapes.get(shape as usize) else { return None };
+        let face = TagFace::new(self, shape, o)?;
+        face.cell(d).map(|cell| face.colour(self, cell))
+    }
+}
+
+/// The tag printed on one box as seen from one camera position: which cell a ray meets.
+struct TagFace<'a> {
+    b: &'a YawBox,
+    decal: &'a Decal,
+    /// The camera position in the box's frame (n, u, up).
+    lo: [f64; 3],
+}
+
+impl<'a> TagFace<'a> {
+    /// The tag on shape `shape` seen from `o`, if that shape is a box with a tag.
+    fn new(scene: &'a Scene, shape: u32, o: &Vector3<f64>) -> Option<TagFace<'a>> {
+        let Some(Shape::Box(b)) = scene.shapes.get(shape as usize) else { return None };
         let decal = b.decal.as_ref()?;
         let rel = o - b.centre;
-        let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
+        Some(TagFace { b, decal, lo: [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z] })
+    }
+
+    /// The cell (column from the left, row from the top, as the drone sees it) where the
+    /// ray from the camera along `d` meets the printed square, if it meets it in front.
+    /// Cells are convex, so rays at a footprint's four corners in one cell put the whole
+    /// footprint in it.
+    fn cell(&self, d: &Vector3<f64>) -> Option<(i64, i64)> {
+        let (b, decal, lo) = (self.b, self.decal, &self.lo);
         let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
         if ld[0] <= 1e-12 {
             return None;
@@ -413,43 +439,27 @@ impl Scene {
         if u.abs() > half || up.abs() > half {
             return None;
         }
-        let (n, cells) = (decal.pattern.cells as f64, decal.pattern.cells as i64);
-        let col = floor_i64(((u + half) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
-        let row = floor_i64(((half - up) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
-        let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
-        // The face's outward normal is -n.
-        let normal = Vector3::new(-b.cos, -b.sin, 0.0);
-        let lit = self.ambient + (1.0 - self.ambient) * normal.dot(&self.light_dir).max(0.0);
-        let k = v * lit.max(0.6) * self.brightness;
-        Some([k, k, k])
+        let n = decal.pattern.cells as f64;
+        Some((floor_i64(((u + half) / decal.printed_m) * n), floor_i64(((half - up) / decal.printed_m) * n)))
     }
 
-    /// Whether the four corner rays of a pixel land in one cell of the tag on `shape` (then
-    /// the pixel is uniform and needs no supersampling). Cells are convex, so four corners
-    /// in one cell put the whole footprint in it.
-    fn same_tag_cell(&self, o: &Vector3<f64>, corners: &[Vector3<f64>; 4], shape: u32) -> bool {
-        let Some(Shape::Box(b)) = self.shapes.get(shape as usize) else { return false };
-        let Some(decal) = &b.decal else { return false };
-        let rel = o - b.centre;
-        let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
-        let half = decal.printed_m / 2.0;
-        let n = decal.pattern.cells as f64;
-        let cell = |d: &Vector3<f64>| -> Option<(i64, i64)> {
-            let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
-            if ld[0] <= 1e-12 {
-                return None;
-            }
-            let t = (-b.half[0] - lo[0]) / ld[0];
-            let u = lo[1] + ld[1] * t - decal.centre_u;
-            let up = lo[2] + ld[2] * t - decal.centre_up;
-            if u.abs() > half || up.abs() > half {
-                return None;
-            }
-            Some((floor_i64(((u + half) / decal.printed_m) * n), floor_i64(((half - up) / decal.printed_m) * n)))
-        };
-        let first = cell(&corners[0]);
-        first.is_some() && corners[1..].iter().all(|c| cell(c) == first)
+    /// The shaded colour of a cell.
+    fn colour(&self, scene: &Scene, (col, row): (i64, i64)) -> [f64; 3] {
+        tag_cell_colour(scene, self.b, self.decal, col, row)
     }
+}
+
+/// The shaded colour of cell (col, row) of the tag on box `b` (clamped into the tag): the
+/// face is flat and evenly lit, so each cell has one colour.
+fn tag_cell_colour(scene: &Scene, b: &YawBox, decal: &Decal, col: i64, row: i64) -> [f64; 3] {
+    let cells = decal.pattern.cells as i64;
+    let (col, row) = (col.clamp(0, cells - 1) as usize, row.clamp(0, cells - 1) as usize);
+    let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
+    // The face's outward normal is -n.
+    let normal = Vector3::new(-b.cos, -b.sin, 0.0);
+    let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
+    let k = v * lit.max(0.6) * scene.brightness;
+    [k, k, k]
 }
 
 fn gate_boxes(g: &Gate) -> Vec<YawBox> {
@@ -548,14 +558,12 @@ fn box_shade(scene: &Scene, b: &YawBox, e: &Entry, o: &Vector3<f64>, d: &Vector3
         let up = lo[2] + ld[2] * t_near - decal.centre_up;
         let half = decal.printed_m / 2.0;
         if u.abs() <= half && up.abs() <= half {
-            // Cell (row from the top, column from the left as the drone sees it).
-            let (n, cells) = (decal.pattern.cells as f64, decal.pattern.cells as i64);
-            let col = floor_i64(((u + half) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
-            let row = floor_i64(((half - up) / decal.printed_m) * n).clamp(0, cells - 1) as usize;
-            let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
-            let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
-            let k = v * lit.max(0.6) * scene.brightness;
-            return Hit { t: t_near, colour: [k, k, k], on_tag: true, shape: 0, surface: face };
+            // Cell (column from the left, row from the top, as the drone sees it).
+            let n = decal.pattern.cells as f64;
+            let col = floor_i64(((u + half) / decal.printed_m) * n);
+            let row = floor_i64(((half - up) / decal.printed_m) * n);
+            let colour = tag_cell_colour(scene, b, decal, col, row);
+            return Hit { t: t_near, colour, on_tag: true, shape: 0, surface: face };
         }
     }
     Hit { t: t_near, colour: scene.shade(&b.material, &p, &normal), on_tag: false, shape: 0, surface: face }
@@ -595,6 +603,9 @@ pub struct Renderer {
     block_footprints: Vec<Rect>,
     /// The same for the coarse blocks (`2 * BLOCK` square).
     coarse_footprints: Vec<Rect>,
+    /// For each row of coarse blocks, the rectangle its pixels and its grid points cover:
+    /// the shapes that reach it are the only candidates of its blocks.
+    coarse_row_rects: Vec<Rect>,
     /// Unit-variance sensor noise samples (more than a row's worth); each row of a frame
     /// reads a stretch of it from a start its seed picks, which costs a load per pixel
     /// instead of a random draw.
@@ -678,6 +689,7 @@ impl Renderer {
             grid_rays,
             block_footprints: Vec::new(),
             coarse_footprints: Vec::new(),
+            coarse_row_rects: Vec::new(),
             scratch: Scratch::default(),
             sensor_noise: {
                 let mut rng = common::rng::SplitMix64::new(0x5E_4503);
@@ -695,6 +707,15 @@ impl Renderer {
         r.coarse_footprints = (0..h / c)
             .flat_map(|j| (0..w / c).map(move |i| (i, j)))
             .map(|(i, j)| r.footprint(i * c, j * c, c, c))
+            .collect();
+        let gw = w / BLOCK + 1;
+        r.coarse_row_rects = (0..h / c)
+            .map(|jc| {
+                let (x0, x1, y0, y1) = r.footprint(0, jc * c, w, c);
+                // The grid points of the row's blocks: its top, middle and bottom grid rows.
+                let grid = &r.grid_rays[2 * jc * gw..(2 * jc + 3) * gw];
+                grid.iter().fold((x0, x1, y0, y1), |b, &(x, y)| (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y)))
+            })
             .collect();
         r
     }
@@ -778,7 +799,7 @@ impl Renderer {
                 for (dj, row) in rows.chunks_mut(cw).enumerate() {
                     for (i, hit) in row.iter_mut().enumerate() {
                         let (x, y) = self.grid_rays[2 * (j0 + dj) * gw + 2 * i];
-                        *hit = self.trace_ray(&pose, &vis, x, y, &mut cands);
+                        *hit = self.trace_ray(&pose, &vis, &vis.order, x, y, &mut cands);
                     }
                 }
             });
@@ -792,10 +813,19 @@ impl Renderer {
         // Without blur across rows, each band is exposed as soon as it is drawn (while its
         // rows are still in cache); otherwise once the whole frame is.
         let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
-        let bands: Vec<_> = lin.chunks_mut(BAND_ROWS * w).zip(image.data.chunks_mut(BAND_ROWS * w * 3)).collect();
-        self.in_bands(bands, |k, (lin_band, rgb_band): (&mut [[f32; 4]], &mut [u8])| {
+        let mut depth = DepthImage { width: w, height: h, data: vec![0.0; w * h] };
+        let bands: Vec<_> = lin
+            .chunks_mut(BAND_ROWS * w)
+            .zip(image.data.chunks_mut(BAND_ROWS * w * 3))
+            .zip(depth.data.chunks_mut(BAND_ROWS * w))
+            .collect();
+        type Band<'a> = ((&'a mut [[f32; 4]], &'a mut [u8]), &'a mut [f32]);
+        self.in_bands(bands, |k, ((lin_band, rgb_band), depth_band): Band| {
             let v0 = k * BAND_ROWS;
             self.render_rows(&pose, &vis, &coarse, v0, lin_band);
+            for (z, p) in depth_band.iter_mut().zip(lin_band.iter()) {
+                *z = p[3];
+            }
             if fused {
                 let mut blurred = Vec::new();
                 for (dv, row) in rgb_band.chunks_exact_mut(w * 3).enumerate() {
@@ -812,15 +842,15 @@ impl Renderer {
                 }
             });
         }
-        let depth = DepthImage { width: w, height: h, data: lin.iter().map(|p| p[3]).collect() };
         self.scratch.put(lin);
         (image, depth)
     }
 
     /// The hit of the ray through undistorted normalized point (x, y) (`cands` is scratch).
-    fn trace_ray(&self, pose: &CameraPose, vis: &Visible, x: f64, y: f64, cands: &mut Vec<u32>) -> Hit {
+    /// `order` lists the shapes to consider, front to back (`vis.order` or a part of it).
+    fn trace_ray(&self, pose: &CameraPose, vis: &Visible, order: &[u32], x: f64, y: f64, cands: &mut Vec<u32>) -> Hit {
         cands.clear();
-        cands.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], (x, x, y, y))));
+        cands.extend(order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], (x, x, y, y))));
         self.scene.trace(&pose.position, &(pose.r_world_cam * Vector3::new(x, y, 1.0)), cands)
     }
 
@@ -854,16 +884,8 @@ impl Renderer {
     fn render_blocks(&self, pose: &CameraPose, vis: &Visible, coarse_hits: &[Hit], v0: usize, out: &mut [[f32; 4]]) {
         let w = self.intrinsics.width as usize;
         let gw = w / BLOCK + 1;
-        let mut cands: Vec<u32> = Vec::new();
-        // The fine grid point (i, j) (every BLOCK pixels), traced once.
-        let trace_at = |i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
-            let (x, y) = self.grid_rays[j * gw + i];
-            self.trace_ray(pose, vis, x, y, cands)
-        };
+        let (mut cands, mut row_order): (Vec<u32>, Vec<u32>) = (Vec::new(), Vec::new());
         let cw = w / (2 * BLOCK) + 1;
-        let get = |row: &mut Vec<Option<Hit>>, i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
-            *row[i].get_or_insert_with(|| trace_at(i, j, cands))
-        };
         let rows = out.len() / w;
         let coarse = 2 * BLOCK;
         // Fine grid rows at the top, middle and bottom of the current row of coarse blocks.
@@ -884,6 +906,18 @@ impl Renderer {
             for i in (0..gw).step_by(2) {
                 grid[2][i] = coarse_hits.get((j0 / 2 + 1) * cw + i / 2).copied();
             }
+            // The shapes that reach this row of blocks, front to back.
+            let row_rect = self.coarse_row_rects[vc / coarse];
+            row_order.clear();
+            row_order.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], row_rect)));
+            let order = &row_order[..];
+            // The fine grid point (i, j) (every BLOCK pixels), traced once.
+            let get = |row: &mut Vec<Option<Hit>>, i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
+                *row[i].get_or_insert_with(|| {
+                    let (x, y) = self.grid_rays[j * gw + i];
+                    self.trace_ray(pose, vis, order, x, y, cands)
+                })
+            };
             for ic in 0..w / coarse {
                 let (uc, i0) = (ic * coarse, 2 * ic);
                 let corners = [i0, i0 + 2].map(|i| grid[0][i].unwrap_or(MISS));
@@ -894,7 +928,21 @@ impl Renderer {
                 let [_, middle, _] = &mut grid;
                 let mut centre = || get(middle, i0 + 1, j0 + 1, &mut scratch);
                 let (at, local) = ((uc, vc), (uc, jc * coarse));
-                if self.fill_block(pose, vis, &corners, g, fp, at, local, coarse, w, out, &mut cands, &mut centre) {
+                if self.fill_block(
+                    pose,
+                    vis,
+                    order,
+                    &corners,
+                    g,
+                    fp,
+                    at,
+                    local,
+                    coarse,
+                    w,
+                    out,
+                    &mut cands,
+                    &mut centre,
+                ) {
                     continue;
                 }
                 for (dj, di) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
@@ -912,7 +960,21 @@ impl Renderer {
                     let local = (ub, jc * coarse + dj * BLOCK);
                     let g = [(i, jt), (i + 1, jt), (i, jb), (i + 1, jb)];
                     let mut unused = || MISS;
-                    if !self.fill_block(pose, vis, &c, g, fp, (ub, vb), local, BLOCK, w, out, &mut cands, &mut unused) {
+                    if !self.fill_block(
+                        pose,
+                        vis,
+                        order,
+                        &c,
+                        g,
+                        fp,
+                        (ub, vb),
+                        local,
+                        BLOCK,
+                        w,
+                        out,
+                        &mut cands,
+                        &mut unused,
+                    ) {
                         for dv in 0..BLOCK {
                             for du in 0..BLOCK {
                                 out[(local.1 + dv) * w + ub + du] =
@@ -930,25 +992,29 @@ impl Renderer {
     /// bottom-right; the right and bottom ones are the first pixels of the next blocks) and
     /// footprint `fp`, when that is exact enough:
     /// - the corners hit one convex surface patch (one box face, the cylinder side, one room
-    ///   face and floor tile), no tag, and no other shape that could be in front reaches
-    ///   the block: colour is interpolated bilinearly and depth as 1/z (linear across a
-    ///   plane);
-    /// - the corners are on one tag, and the block's pixels all in one cell of it, with
-    ///   nothing in front: the colour is that cell's, depth as above;
+    ///   face and floor tile) and no tag: colour is interpolated bilinearly and depth as
+    ///   1/z (linear across a plane). Where a shape that could be in front of the patch
+    ///   reaches the block (only in `BLOCK` blocks), a pixel whose ray enters that shape
+    ///   before the patch's far end is traced instead;
+    /// - the corners are on one tag with nothing in front: a pixel whose footprint lies in
+    ///   one cell takes the cell's colour, any other is supersampled; depth as above;
     /// - the corners are on the floor, on different tiles, with nothing in front: the
     ///   checker and the depth are exact at every pixel, the rest of the shading is
     ///   interpolated.
     ///
-    /// A block larger than `BLOCK` is filled only where it spans under `COARSE_DETAIL` of
-    /// the texture's finest detail, or where `centre` (its centre's hit, traced on demand)
-    /// is what interpolation predicts within `CENTRE_TOLERANCE`.
+    /// A block larger than `BLOCK` is filled only with nothing that could be in front, all
+    /// in one tag cell if on a tag, and where it spans under `COARSE_DETAIL` of the
+    /// texture's finest detail or where `centre` (its centre's hit, traced on demand) is
+    /// what interpolation predicts within `CENTRE_TOLERANCE`.
     ///
-    /// Otherwise it returns false and leaves `cands` holding the shapes that reach the block.
+    /// `order` holds the shapes that can reach the block, front to back. Otherwise it
+    /// returns false and leaves `cands` holding the shapes that reach the block.
     #[allow(clippy::too_many_arguments)]
     fn fill_block(
         &self,
         pose: &CameraPose,
         vis: &Visible,
+        order: &[u32],
         c: &[Hit; 4],
         grid: [(usize, usize); 4],
         fp: Rect,
@@ -962,16 +1028,26 @@ impl Renderer {
     ) -> bool {
         cands.clear();
         cands.extend(
-            vis.order
+            order
                 .iter()
                 .copied()
                 .filter(|&k| overlaps(vis.bounds[k as usize], fp) && hull_overlaps(&vis.hulls[k as usize], fp)),
         );
-        // A shape whose nearest point is beyond the patch cannot hide any of it.
+        // A shape whose nearest point is beyond the patch cannot hide any of it; the others
+        // might.
         let far = c.iter().map(|h| h.t).fold(0.0, f64::max) * BEHIND_MARGIN;
-        if !cands.iter().all(|&k| k == c[0].shape || vis.nearest[k as usize] > far) {
-            return false;
+        let mut near = [0u32; 8];
+        let mut n_near = 0;
+        for &k in cands.iter() {
+            if k != c[0].shape && vis.nearest[k as usize] <= far {
+                if n_near == near.len() {
+                    return false;
+                }
+                near[n_near] = k;
+                n_near += 1;
+            }
         }
+        let near = &near[..n_near];
         let (o, r) = (pose.position, &pose.r_world_cam);
         let gw = w / BLOCK + 1;
         // The corners' hit points, wanted only for coarse blocks and the floor.
@@ -981,10 +1057,14 @@ impl Renderer {
                 o + r * Vector3::new(x, y, 1.0) * c[k].t
             })
         };
-        let rows = |dv: usize| (local.1 + dv) * w + local.0..(local.1 + dv) * w + local.0 + n;
         let uniform = c[0].surface != NO_SURFACE
             && c.iter().all(|h| h.surface == c[0].surface && !h.on_tag)
             && vis.decals.get(c[0].shape as usize).is_none_or(|d| !overlaps(*d, fp));
+        // Shapes that might be in front are sorted out pixel by pixel, on one surface only.
+        let per_pixel = uniform && n == BLOCK;
+        if !near.is_empty() && !per_pixel {
+            return false;
+        }
         // Interpolated shading keeps texture detail where the block spans a fraction of
         // it, or where the block's centre shows that it does; finer blocks (`BLOCK`) are
         // left to the tests' tolerance.
@@ -1006,43 +1086,58 @@ impl Renderer {
         if n > BLOCK && c[0].surface != NO_SURFACE && !coarse_ok(centre) {
             return false;
         }
-        // Inside one cell of a tag the colour is constant (the face is flat and evenly
-        // lit): the block's pixel footprints, from its outer corners, must all be in it.
-        let in_one_cell = || {
-            let (u0, v0) = at;
-            let ray = |i: usize, j: usize| {
-                let (x, y) = self.corner_rays[j * (w + 1) + i];
-                r * Vector3::new(x, y, 1.0)
-            };
-            c.iter().all(|h| h.on_tag && h.surface == c[0].surface)
-                && self.scene.same_tag_cell(
-                    &o,
-                    &[ray(u0, v0), ray(u0 + n, v0), ray(u0, v0 + n), ray(u0 + n, v0 + n)],
-                    c[0].shape,
-                )
+        // The ray through the centre of pixel (u, v).
+        let ray = |u: usize, v: usize| {
+            let (x, y) = self.centre_rays[v * w + u];
+            r * Vector3::new(x, y, 1.0)
         };
-        if uniform || in_one_cell() {
-            // In one cell, the right and bottom corners (pixels of the next blocks) may be
-            // in the next cell: the colour is the top-left corner's.
-            let colour = |h: &Hit| if uniform { h.colour } else { c[0].colour };
-            let v: [[f32; 4]; 4] = c.map(|h| {
-                let k = colour(&h);
-                [k[0] as f32, k[1] as f32, k[2] as f32, (1.0 / h.t) as f32]
-            });
-            let step = 1.0 / n as f32;
-            for dv in 0..n {
-                let b = dv as f32 * step;
-                let left: [f32; 4] = std::array::from_fn(|ch| v[0][ch] + b * (v[2][ch] - v[0][ch]));
-                let right: [f32; 4] = std::array::from_fn(|ch| v[1][ch] + b * (v[3][ch] - v[1][ch]));
-                let delta: [f32; 4] = std::array::from_fn(|ch| (right[ch] - left[ch]) * step);
-                for (du, px) in out[rows(dv)].iter_mut().enumerate() {
-                    let a = du as f32;
-                    *px = [
-                        left[0] + a * delta[0],
-                        left[1] + a * delta[1],
-                        left[2] + a * delta[2],
-                        1.0 / (left[3] + a * delta[3]),
-                    ];
+        let depth_only = |h: &Hit| [0.0, 0.0, 0.0, (1.0 / h.t) as f32];
+        if uniform {
+            interpolate(&c.map(|h| with_inverse_depth(h.colour, h.t)), local, n, w, out);
+            for (dv, du) in (0..n).flat_map(|dv| (0..n).map(move |du| (dv, du))).filter(|_| !near.is_empty()) {
+                let (u, v) = (at.0 + du, at.1 + dv);
+                let d = ray(u, v);
+                if near.iter().any(|&k| self.scene.shape_entry(&self.scene.shapes[k as usize], &o, &d, far).is_some()) {
+                    out[(local.1 + dv) * w + local.0 + du] = self.pixel(pose, u, v, &vis.bounds, cands);
+                }
+            }
+            return true;
+        }
+        if c.iter().all(|h| h.on_tag && h.surface == c[0].surface)
+            && let Some(face) = TagFace::new(&self.scene, c[0].shape, &o)
+        {
+            // The block's outer corners (pixel corners) in one cell put all of it there;
+            // the right and bottom hits may be in the next cell: the colour is the
+            // top-left one's.
+            let outer = |i: usize, j: usize| {
+                let (x, y) = self.corner_rays[(at.1 + j) * (w + 1) + at.0 + i];
+                face.cell(&(r * Vector3::new(x, y, 1.0)))
+            };
+            let k = [outer(0, 0), outer(n, 0), outer(0, n), outer(n, n)];
+            if k[0].is_some() && k.iter().all(|x| *x == k[0]) {
+                interpolate(&c.map(|h| with_inverse_depth(c[0].colour, h.t)), local, n, w, out);
+                return true;
+            }
+            if n > BLOCK {
+                return false;
+            }
+            // Cells at every pixel corner of the block, then pixel by pixel.
+            let mut cells = [[None; BLOCK + 1]; BLOCK + 1];
+            for (j, row) in cells.iter_mut().enumerate() {
+                for (i, cell) in row.iter_mut().enumerate() {
+                    *cell = outer(i, j);
+                }
+            }
+            let inv_z = c.map(|h| depth_only(&h));
+            for dv in 0..BLOCK {
+                for du in 0..BLOCK {
+                    let k = [cells[dv][du], cells[dv][du + 1], cells[dv + 1][du], cells[dv + 1][du + 1]];
+                    let colour = match k[0] {
+                        Some(cell) if k[1..].iter().all(|x| *x == k[0]) => face.colour(&self.scene, cell),
+                        _ => self.supersample(pose, at.0 + du, at.1 + dv, Some(&face), cands),
+                    };
+                    let z = 1.0 / bilinear(&inv_z, du, dv, BLOCK)[3];
+                    out[(local.1 + dv) * w + local.0 + du] = [colour[0] as f32, colour[1] as f32, colour[2] as f32, z];
                 }
             }
             return true;
@@ -1051,10 +1146,6 @@ impl Renderer {
             return false;
         }
         let floor_z = self.scene.room_max.z;
-        let ray = |u: usize, v: usize| {
-            let (x, y) = self.centre_rays[v * w + u];
-            r * Vector3::new(x, y, 1.0)
-        };
         // The shading apart from the checker, at the corners.
         let points = points();
         let v: [[f32; 4]; 4] = std::array::from_fn(|k| {
@@ -1105,19 +1196,20 @@ impl Renderer {
         let w = self.intrinsics.width as usize;
         let r = &pose.r_world_cam;
         let o = pose.position;
-        let dir = |x: f64, y: f64| r * Vector3::new(x, y, 1.0);
-        let n = self.supersample.max(1);
         // Extra candidates cannot change the nearest hit, so the centre is traced against
         // all of `shapes`; the pixel's own corners are only needed on a tag.
         let (x, y) = self.centre_rays[v * w + u];
-        let hit = self.scene.trace(&o, &dir(x, y), shapes);
-        if !hit.on_tag || n == 1 {
+        let hit = self.scene.trace(&o, &(r * Vector3::new(x, y, 1.0)), shapes);
+        let face = TagFace::new(&self.scene, hit.shape, &o).filter(|_| hit.on_tag && self.supersample > 1);
+        let Some(face) = face else {
+            return [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32];
+        };
+        let corner = |i: usize, j: usize| self.corner_rays[j * (w + 1) + i];
+        let (c00, c10, c01, c11) = (corner(u, v), corner(u + 1, v), corner(u, v + 1), corner(u + 1, v + 1));
+        let cells = [c00, c10, c01, c11].map(|(x, y)| face.cell(&(r * Vector3::new(x, y, 1.0))));
+        if cells[0].is_some() && cells.iter().all(|k| *k == cells[0]) {
             return [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32];
         }
-        let c00 = self.corner_rays[v * (w + 1) + u];
-        let c10 = self.corner_rays[v * (w + 1) + u + 1];
-        let c01 = self.corner_rays[(v + 1) * (w + 1) + u];
-        let c11 = self.corner_rays[(v + 1) * (w + 1) + u + 1];
         let (px0, px1) = (c00.0.min(c01.0), c10.0.max(c11.0));
         let (py0, py1) = (c00.1.min(c10.1), c01.1.max(c11.1));
         // At most a handful of shapes reach one pixel: keep them on the stack.
@@ -1134,38 +1226,68 @@ impl Renderer {
             }
         }
         let pixel_shapes: &[u32] = if m == usize::MAX { shapes } else { &mine[..m] };
-        let edge = !self.scene.same_tag_cell(
-            &o,
-            &[dir(c00.0, c00.1), dir(c10.0, c10.1), dir(c01.0, c01.1), dir(c11.0, c11.1)],
-            hit.shape,
-        );
-        let colour = if edge {
-            // Box filter over the pixel footprint, rays interpolated from the corners. With
-            // nothing but the tag's own box reaching the pixel, a sample that lands on the
-            // printed square is read off the tag directly.
-            let alone = pixel_shapes == [hit.shape];
-            let mut acc = [0.0; 3];
-            for j in 0..n {
-                let b = (j as f64 + 0.5) / n as f64;
-                for i in 0..n {
-                    let a = (i as f64 + 0.5) / n as f64;
-                    let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
-                    let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
-                    let d = dir(sx, sy);
-                    let colour = match alone.then(|| self.scene.decal_colour(hit.shape, &o, &d)).flatten() {
-                        Some(c) => c,
-                        None => self.scene.trace(&o, &d, pixel_shapes).colour,
-                    };
-                    for c in 0..3 {
-                        acc[c] += colour[c];
-                    }
+        // With nothing but the tag's own box reaching the pixel, its face is what every
+        // sample on the printed square sees.
+        let alone = (pixel_shapes == [hit.shape]).then_some(&face);
+        let colour = self.supersample(pose, u, v, alone, pixel_shapes);
+        [colour[0] as f32, colour[1] as f32, colour[2] as f32, hit.t as f32]
+    }
+
+    /// The colour of pixel (u, v) box-filtered over its footprint: `supersample` squared
+    /// samples, their rays interpolated from the pixel's corners. With `alone` (a tag
+    /// nothing can hide there), a sample that lands on the printed square is read off the
+    /// tag directly; any other is traced against `shapes`.
+    fn supersample(&self, pose: &CameraPose, u: usize, v: usize, alone: Option<&TagFace>, shapes: &[u32]) -> [f64; 3] {
+        let w = self.intrinsics.width as usize;
+        let (o, r) = (pose.position, &pose.r_world_cam);
+        let corner = |i: usize, j: usize| self.corner_rays[j * (w + 1) + i];
+        let (c00, c10, c01, c11) = (corner(u, v), corner(u + 1, v), corner(u, v + 1), corner(u + 1, v + 1));
+        let n = self.supersample.max(1);
+        let mut acc = [0.0; 3];
+        for j in 0..n {
+            let b = (j as f64 + 0.5) / n as f64;
+            for i in 0..n {
+                let a = (i as f64 + 0.5) / n as f64;
+                let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
+                let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
+                let d = r * Vector3::new(sx, sy, 1.0);
+                let colour = match alone.and_then(|f| f.cell(&d).map(|cell| f.colour(&self.scene, cell))) {
+                    Some(c) => c,
+                    None => self.scene.trace(&o, &d, shapes).colour,
+                };
+                for c in 0..3 {
+                    acc[c] += colour[c];
                 }
             }
-            acc.map(|c| c / (n * n) as f64)
-        } else {
-            hit.colour
-        };
-        [colour[0] as f32, colour[1] as f32, colour[2] as f32, hit.t as f32]
+        }
+        acc.map(|c| c / (n * n) as f64)
+    }
+}
+
+/// A corner value for [`interpolate`]: linear colour and inverse depth.
+fn with_inverse_depth(colour: [f64; 3], t: f64) -> [f32; 4] {
+    [colour[0] as f32, colour[1] as f32, colour[2] as f32, (1.0 / t) as f32]
+}
+
+/// Fills the `n` x `n` block at `local` in `out` (rows of `w`) bilinearly from its corner
+/// values `v` (colour and 1/z, top-left, top-right, bottom-left, bottom-right; the right
+/// and bottom ones are the first pixels of the next blocks); depth is the inverse of the
+/// interpolated 1/z, which is exact across a plane.
+fn interpolate(v: &[[f32; 4]; 4], local: (usize, usize), n: usize, w: usize, out: &mut [[f32; 4]]) {
+    let step = 1.0 / n as f32;
+    for dv in 0..n {
+        let b = dv as f32 * step;
+        let left: [f32; 4] = std::array::from_fn(|ch| v[0][ch] + b * (v[2][ch] - v[0][ch]));
+        let right: [f32; 4] = std::array::from_fn(|ch| v[1][ch] + b * (v[3][ch] - v[1][ch]));
+        let delta: [f32; 4] = std::array::from_fn(|ch| (right[ch] - left[ch]) * step);
+        // The row's divisions side by side (they vectorize); lanes past `n` go unused.
+        let inv: [f32; 2 * BLOCK] = std::array::from_fn(|du| left[3] + du as f32 * delta[3]);
+        let z = inv.map(|x| 1.0 / x);
+        let row = (local.1 + dv) * w + local.0;
+        for (du, px) in out[row..row + n].iter_mut().enumerate() {
+            let a = du as f32;
+            *px = [left[0] + a * delta[0], left[1] + a * delta[1], left[2] + a * delta[2], z[du]];
+        }
     }
 }
 
@@ -1363,7 +1485,7 @@ impl Sensor {
         table: &[f32],
         v: usize,
         row_of: &dyn Fn(usize) -> &'a [[f32; 4]],
-        blurred: &mut Vec<[f32; 3]>,
+        blurred: &mut Vec<[f32; 4]>,
         out: &mut [u8],
     ) {
         let (w, h) = (self.w, self.h);
@@ -1372,33 +1494,48 @@ impl Sensor {
         let start = (rng.next_u64() % (table.len() - w + 1) as u64) as usize;
         let noise = &table[start..start + w];
         let (sigma, gain, white) = (self.sigma, self.gain, self.white);
-        let expose = |px: &mut [u8], [r, g, b]: [f32; 3], n: f32| {
+        // Four lanes at once (the fourth, depth, is computed and dropped): one vector
+        // operation each instead of three scalar ones.
+        let expose = |px: &mut [u8], q: &[f32; 4], n: f32| {
             let n = n * sigma;
-            px[0] = quantize(r.min(white) * gain + n);
-            px[1] = quantize(g.min(white) * gain + n);
-            px[2] = quantize(b.min(white) * gain + n);
+            // A comparison rather than `f32::min`, whose NaN rule costs instructions.
+            let g: [u8; 4] = std::array::from_fn(|ch| quantize(if q[ch] < white { q[ch] } else { white } * gain + n));
+            px.copy_from_slice(&g[..3]);
         };
         let pixels = out.chunks_exact_mut(3).zip(noise);
         if let [(0, 0)] = self.offsets[..] {
             for ((px, n), q) in pixels.zip(row_of(v)) {
-                expose(px, [q[0], q[1], q[2]], *n);
+                expose(px, q, *n);
             }
             return;
         }
         let inv_taps = 1.0 / self.offsets.len() as f32;
         blurred.clear();
-        blurred.resize(w, [0.0; 3]);
+        blurred.resize(w, [0.0; 4]);
+        let add = |acc: &mut [f32; 4], q: &[f32; 4]| {
+            for ch in 0..4 {
+                acc[ch] += q[ch] * inv_taps;
+            }
+        };
         for &(ou, ov) in &self.offsets {
             let src = row_of((v as isize + ov).clamp(0, h as isize - 1) as usize);
-            for (u, acc) in blurred.iter_mut().enumerate() {
-                let q = src[(u as isize + ou).clamp(0, w as isize - 1) as usize];
-                acc[0] += q[0] * inv_taps;
-                acc[1] += q[1] * inv_taps;
-                acc[2] += q[2] * inv_taps;
+            // Pixel u reads u + ou, clamped into the row: the pixels in `lo..hi` need no
+            // clamping (and their loop vectorizes).
+            let lo = (-ou).clamp(0, w as isize) as usize;
+            let hi = (w as isize - ou).clamp(lo as isize, w as isize) as usize;
+            for acc in &mut blurred[..lo] {
+                add(acc, &src[0]);
+            }
+            let from = (lo as isize + ou).max(0) as usize;
+            for (acc, q) in blurred[lo..hi].iter_mut().zip(&src[from..]) {
+                add(acc, q);
+            }
+            for acc in &mut blurred[hi..] {
+                add(acc, &src[w - 1]);
             }
         }
         for ((px, n), q) in pixels.zip(blurred.iter()) {
-            expose(px, *q, *n);
+            expose(px, q, *n);
         }
     }
 }
