@@ -774,7 +774,7 @@ impl Renderer {
             let p = project_bounds(pose, &corners);
             bounds.push(p.as_ref().map(|p| p.rect));
             nearest.push(p.as_ref().map_or(f64::INFINITY, |p| p.z_min));
-            hulls.push(p.map_or(Vec::new(), |p| p.hull));
+            hulls.push(p.map_or(Vec::new(), |p| edge_lines(&p.hull)));
             decals.push(if decal.is_empty() { None } else { project_bounds(pose, &decal).map(|p| p.rect) });
         }
         // Front to back, so that the nearest hit is found early and farther shapes exit
@@ -871,7 +871,7 @@ impl Renderer {
             row_shapes.clear();
             row_shapes.extend(order.iter().copied().filter(|&i| overlaps(bounds[i as usize], (fx0, fx1, fy0, fy1))));
             for (u, px) in row.iter_mut().enumerate() {
-                *px = self.pixel(pose, u, v, bounds, &row_shapes);
+                *px = self.pixel(pose, u, v, vis, &row_shapes);
             }
         }
     }
@@ -884,7 +884,7 @@ impl Renderer {
     fn render_blocks(&self, pose: &CameraPose, vis: &Visible, coarse_hits: &[Hit], v0: usize, out: &mut [[f32; 4]]) {
         let w = self.intrinsics.width as usize;
         let gw = w / BLOCK + 1;
-        let (mut cands, mut row_order): (Vec<u32>, Vec<u32>) = (Vec::new(), Vec::new());
+        let (mut cands, mut row_order, mut block_order): (Vec<u32>, Vec<u32>, Vec<u32>) = Default::default();
         let cw = w / (2 * BLOCK) + 1;
         let rows = out.len() / w;
         let coarse = 2 * BLOCK;
@@ -928,23 +928,13 @@ impl Renderer {
                 let [_, middle, _] = &mut grid;
                 let mut centre = || get(middle, i0 + 1, j0 + 1, &mut scratch);
                 let (at, local) = ((uc, vc), (uc, jc * coarse));
-                if self.fill_block(
-                    pose,
-                    vis,
-                    order,
-                    &corners,
-                    g,
-                    fp,
-                    at,
-                    local,
-                    coarse,
-                    w,
-                    out,
-                    &mut cands,
-                    &mut centre,
-                ) {
+                let block = Block { c: corners, grid: g, fp, at, local, n: coarse };
+                if self.fill_block(pose, vis, order, &block, w, out, &mut cands, &mut centre) {
                     continue;
                 }
+                // The shapes that reach this block are the only ones that can reach its
+                // quarters.
+                block_order.clone_from(&cands);
                 for (dj, di) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
                     let (i, ub, vb) = (i0 + di, uc + di * BLOCK, vc + dj * BLOCK);
                     let [g0, g1, g2] = &mut grid;
@@ -960,25 +950,11 @@ impl Renderer {
                     let local = (ub, jc * coarse + dj * BLOCK);
                     let g = [(i, jt), (i + 1, jt), (i, jb), (i + 1, jb)];
                     let mut unused = || MISS;
-                    if !self.fill_block(
-                        pose,
-                        vis,
-                        order,
-                        &c,
-                        g,
-                        fp,
-                        (ub, vb),
-                        local,
-                        BLOCK,
-                        w,
-                        out,
-                        &mut cands,
-                        &mut unused,
-                    ) {
+                    let block = Block { c, grid: g, fp, at: (ub, vb), local, n: BLOCK };
+                    if !self.fill_block(pose, vis, &block_order, &block, w, out, &mut cands, &mut unused) {
                         for dv in 0..BLOCK {
                             for du in 0..BLOCK {
-                                out[(local.1 + dv) * w + ub + du] =
-                                    self.pixel(pose, ub + du, vb + dv, &vis.bounds, &cands);
+                                out[(local.1 + dv) * w + ub + du] = self.pixel(pose, ub + du, vb + dv, vis, &cands);
                             }
                         }
                     }
@@ -987,10 +963,8 @@ impl Renderer {
         }
     }
 
-    /// Fills the `n` x `n` block at image pixel `at` (at `local` in `out`, rows of `w`) from
-    /// its corner hits `c` at fine grid points `grid` (top-left, top-right, bottom-left,
-    /// bottom-right; the right and bottom ones are the first pixels of the next blocks) and
-    /// footprint `fp`, when that is exact enough:
+    /// Fills `block` (see [`Block`]; `out` has rows of `w` pixels) from its corner hits,
+    /// when that is exact enough:
     /// - the corners hit one convex surface patch (one box face, the cylinder side, one room
     ///   face and floor tile) and no tag: colour is interpolated bilinearly and depth as
     ///   1/z (linear across a plane). Where a shape that could be in front of the patch
@@ -1015,17 +989,13 @@ impl Renderer {
         pose: &CameraPose,
         vis: &Visible,
         order: &[u32],
-        c: &[Hit; 4],
-        grid: [(usize, usize); 4],
-        fp: Rect,
-        at: (usize, usize),
-        local: (usize, usize),
-        n: usize,
+        block: &Block,
         w: usize,
         out: &mut [[f32; 4]],
         cands: &mut Vec<u32>,
         centre: &mut dyn FnMut() -> Hit,
     ) -> bool {
+        let &Block { ref c, grid, fp, at, local, n } = block;
         cands.clear();
         cands.extend(
             order
@@ -1098,7 +1068,7 @@ impl Renderer {
                 let (u, v) = (at.0 + du, at.1 + dv);
                 let d = ray(u, v);
                 if near.iter().any(|&k| self.scene.shape_entry(&self.scene.shapes[k as usize], &o, &d, far).is_some()) {
-                    out[(local.1 + dv) * w + local.0 + du] = self.pixel(pose, u, v, &vis.bounds, cands);
+                    out[(local.1 + dv) * w + local.0 + du] = self.pixel(pose, u, v, vis, cands);
                 }
             }
             return true;
@@ -1158,7 +1128,7 @@ impl Renderer {
                 let d = ray(u, vp);
                 let px = &mut out[(local.1 + dv) * w + local.0 + du];
                 if d.z <= 1e-9 {
-                    *px = self.pixel(pose, u, vp, &vis.bounds, cands);
+                    *px = self.pixel(pose, u, vp, vis, cands);
                     continue;
                 }
                 let t = (floor_z - o.z) / d.z;
@@ -1192,7 +1162,7 @@ impl Renderer {
 
     /// One pixel traced at its centre (supersampled where it straddles a tag cell edge):
     /// linear colour and z-depth. `shapes` must include every shape that reaches it.
-    fn pixel(&self, pose: &CameraPose, u: usize, v: usize, bounds: &[Option<Rect>], shapes: &[u32]) -> [f32; 4] {
+    fn pixel(&self, pose: &CameraPose, u: usize, v: usize, vis: &Visible, shapes: &[u32]) -> [f32; 4] {
         let w = self.intrinsics.width as usize;
         let r = &pose.r_world_cam;
         let o = pose.position;
@@ -1212,11 +1182,12 @@ impl Renderer {
         }
         let (px0, px1) = (c00.0.min(c01.0), c10.0.max(c11.0));
         let (py0, py1) = (c00.1.min(c10.1), c01.1.max(c11.1));
+        let rect = (px0, px1, py0, py1);
         // At most a handful of shapes reach one pixel: keep them on the stack.
         let mut mine = [0u32; 16];
         let mut m = 0;
         for &i in shapes {
-            if overlaps(bounds[i as usize], (px0, px1, py0, py1)) {
+            if overlaps(vis.bounds[i as usize], rect) && hull_overlaps(&vis.hulls[i as usize], rect) {
                 if m == mine.len() {
                     m = usize::MAX;
                     break;
@@ -1226,9 +1197,11 @@ impl Renderer {
             }
         }
         let pixel_shapes: &[u32] = if m == usize::MAX { shapes } else { &mine[..m] };
-        // With nothing but the tag's own box reaching the pixel, its face is what every
-        // sample on the printed square sees.
-        let alone = (pixel_shapes == [hit.shape]).then_some(&face);
+        // With nothing but the tag's own box reaching the pixel, or nothing else that could
+        // be in front of the tag there, its face is what every sample on the printed
+        // square sees.
+        let far = hit.t * BEHIND_MARGIN;
+        let alone = pixel_shapes.iter().all(|&k| k == hit.shape || vis.nearest[k as usize] > far).then_some(&face);
         let colour = self.supersample(pose, u, v, alone, pixel_shapes);
         [colour[0] as f32, colour[1] as f32, colour[2] as f32, hit.t as f32]
     }
@@ -1262,6 +1235,22 @@ impl Renderer {
         }
         acc.map(|c| c / (n * n) as f64)
     }
+}
+
+/// A square block of the image, as [`Renderer::fill_block`] sees it.
+struct Block {
+    /// The hits at its corners: top-left, top-right, bottom-left, bottom-right (the right
+    /// and bottom ones are the first pixels of the next blocks).
+    c: [Hit; 4],
+    /// The fine grid points (every `BLOCK` pixels) of those corners.
+    grid: [(usize, usize); 4],
+    /// The normalized rectangle its pixels cover.
+    fp: Rect,
+    /// Its top-left pixel in the image, and in the rows being drawn.
+    at: (usize, usize),
+    local: (usize, usize),
+    /// Its edge, pixels.
+    n: usize,
 }
 
 /// A corner value for [`interpolate`]: linear colour and inverse depth.
@@ -1323,8 +1312,8 @@ struct Visible {
     /// The smallest camera z of each shape (its nearest point's depth; infinite when out
     /// of view).
     nearest: Vec<f64>,
-    /// Each shape's image: the convex hull of its projected corners.
-    hulls: Vec<Vec<(f64, f64)>>,
+    /// Each shape's image: the convex hull of its projected corners, as edge lines.
+    hulls: Vec<Vec<EdgeLine>>,
     decals: Vec<Option<Rect>>,
     order: Vec<u32>,
 }
@@ -1399,18 +1388,34 @@ fn convex_hull(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     hull
 }
 
-/// Whether the convex `hull` (from [`convex_hull`]) reaches the rectangle `r`: the
-/// separating-axis test with the hull's edges (the rectangle's own axes are the bounding
-/// rectangle test, done by the caller). Fewer than three points: assumed to.
-fn hull_overlaps(hull: &[(f64, f64)], r: Rect) -> bool {
+/// One edge of a convex hull as a line: (nx, ny, k) with nx x + ny y >= k on the inside.
+type EdgeLine = (f64, f64, f64);
+
+/// The edges of a hull from [`convex_hull`]; none for fewer than three points (a hull
+/// without edges reaches everything).
+fn edge_lines(hull: &[(f64, f64)]) -> Vec<EdgeLine> {
     if hull.len() < 3 {
-        return true;
+        return Vec::new();
     }
-    let corners = [(r.0, r.2), (r.1, r.2), (r.0, r.3), (r.1, r.3)];
-    (0..hull.len()).all(|i| {
-        let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
-        // All four corners strictly outside this edge separate the two.
-        !corners.iter().all(|c| (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0) < -1e-12)
+    (0..hull.len())
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+            // cross(b - a, p - a) >= 0 inside.
+            let (nx, ny) = (a.1 - b.1, b.0 - a.0);
+            (nx, ny, nx * a.0 + ny * a.1)
+        })
+        .collect()
+}
+
+/// Whether the convex hull with edges `edges` (from [`edge_lines`]) reaches the rectangle
+/// `r`: the separating-axis test with the hull's edges (the rectangle's own axes are the
+/// bounding rectangle test, done by the caller). An edge separates the two when even the
+/// rectangle's corner farthest inside it is outside.
+fn hull_overlaps(edges: &[EdgeLine], r: Rect) -> bool {
+    edges.iter().all(|&(nx, ny, k)| {
+        let x = if nx >= 0.0 { r.1 } else { r.0 };
+        let y = if ny >= 0.0 { r.3 } else { r.2 };
+        nx * x + ny * y - k >= -1e-12
     })
 }
 
@@ -1543,6 +1548,28 @@ impl Sensor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-corner test of `hull_overlaps` decides as testing all four corners of the
+    /// rectangle against every edge does.
+    #[test]
+    fn hull_test_matches_the_four_corner_test() {
+        let mut rng = common::rng::SplitMix64::new(3);
+        let mut r = || rng.next_f64() * 2.0 - 1.0;
+        let (mut hits, mut misses) = (0, 0);
+        for _ in 0..2000 {
+            let hull = convex_hull((0..6).map(|_| (r(), r())).collect());
+            let (x, y, hw, hh) = (2.0 * r(), 2.0 * r(), 0.3 * r().abs(), 0.3 * r().abs());
+            let rect = (x - hw, x + hw, y - hh, y + hh);
+            let corners = [(rect.0, rect.2), (rect.1, rect.2), (rect.0, rect.3), (rect.1, rect.3)];
+            let four = (0..hull.len()).all(|i| {
+                let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+                !corners.iter().all(|c| (b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0) < -1e-12)
+            });
+            assert_eq!(hull_overlaps(&edge_lines(&hull), rect), four, "{hull:?} {rect:?}");
+            if four { hits += 1 } else { misses += 1 }
+        }
+        assert!(hits > 200 && misses > 200, "{hits} {misses}");
+    }
 
     /// The shortcut that reads supersamples off the tag gives what a full trace gives.
     #[test]
