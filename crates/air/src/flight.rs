@@ -351,8 +351,7 @@ pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result
                 r
             });
             let t0 = Instant::now();
-            let gray = frame.rgb.to_gray();
-            let view = GrayView { data: &gray, width: frame.rgb.width, height: frame.rgb.height };
+            let view = GrayView { data: &frame.gray, width: frame.rgb.width, height: frame.rgb.height };
             let step = control.step(t, view, vehicle, tilt, obstacle.as_ref());
             (step, t0.elapsed().as_secs_f64() * 1000.0, obstacle)
         };

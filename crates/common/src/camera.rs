@@ -17,9 +17,13 @@ use yaml_rust2::{Yaml, YamlLoader};
 /// Luma (BT.601) of an RGB8 image, as a camera driver's grey conversion gives it: what the
 /// AprilTag detector is fed everywhere in the project.
 pub fn rgb_to_luma(rgb: &[u8]) -> Vec<u8> {
-    rgb.chunks_exact(3)
-        .map(|p| ((u32::from(p[0]) * 299 + u32::from(p[1]) * 587 + u32::from(p[2]) * 114 + 500) / 1000) as u8)
-        .collect()
+    rgb.chunks_exact(3).map(|p| luma(p[0], p[1], p[2])).collect()
+}
+
+/// Luma (BT.601, rounded) of one RGB pixel.
+#[inline]
+pub fn luma(r: u8, g: u8, b: u8) -> u8 {
+    ((u32::from(r) * 299 + u32::from(g) * 587 + u32::from(b) * 114 + 500) / 1000) as u8
 }
 
 /// Errors from reading or checking intrinsics. `Display` names the field and the fix.

@@ -43,6 +43,8 @@ pub struct Frame {
     pub time_s: f64,
     pub sequence: u64,
     pub rgb: RgbImage,
+    /// The luma of `rgb`, as `common::camera::rgb_to_luma` gives it (drawn with it).
+    pub gray: Vec<u8>,
     pub depth: DepthImage,
     /// Ground-truth camera pose at capture.
     pub pose: CameraPose,
@@ -90,8 +92,8 @@ impl SimCamera {
             exposure_time_s: self.exposure_time_s,
             seed: self.rng.next_u64(),
         };
-        let (rgb, depth) = self.renderer.render(&pose, &fx);
-        Frame { time_s, sequence, rgb, depth, pose }
+        let (rgb, depth, gray) = self.renderer.render_with_luma(&pose, &fx);
+        Frame { time_s, sequence, rgb, gray, depth, pose }
     }
 }
 

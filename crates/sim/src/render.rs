@@ -786,6 +786,18 @@ impl Renderer {
 
     /// Renders the RGB frame and the depth buffer seen from `pose`.
     pub fn render(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage) {
+        let (rgb, depth, _) = self.draw(pose, fx, false);
+        (rgb, depth)
+    }
+
+    /// [`Renderer::render`] and the frame's luma, as [`common::camera::rgb_to_luma`] gives
+    /// it, computed while each row is exposed (cheaper than a pass over the RGB frame).
+    pub fn render_with_luma(&self, pose: &CameraPose, fx: &Effects) -> (RgbImage, DepthImage, Vec<u8>) {
+        let (rgb, depth, luma) = self.draw(pose, fx, true);
+        (rgb, depth, luma.unwrap_or_default())
+    }
+
+    fn draw(&self, pose: &CameraPose, fx: &Effects, with_luma: bool) -> (RgbImage, DepthImage, Option<Vec<u8>>) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
         let pose = *pose;
         let vis = self.normalized_bounds(&pose);
@@ -814,13 +826,16 @@ impl Renderer {
         // rows are still in cache); otherwise once the whole frame is.
         let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
         let mut depth = DepthImage { width: w, height: h, data: vec![0.0; w * h] };
+        let mut luma = with_luma.then(|| vec![0u8; w * h]);
+        let n_bands = h.div_ceil(BAND_ROWS);
         let bands: Vec<_> = lin
             .chunks_mut(BAND_ROWS * w)
             .zip(image.data.chunks_mut(BAND_ROWS * w * 3))
             .zip(depth.data.chunks_mut(BAND_ROWS * w))
+            .zip(optional_chunks(luma.as_mut().filter(|_| fused), BAND_ROWS * w, n_bands))
             .collect();
-        type Band<'a> = ((&'a mut [[f32; 4]], &'a mut [u8]), &'a mut [f32]);
-        self.in_bands(bands, |k, ((lin_band, rgb_band), depth_band): Band| {
+        type Band<'a> = (((&'a mut [[f32; 4]], &'a mut [u8]), &'a mut [f32]), Option<&'a mut [u8]>);
+        self.in_bands(bands, |k, (((lin_band, rgb_band), depth_band), mut luma_band): Band| {
             let v0 = k * BAND_ROWS;
             self.render_rows(&pose, &vis, &coarse, v0, lin_band);
             for (z, p) in depth_band.iter_mut().zip(lin_band.iter()) {
@@ -829,21 +844,28 @@ impl Renderer {
             if fused {
                 let mut blurred = Vec::new();
                 for (dv, row) in rgb_band.chunks_exact_mut(w * 3).enumerate() {
-                    sensor.expose_row(table, v0 + dv, &|_| &lin_band[dv * w..(dv + 1) * w], &mut blurred, row);
+                    let row_of = |_| &lin_band[dv * w..(dv + 1) * w];
+                    sensor.expose_row(table, v0 + dv, &row_of, &mut blurred, row, band_row(&mut luma_band, dv, w));
                 }
             }
         });
         if !fused {
-            self.in_bands(image.data.chunks_mut(BAND_ROWS * w * 3).collect(), |k, band: &mut [u8]| {
+            let bands: Vec<_> = image
+                .data
+                .chunks_mut(BAND_ROWS * w * 3)
+                .zip(optional_chunks(luma.as_mut(), BAND_ROWS * w, n_bands))
+                .collect();
+            self.in_bands(bands, |k, (band, mut luma_band): (&mut [u8], Option<&mut [u8]>)| {
                 let mut blurred = Vec::new();
                 for (dv, row) in band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |sv: usize| &lin[sv * w..(sv + 1) * w];
-                    sensor.expose_row(table, k * BAND_ROWS + dv, &row_of, &mut blurred, row);
+                    let v = k * BAND_ROWS + dv;
+                    sensor.expose_row(table, v, &row_of, &mut blurred, row, band_row(&mut luma_band, dv, w));
                 }
             });
         }
         self.scratch.put(lin);
-        (image, depth)
+        (image, depth, luma)
     }
 
     /// The hit of the ray through undistorted normalized point (x, y) (`cands` is scratch).
@@ -1253,6 +1275,19 @@ struct Block {
     n: usize,
 }
 
+/// `n` chunks of `len` of `v`, or `n` times `None` without it.
+fn optional_chunks(v: Option<&mut Vec<u8>>, len: usize, n: usize) -> Vec<Option<&mut [u8]>> {
+    match v {
+        Some(v) => v.chunks_mut(len).map(Some).collect(),
+        None => (0..n).map(|_| None).collect(),
+    }
+}
+
+/// Row `dv` (of `w` values) of a band, if there is one.
+fn band_row<'a>(band: &'a mut Option<&mut [u8]>, dv: usize, w: usize) -> Option<&'a mut [u8]> {
+    band.as_deref_mut().map(|b| &mut b[dv * w..(dv + 1) * w])
+}
+
 /// A corner value for [`interpolate`]: linear colour and inverse depth.
 fn with_inverse_depth(colour: [f64; 3], t: f64) -> [f32; 4] {
     [colour[0] as f32, colour[1] as f32, colour[2] as f32, (1.0 / t) as f32]
@@ -1483,8 +1518,9 @@ impl Sensor {
         }
     }
 
-    /// Row `v` of the 8-bit image into `out` (RGB), from the linear rows `row_of(sv)`
-    /// (asked only for the rows the blur reaches) and the noise `table`.
+    /// Row `v` of the 8-bit image into `out` (RGB) and, if given, its luma into `luma`,
+    /// from the linear rows `row_of(sv)` (asked only for the rows the blur reaches) and the
+    /// noise `table`.
     fn expose_row<'a>(
         &self,
         table: &[f32],
@@ -1492,6 +1528,7 @@ impl Sensor {
         row_of: &dyn Fn(usize) -> &'a [[f32; 4]],
         blurred: &mut Vec<[f32; 4]>,
         out: &mut [u8],
+        luma: Option<&mut [u8]>,
     ) {
         let (w, h) = (self.w, self.h);
         // The row's noise: a stretch of the table from a seeded start.
@@ -1506,12 +1543,27 @@ impl Sensor {
             // A comparison rather than `f32::min`, whose NaN rule costs instructions.
             let g: [u8; 4] = std::array::from_fn(|ch| quantize(if q[ch] < white { q[ch] } else { white } * gain + n));
             px.copy_from_slice(&g[..3]);
+            g
         };
-        let pixels = out.chunks_exact_mut(3).zip(noise);
-        if let [(0, 0)] = self.offsets[..] {
-            for ((px, n), q) in pixels.zip(row_of(v)) {
-                expose(px, q, *n);
+        // The row's pixels from their linear values.
+        let write = |src: &[[f32; 4]], out: &mut [u8], luma: Option<&mut [u8]>| {
+            let pixels = out.chunks_exact_mut(3).zip(noise).zip(src);
+            match luma {
+                Some(luma) => {
+                    for (((px, n), q), y) in pixels.zip(luma.iter_mut()) {
+                        let g = expose(px, q, *n);
+                        *y = common::camera::luma(g[0], g[1], g[2]);
+                    }
+                }
+                None => {
+                    for ((px, n), q) in pixels {
+                        expose(px, q, *n);
+                    }
+                }
             }
+        };
+        if let [(0, 0)] = self.offsets[..] {
+            write(row_of(v), out, luma);
             return;
         }
         let inv_taps = 1.0 / self.offsets.len() as f32;
@@ -1539,15 +1591,36 @@ impl Sensor {
                 add(acc, &src[w - 1]);
             }
         }
-        for ((px, n), q) in pixels.zip(blurred.iter()) {
-            expose(px, q, *n);
-        }
+        write(blurred, out, luma);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The luma drawn with a frame is the frame's luma, with and without motion blur
+    /// across rows (the two exposure paths).
+    #[test]
+    fn luma_drawn_with_the_frame_is_its_luma() {
+        let arena = Arena::paper_default();
+        let r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
+        let pose = CameraPose::from_body(Vector3::new(1.8, 0.0, -1.0), 0.0, 0.0, 0.0, &CameraMount::default());
+        for w in [Vector3::zeros(), Vector3::new(0.0, 2.0, 0.0), Vector3::new(2.0, 1.0, 0.0)] {
+            let fx = Effects {
+                noise_sigma: 2.0,
+                seed: 5,
+                angular_velocity_cam: w,
+                exposure_time_s: 0.01,
+                ..Effects::default()
+            };
+            let rows_blurred = Sensor::new(r.intrinsics(), &fx).offsets.iter().any(|&(_, ov)| ov != 0);
+            assert_eq!(rows_blurred, w.x != 0.0, "rates {w:?}");
+            let (rgb, depth, luma) = r.render_with_luma(&pose, &fx);
+            assert_eq!(luma, common::camera::rgb_to_luma(&rgb.data), "rates {w:?}");
+            assert_eq!((rgb, depth), r.render(&pose, &fx), "rates {w:?}");
+        }
+    }
 
     /// The one-corner test of `hull_overlaps` decides as testing all four corners of the
     /// rectangle against every edge does.
