@@ -75,6 +75,19 @@ impl DepthMap {
 /// Bilinear resize of an interleaved image with `channels` channels, OpenCV's geometry:
 /// destination pixel centre x maps to source `(x + 0.5) * sw / dw - 0.5`, clamped.
 pub fn resize_bilinear(src: &[f32], sw: usize, sh: usize, channels: usize, dw: usize, dh: usize) -> Vec<f32> {
+    resize_bilinear_with(sw, sh, channels, dw, dh, |k| src[k])
+}
+
+/// [`resize_bilinear`] of the image whose value at flat index k is `at(k)`, computed only
+/// where a sample needs it (a transform of a large source costs what the output costs).
+pub fn resize_bilinear_with(
+    sw: usize,
+    sh: usize,
+    channels: usize,
+    dw: usize,
+    dh: usize,
+    at: impl Fn(usize) -> f32,
+) -> Vec<f32> {
     let mut out = vec![0f32; dw * dh * channels];
     if sw == 0 || sh == 0 {
         return out;
@@ -94,7 +107,7 @@ pub fn resize_bilinear(src: &[f32], sw: usize, sh: usize, channels: usize, dw: u
         let ay = fy - y0 as f32;
         for (x, &(x0, x1, ax)) in xs.iter().enumerate() {
             for c in 0..channels {
-                let p = |xx: usize, yy: usize| src[(yy * sw + xx) * channels + c];
+                let p = |xx: usize, yy: usize| at((yy * sw + xx) * channels + c);
                 let top = p(x0, y0) * (1.0 - ax) + p(x1, y0) * ax;
                 let bottom = p(x0, y1) * (1.0 - ax) + p(x1, y1) * ax;
                 out[(y * dw + x) * channels + c] = top * (1.0 - ay) + bottom * ay;

@@ -8,7 +8,7 @@
 use common::rng::SplitMix64;
 use sim::image::DepthImage;
 
-use crate::depth::{DepthMap, resize_bilinear};
+use crate::depth::{DepthMap, resize_bilinear_with};
 
 /// How MiDaS-like the output is.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,8 +62,9 @@ impl MidasLike {
     /// The same from a borrowed depth buffer (metres, row-major `width` x `height`).
     pub fn map_raw(&mut self, depth_m: &[f32], width: usize, height: usize) -> DepthMap {
         let p = &self.params;
-        let inv: Vec<f32> = depth_m.iter().map(|z| 1.0 / z.clamp(0.1, 100.0)).collect();
-        let small = resize_bilinear(&inv, width, height, 1, p.width, p.height);
+        // Inverse depth, resized: computed at the samples only.
+        let inv = |k: usize| 1.0 / depth_m[k].clamp(0.1, 100.0);
+        let small = resize_bilinear_with(width, height, 1, p.width, p.height, inv);
         let blurred = box_blur(&small, p.width, p.height, p.blur_radius);
         let scale = p.nominal_scale * (1.0 + self.rng.uniform(-p.scale_jitter, p.scale_jitter));
         let shift = self.rng.uniform(-p.shift_jitter, p.shift_jitter);
