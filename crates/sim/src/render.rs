@@ -424,6 +424,12 @@ impl<'a> TagFace<'a> {
     /// Cells are convex, so rays at a footprint's four corners in one cell put the whole
     /// footprint in it.
     fn cell(&self, d: &Vector3<f64>) -> Option<(i64, i64)> {
+        self.plane(d).and_then(|p| self.cell_at(p))
+    }
+
+    /// Where the ray from the camera along `d` meets the face's plane, in the printed
+    /// square's frame: (u, up) from its centre, metres; `None` unless in front.
+    fn plane(&self, d: &Vector3<f64>) -> Option<(f64, f64)> {
         let (b, decal, lo) = (self.b, self.decal, &self.lo);
         let ld = [b.cos * d.x + b.sin * d.y, -b.sin * d.x + b.cos * d.y, -d.z];
         if ld[0] <= 1e-12 {
@@ -433,9 +439,14 @@ impl<'a> TagFace<'a> {
         if t <= 1e-9 {
             return None;
         }
+        Some((lo[1] + ld[1] * t - decal.centre_u, lo[2] + ld[2] * t - decal.centre_up))
+    }
+
+    /// The cell at point (u, up) of the face's plane (see [`TagFace::plane`]), if the
+    /// point is on the printed square.
+    fn cell_at(&self, (u, up): (f64, f64)) -> Option<(i64, i64)> {
+        let decal = self.decal;
         let half = decal.printed_m / 2.0;
-        let u = lo[1] + ld[1] * t - decal.centre_u;
-        let up = lo[2] + ld[2] * t - decal.centre_up;
         if u.abs() > half || up.abs() > half {
             return None;
         }
@@ -1238,17 +1249,29 @@ impl Renderer {
         let corner = |i: usize, j: usize| self.corner_rays[j * (w + 1) + i];
         let (c00, c10, c01, c11) = (corner(u, v), corner(u + 1, v), corner(u, v + 1), corner(u + 1, v + 1));
         let n = self.supersample.max(1);
+        // With the tag alone, where the pixel's corners meet the tag's plane: a sample's
+        // point there is interpolated between them (across one pixel the perspective is
+        // affine to well under a thousandth of a pixel), not intersected ray by ray.
+        let dir = |(x, y): (f64, f64)| r * Vector3::new(x, y, 1.0);
+        let on_plane = alone.map(|f| [c00, c10, c01, c11].map(|c| f.plane(&dir(c))));
         let mut acc = [0.0; 3];
         for j in 0..n {
             let b = (j as f64 + 0.5) / n as f64;
             for i in 0..n {
                 let a = (i as f64 + 0.5) / n as f64;
-                let sx = (1.0 - b) * ((1.0 - a) * c00.0 + a * c10.0) + b * ((1.0 - a) * c01.0 + a * c11.0);
-                let sy = (1.0 - b) * ((1.0 - a) * c00.1 + a * c10.1) + b * ((1.0 - a) * c01.1 + a * c11.1);
-                let d = r * Vector3::new(sx, sy, 1.0);
-                let colour = match alone.and_then(|f| f.cell(&d).map(|cell| f.colour(&self.scene, cell))) {
+                let lerp = |p: [f64; 4]| (1.0 - b) * ((1.0 - a) * p[0] + a * p[1]) + b * ((1.0 - a) * p[2] + a * p[3]);
+                let sample = || (lerp([c00.0, c10.0, c01.0, c11.0]), lerp([c00.1, c10.1, c01.1, c11.1]));
+                let read = match (alone, on_plane) {
+                    (Some(f), Some([Some(p00), Some(p10), Some(p01), Some(p11)])) => {
+                        let p = (lerp([p00.0, p10.0, p01.0, p11.0]), lerp([p00.1, p10.1, p01.1, p11.1]));
+                        f.cell_at(p).map(|cell| f.colour(&self.scene, cell))
+                    }
+                    (Some(f), _) => f.cell(&dir(sample())).map(|cell| f.colour(&self.scene, cell)),
+                    (None, _) => None,
+                };
+                let colour = match read {
                     Some(c) => c,
-                    None => self.scene.trace(&o, &d, shapes).colour,
+                    None => self.scene.trace(&o, &dir(sample()), shapes).colour,
                 };
                 for c in 0..3 {
                     acc[c] += colour[c];
