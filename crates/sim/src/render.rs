@@ -1100,8 +1100,25 @@ impl Renderer {
             for (dv, du) in (0..n).flat_map(|dv| (0..n).map(move |du| (dv, du))).filter(|_| !near.is_empty()) {
                 let (u, v) = (at.0 + du, at.1 + dv);
                 let d = ray(u, v);
-                if near.iter().any(|&k| self.scene.shape_entry(&self.scene.shapes[k as usize], &o, &d, far).is_some()) {
-                    out[(local.1 + dv) * w + local.0 + du] = self.pixel(pose, u, v, vis, cands);
+                // The nearest of the shapes that might be in front, where this ray enters it.
+                let mut nearest: Option<(u32, Entry)> = None;
+                for &k in near {
+                    let t_max = nearest.map_or(far, |(_, e)| e.t);
+                    if let Some(e) = self.scene.shape_entry(&self.scene.shapes[k as usize], &o, &d, t_max) {
+                        nearest = Some((k, e));
+                    }
+                }
+                let px = &mut out[(local.1 + dv) * w + local.0 + du];
+                // In front of the patch (whose depth here is interpolated: exact on a plane,
+                // within a hair on the cylinder's side) it is what the pixel sees; a tag
+                // there wants the full treatment.
+                if let Some((k, e)) = nearest.filter(|(_, e)| e.t < f64::from(px[3])) {
+                    let hit = self.scene.shade_entry(k, &e, &o, &d);
+                    *px = if hit.on_tag {
+                        self.pixel(pose, u, v, vis, cands)
+                    } else {
+                        [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32]
+                    };
                 }
             }
             return true;
