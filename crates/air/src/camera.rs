@@ -27,14 +27,19 @@ pub struct Frame {
     pub width: usize,
     pub height: usize,
     pub rgb: Vec<u8>,
+    /// The luma of `rgb`, when the source drew it (the simulator); see [`Frame::gray`].
+    pub luma: Option<Vec<u8>>,
     /// Metric z-depth per pixel, only from the simulator (for its MiDaS-like source).
     pub depth_m: Option<Vec<f32>>,
 }
 
 impl Frame {
-    /// Luma, as the detector wants it.
-    pub fn gray(&self) -> Vec<u8> {
-        common::camera::rgb_to_luma(&self.rgb)
+    /// Luma, as the detector wants it: the source's own, or computed from `rgb`.
+    pub fn gray(&self) -> std::borrow::Cow<'_, [u8]> {
+        match &self.luma {
+            Some(l) => std::borrow::Cow::Borrowed(l),
+            None => std::borrow::Cow::Owned(common::camera::rgb_to_luma(&self.rgb)),
+        }
     }
 }
 
@@ -47,6 +52,8 @@ pub struct RawImage {
     /// A source with its own clock (the simulator) gives the capture time; others leave it
     /// to the worker, which stamps the frame when it arrives.
     pub time_s: Option<f64>,
+    /// The luma of `rgb`, from a source that draws it (the simulator).
+    pub luma: Option<Vec<u8>>,
     /// Metric depth, from the simulator only.
     pub depth_m: Option<Vec<f32>>,
 }
@@ -76,7 +83,7 @@ pub fn mat_to_rgb(mat: &Mat) -> Result<RawImage> {
     if bytes.len() != w * h * 3 {
         bail!("unexpected image layout ({} bytes for {w}x{h})", bytes.len());
     }
-    Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None, depth_m: None })
+    Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None, luma: None, depth_m: None })
 }
 
 /// Reads one image file (PNG, JPEG, ...) as RGB8; the error names the file.
@@ -250,6 +257,7 @@ impl CameraWorker {
                             width: img.width,
                             height: img.height,
                             rgb: img.rgb,
+                            luma: img.luma,
                             depth_m: img.depth_m,
                         });
                         sequence += 1;
@@ -341,7 +349,7 @@ mod tests {
         fn grab(&mut self) -> Result<Option<RawImage>> {
             match self.feed.recv() {
                 Ok(Feed::Frame) => {
-                    Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None, depth_m: None }))
+                    Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None, luma: None, depth_m: None }))
                 }
                 Ok(Feed::Fail) => bail!("device unplugged"),
                 Err(_) => Ok(None),

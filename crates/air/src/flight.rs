@@ -219,9 +219,6 @@ pub fn classify(collisions: &[Collision], state: &MissionState, timed_out: bool)
     }
 }
 
-/// Flies the mission in simulated time. `progress` receives human-readable lines.
-/// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
-/// setpoint and request to the link in the step that reaches its departure time.
 /// What the lockstep camera renders from: the body pose and rates at the frame's time.
 struct CaptureJob {
     position: nalgebra::Vector3<f64>,
@@ -249,6 +246,8 @@ impl CaptureJob {
     }
 }
 
+/// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
+/// setpoint and request to the link in the step that reaches its departure time.
 fn fly_frame(
     ls: &mut Lockstep,
     link: &mut Px4Link,
@@ -278,6 +277,7 @@ fn fly_frame(
     }
 }
 
+/// Flies the mission in simulated time. `progress` receives human-readable lines.
 pub fn run_lockstep(opts: &SimOptions, mut progress: impl FnMut(&str)) -> Result<Summary> {
     let wall = Instant::now();
     let mut ls = Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() });

@@ -137,6 +137,7 @@ impl CameraSource for SimCameraSource {
             height: f.rgb.height,
             rgb: f.rgb.data,
             time_s: Some(time_s),
+            luma: Some(f.gray),
             depth_m: Some(f.depth.data),
         }))
     }
