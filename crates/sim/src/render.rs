@@ -1094,10 +1094,10 @@ impl Renderer {
             let (x, y) = self.centre_rays[v * w + u];
             r * Vector3::new(x, y, 1.0)
         };
-        let depth_only = |h: &Hit| [0.0, 0.0, 0.0, (1.0 / h.t) as f32];
         if uniform {
             interpolate(&c.map(|h| with_inverse_depth(h.colour, h.t)), local, n, w, out);
-            for (dv, du) in (0..n).flat_map(|dv| (0..n).map(move |du| (dv, du))).filter(|_| !near.is_empty()) {
+            let pixels = if near.is_empty() { 0 } else { n };
+            for (dv, du) in (0..pixels).flat_map(|dv| (0..pixels).map(move |du| (dv, du))) {
                 let (u, v) = (at.0 + du, at.1 + dv);
                 let d = ray(u, v);
                 // The nearest of the shapes that might be in front, where this ray enters it.
@@ -1148,7 +1148,7 @@ impl Renderer {
                     *cell = outer(i, j);
                 }
             }
-            let inv_z = c.map(|h| depth_only(&h));
+            let inv_z = c.map(|h| with_inverse_depth([0.0; 3], h.t));
             for dv in 0..BLOCK {
                 for du in 0..BLOCK {
                     let k = [cells[dv][du], cells[dv][du + 1], cells[dv + 1][du], cells[dv + 1][du + 1]];
@@ -1220,7 +1220,8 @@ impl Renderer {
         // all of `shapes`; the pixel's own corners are only needed on a tag.
         let (x, y) = self.centre_rays[v * w + u];
         let hit = self.scene.trace(&o, &(r * Vector3::new(x, y, 1.0)), shapes);
-        let face = TagFace::new(&self.scene, hit.shape, &o).filter(|_| hit.on_tag && self.supersample > 1);
+        // Most pixels are not on a tag: look the tag up only for those that are.
+        let face = (hit.on_tag && self.supersample > 1).then(|| TagFace::new(&self.scene, hit.shape, &o)).flatten();
         let Some(face) = face else {
             return [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32];
         };
