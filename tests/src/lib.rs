@@ -1,44 +1,69 @@
-//! Helpers for the whole-system tests in `tests/tests/`.
+//! Helpers shared by the workspace's integration tests (each crate's `tests/` folder uses
+//! this crate as a dev-dependency): temporary folders that remove themselves, running a
+//! binary, the Python with the test helpers, children killed on drop, free ports.
 //!
-//! The binaries under test belong to other packages, so cargo does not hand their paths to
-//! this crate; [`bin`] builds the one asked for (in the profile the tests run in, a no-op
-//! when it is up to date) and returns its path.
+//! Binaries are never built from here: a test runs the binary cargo built for its own
+//! package (`env!("CARGO_BIN_EXE_air")` in `crates/air/tests/`, and so on).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Mutex;
 
-static BUILD: Mutex<()> = Mutex::new(());
+/// A folder under the system's temporary folder, unique to this process and `name`,
+/// removed with everything in it when dropped (pass or fail).
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
 
-/// Path of workspace binary `name` from package `package`, built if needed.
-pub fn bin(package: &str, name: &str) -> PathBuf {
-    let _guard = BUILD.lock().unwrap_or_else(|e| e.into_inner());
-    let exe = std::env::current_exe().expect("test executable path");
-    // target/<profile>/deps/<test> -> target/<profile>
-    let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>").to_path_buf();
-    let release = profile_dir.file_name().is_some_and(|n| n == "release");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.args(["build", "--quiet", "-p", package, "--bin", name]);
-    if release {
-        cmd.arg("--release");
+impl TempDir {
+    pub fn new(name: &str) -> TempDir {
+        let p = std::env::temp_dir().join(format!("ibvs-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
+        TempDir(p)
     }
-    if let Some(target) = profile_dir.parent() {
-        cmd.env("CARGO_TARGET_DIR", target);
+
+    pub fn path(&self) -> &Path {
+        &self.0
     }
-    let status = cmd.status().expect("running cargo build");
-    assert!(status.success(), "cargo build -p {package} --bin {name} failed");
-    profile_dir.join(name)
+
+    /// A path inside the folder.
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// A path inside the folder, as text (for command lines).
+    pub fn arg(&self, name: &str) -> String {
+        self.join(name).display().to_string()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 /// Runs a binary with arguments; returns (exit code, stdout, stderr).
-pub fn run(package: &str, name: &str, args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(bin(package, name)).args(args).output().expect("spawn");
+pub fn run(exe: &str, args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(exe).args(args).output().unwrap_or_else(|e| panic!("cannot run {exe}: {e}"));
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
+}
+
+/// Another binary of the workspace, beside `exe` in the same target folder (for tests
+/// that need two programs, such as `air` and `gcs-tui`; `cargo test --workspace` builds
+/// every binary before it runs any test).
+pub fn sibling(exe: &str, name: &str) -> PathBuf {
+    let p = Path::new(exe).with_file_name(name);
+    assert!(p.exists(), "{} is not built: run `cargo build --release -p {name}` (or test the workspace)", p.display());
+    p
+}
+
+/// The repository's root folder.
+pub fn root() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
 /// The Python with the test helpers (pymavlink, onnx): `IBVS_PYTHON`, else the venv that
@@ -47,7 +72,7 @@ pub fn python() -> PathBuf {
     if let Some(p) = std::env::var_os("IBVS_PYTHON") {
         return PathBuf::from(p);
     }
-    let venv = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.local/venv/bin/python"));
+    let venv = root().join(".local/venv/bin/python");
     assert!(venv.exists(), "no Python venv at {}: run scripts/setup.sh first", venv.display());
     venv
 }

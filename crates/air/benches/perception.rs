@@ -15,16 +15,17 @@ use std::path::PathBuf;
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::Vector3;
 
-use air::depth::{DepthConfig, DepthMap, DepthNet, preprocess};
-use air::detect::{DetectorConfig, TagDetector};
-use air::obstacles::ObstacleDetector;
 use common::avoidance::{DecisionParams, MaskParams};
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
 use sim::arena::Arena;
 use sim::render::{CameraPose, Effects, Renderer};
+use vision::depth::{DepthConfig, DepthMap, preprocess};
+use vision::detect::{DetectorConfig, TagDetector};
+use vision::obstacles::ObstacleDetector;
+use vision::onnx::DepthNet;
 
-fn frame() -> sim::image::RgbImage {
+fn frame() -> vision::image::RgbImage {
     let arena = Arena::paper_default();
     let r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
     let pose = CameraPose::from_body(Vector3::new(0.97, 0.0, -1.0), 0.0, 0.0, 0.0, &CameraMount::default());
@@ -86,7 +87,8 @@ fn detection(c: &mut Criterion) {
     let f = frame();
     let gray = f.to_gray();
     let mut wrapper =
-        TagDetector::new(DetectorConfig { min_decision_margin: 0.0, ..DetectorConfig::default() }).expect("detector");
+        TagDetector::new(DetectorConfig { min_decision_margin: 0.0, ..DetectorConfig::full_resolution() })
+            .expect("detector");
     assert_eq!(wrapper.detect(&gray, f.width, f.height, &[]).len(), 1, "the frame shows one tag");
     let bare = BareDetector::new(&gray, f.width, f.height);
     assert_eq!(bare.detect(), 1);

@@ -1,204 +1,16 @@
-//! Camera sources: one trait, several sources, and a worker thread that keeps the newest
-//! frame in a latest-value slot, reports stalls and reopens a source that failed.
-//!
-//! Sources: a V4L2 device, a video file or a GStreamer pipeline through OpenCV's
-//! `VideoCapture` (the Jetson's CSI cameras and the RealSense D435i colour stream are the
-//! real targets), a folder of images, and the simulator's renderer.
+//! The camera worker: runs a [`CameraSource`] on a named thread, keeps its newest frame
+//! in a latest-value slot, reports stalls and reopens a source that failed.
 
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
-use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
-use opencv::videoio::{VideoCaptureTrait, VideoCaptureTraitConst};
-use opencv::{imgcodecs, imgproc, videoio};
+use anyhow::Result;
+
+pub use vision::camera::{CameraSource, Frame, RawImage};
 
 use crate::clock::Clock;
 use crate::slot::LatestSlot;
-
-/// One camera frame: RGB8, row-major, with its capture time and sequence number.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
-    pub sequence: u64,
-    /// Capture time on the runtime's clock, seconds.
-    pub time_s: f64,
-    pub width: usize,
-    pub height: usize,
-    pub rgb: Vec<u8>,
-    /// The luma of `rgb`, when the source drew it (the simulator); see [`Frame::gray`].
-    pub luma: Option<Vec<u8>>,
-    /// Metric z-depth per pixel, only from the simulator (for its MiDaS-like source).
-    pub depth_m: Option<Vec<f32>>,
-}
-
-impl Frame {
-    /// Luma, as the detector wants it: the source's own, or computed from `rgb`.
-    pub fn gray(&self) -> std::borrow::Cow<'_, [u8]> {
-        match &self.luma {
-            Some(l) => std::borrow::Cow::Borrowed(l),
-            None => std::borrow::Cow::Owned(common::camera::rgb_to_luma(&self.rgb)),
-        }
-    }
-}
-
-/// An image as a source delivers it, before the worker stamps it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RawImage {
-    pub width: usize,
-    pub height: usize,
-    pub rgb: Vec<u8>,
-    /// A source with its own clock (the simulator) gives the capture time; others leave it
-    /// to the worker, which stamps the frame when it arrives.
-    pub time_s: Option<f64>,
-    /// The luma of `rgb`, from a source that draws it (the simulator).
-    pub luma: Option<Vec<u8>>,
-    /// Metric depth, from the simulator only.
-    pub depth_m: Option<Vec<f32>>,
-}
-
-/// Something that yields frames.
-pub trait CameraSource: Send {
-    /// A human-readable name for logs ("/dev/video0", "images in captures/").
-    fn describe(&self) -> String;
-    /// (Re)opens the device.
-    fn open(&mut self) -> Result<()>;
-    /// Blocks for the next frame; `Ok(None)` at the end of a finite source.
-    fn grab(&mut self) -> Result<Option<RawImage>>;
-}
-
-/// Converts an OpenCV BGR(A)/grey Mat to RGB8.
-pub fn mat_to_rgb(mat: &Mat) -> Result<RawImage> {
-    let mut rgb = Mat::default();
-    let code = match mat.channels() {
-        1 => imgproc::COLOR_GRAY2RGB,
-        3 => imgproc::COLOR_BGR2RGB,
-        4 => imgproc::COLOR_BGRA2RGB,
-        n => bail!("unsupported image with {n} channels"),
-    };
-    imgproc::cvt_color(mat, &mut rgb, code, 0).context("converting to RGB")?;
-    let (w, h) = (rgb.cols() as usize, rgb.rows() as usize);
-    let bytes = if rgb.is_continuous() { rgb.data_bytes()?.to_vec() } else { rgb.try_clone()?.data_bytes()?.to_vec() };
-    if bytes.len() != w * h * 3 {
-        bail!("unexpected image layout ({} bytes for {w}x{h})", bytes.len());
-    }
-    Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None, luma: None, depth_m: None })
-}
-
-/// Reads one image file (PNG, JPEG, ...) as RGB8; the error names the file.
-pub fn read_image(path: &Path) -> Result<RawImage> {
-    let mat = imgcodecs::imread(path.as_os_str(), imgcodecs::IMREAD_COLOR)
-        .with_context(|| format!("cannot read image {}", path.display()))?;
-    if mat.empty() {
-        bail!("cannot read image {}: missing, unreadable or not an image", path.display());
-    }
-    mat_to_rgb(&mat).with_context(|| format!("{}", path.display()))
-}
-
-/// A V4L2 device, a video file or a GStreamer pipeline, through OpenCV.
-pub struct VideoCaptureSource {
-    spec: String,
-    cap: Option<videoio::VideoCapture>,
-}
-
-impl VideoCaptureSource {
-    /// `spec`: a device index ("0"), a device path ("/dev/video0"), a video file, or a
-    /// GStreamer pipeline (anything containing `!`, ending in `appsink`).
-    pub fn new(spec: &str) -> VideoCaptureSource {
-        VideoCaptureSource { spec: spec.to_string(), cap: None }
-    }
-}
-
-impl CameraSource for VideoCaptureSource {
-    fn describe(&self) -> String {
-        self.spec.clone()
-    }
-
-    fn open(&mut self) -> Result<()> {
-        let spec = self.spec.as_str();
-        let cap = if let Ok(index) = spec.parse::<i32>() {
-            videoio::VideoCapture::new(index, videoio::CAP_V4L2)
-        } else if spec.contains('!') {
-            videoio::VideoCapture::from_file(spec, videoio::CAP_GSTREAMER)
-        } else if spec.starts_with("/dev/video") {
-            videoio::VideoCapture::from_file(spec, videoio::CAP_V4L2)
-        } else {
-            videoio::VideoCapture::from_file(spec, videoio::CAP_ANY)
-        }
-        .with_context(|| format!("cannot open camera {spec}"))?;
-        if !cap.is_opened().unwrap_or(false) {
-            bail!(
-                "cannot open camera {spec}: no such device, file or pipeline (for a device, check `v4l2-ctl --list-devices`)"
-            );
-        }
-        self.cap = Some(cap);
-        Ok(())
-    }
-
-    fn grab(&mut self) -> Result<Option<RawImage>> {
-        let cap = self.cap.as_mut().context("camera not open")?;
-        let mut mat = Mat::default();
-        let ok = cap.read(&mut mat).with_context(|| format!("reading {}", self.spec))?;
-        if !ok || mat.empty() {
-            // A file ended, or a device went away: the worker decides which by reopening.
-            self.cap = None;
-            bail!("{}: no frame (end of file or device disconnected)", self.spec);
-        }
-        mat_to_rgb(&mat).map(Some)
-    }
-}
-
-/// Image files of a folder, in name order (png, jpg, jpeg, bmp, pgm, ppm, tif, tiff).
-pub struct FolderSource {
-    dir: PathBuf,
-    files: Vec<PathBuf>,
-    next: usize,
-}
-
-/// Image files in a folder, sorted by name.
-pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read folder {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                matches!(
-                    e.to_ascii_lowercase().as_str(),
-                    "png" | "jpg" | "jpeg" | "bmp" | "pgm" | "ppm" | "tif" | "tiff"
-                )
-            })
-        })
-        .collect();
-    files.sort();
-    Ok(files)
-}
-
-impl FolderSource {
-    pub fn new(dir: &Path) -> FolderSource {
-        FolderSource { dir: dir.to_path_buf(), files: Vec::new(), next: 0 }
-    }
-}
-
-impl CameraSource for FolderSource {
-    fn describe(&self) -> String {
-        format!("images in {}", self.dir.display())
-    }
-
-    fn open(&mut self) -> Result<()> {
-        self.files = list_images(&self.dir)?;
-        if self.files.is_empty() {
-            bail!("{}: no images (png, jpg, bmp, pgm, ppm, tif)", self.dir.display());
-        }
-        Ok(())
-    }
-
-    fn grab(&mut self) -> Result<Option<RawImage>> {
-        let Some(path) = self.files.get(self.next).cloned() else { return Ok(None) };
-        self.next += 1;
-        read_image(&path).map(Some)
-    }
-}
 
 /// What the camera worker reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -214,7 +26,7 @@ pub struct CameraWorker {
     events: std::sync::mpsc::Receiver<CameraEvent>,
     stop: Arc<AtomicBool>,
     last_frame_ms: Arc<AtomicU64>,
-    handle: Option<std::thread::JoinHandle<()>>,
+    thread: Option<crate::workers::Worker>,
 }
 
 impl CameraWorker {
@@ -229,7 +41,7 @@ impl CameraWorker {
         let stop = Arc::new(AtomicBool::new(false));
         let last_frame_ms = Arc::new(AtomicU64::new(u64::MAX));
         let (f, s, l) = (Arc::clone(&frames), Arc::clone(&stop), Arc::clone(&last_frame_ms));
-        let handle = std::thread::Builder::new().name("camera".into()).spawn(move || {
+        let thread = crate::workers::Worker::spawn("camera", move || {
             let mut sequence = 0u64;
             let mut open = false;
             while !s.load(Ordering::Relaxed) {
@@ -240,8 +52,7 @@ impl CameraWorker {
                             let _ = tx.try_send(CameraEvent::Opened { source: source.describe() });
                         }
                         Err(e) => {
-                            let _ =
-                                tx.try_send(CameraEvent::Failed { source: source.describe(), error: format!("{e:#}") });
+                            let _ = tx.try_send(CameraEvent::Failed { source: source.describe(), error: e.report() });
                             std::thread::sleep(reopen_backoff);
                             continue;
                         }
@@ -268,14 +79,14 @@ impl CameraWorker {
                     }
                     Err(e) => {
                         open = false;
-                        let _ = tx.try_send(CameraEvent::Failed { source: source.describe(), error: format!("{e:#}") });
+                        let _ = tx.try_send(CameraEvent::Failed { source: source.describe(), error: e.report() });
                         std::thread::sleep(reopen_backoff);
                     }
                 }
             }
             f.close();
         })?;
-        Ok(CameraWorker { frames, events, stop, last_frame_ms, handle: Some(handle) })
+        Ok(CameraWorker { frames, events, stop, last_frame_ms, thread: Some(thread) })
     }
 
     /// Milliseconds since the last frame at `now_s`, or `None` before the first frame.
@@ -297,13 +108,16 @@ impl CameraWorker {
         self.events.try_iter().collect()
     }
 
-    /// Stops the thread (it may finish its current grab first).
-    pub fn stop(&mut self) {
+    /// If the camera thread has died of a panic, its report (once).
+    pub fn failure(&mut self) -> Option<String> {
+        self.thread.as_mut().and_then(crate::workers::Worker::failure)
+    }
+
+    /// Stops the thread (it may finish its current grab first); its panic report, if any.
+    pub fn stop(&mut self) -> Option<String> {
         self.stop.store(true, Ordering::Relaxed);
         self.frames.close();
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+        self.thread.take().and_then(crate::workers::Worker::join)
     }
 }
 
@@ -342,16 +156,18 @@ mod tests {
         fn describe(&self) -> String {
             "fake".into()
         }
-        fn open(&mut self) -> Result<()> {
+        fn open(&mut self) -> vision::Result<()> {
             self.opens.fetch_add(1, Ordering::Relaxed);
             Ok(())
         }
-        fn grab(&mut self) -> Result<Option<RawImage>> {
+        fn grab(&mut self) -> vision::Result<Option<RawImage>> {
             match self.feed.recv() {
                 Ok(Feed::Frame) => {
                     Ok(Some(RawImage { width: 2, height: 1, rgb: vec![0; 6], time_s: None, luma: None, depth_m: None }))
                 }
-                Ok(Feed::Fail) => bail!("device unplugged"),
+                Ok(Feed::Fail) => {
+                    Err(vision::Error::Camera { camera: "fake".into(), reason: "device unplugged".into() })
+                }
                 Err(_) => Ok(None),
             }
         }
@@ -383,7 +199,7 @@ mod tests {
         // The worker closes the slot when the source ends; wait for that (bounded).
         let _ = w.frames.wait_newer(u64::MAX, Duration::from_secs(5));
         assert!(w.frames.is_closed());
-        w.stop();
+        assert_eq!(w.stop(), None);
         assert!(w.events().contains(&CameraEvent::EndOfStream));
     }
 

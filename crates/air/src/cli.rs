@@ -19,6 +19,7 @@ pub enum Command {
     Run(RunArgs),
     /// Fly the paper's mission in the simulator (the main job): simulated PX4 on loopback,
     /// rendered camera, the whole stack, and a summary at the end.
+    #[cfg(feature = "sim")]
     Sim(SimArgs),
     /// Detect AprilTags in images or a camera and print id, corners, centre, margin.
     Detect(DetectArgs),
@@ -39,7 +40,8 @@ pub struct RunArgs {
     #[arg(long, value_name = "FILE")]
     pub config: PathBuf,
     /// Camera source: a V4L2 device (/dev/video0), a video file, a GStreamer pipeline, a
-    /// folder of images, or `sim` to render frames from the pose the autopilot reports.
+    /// folder of images, or `sim` to render frames from the pose the autopilot reports
+    /// (builds with the `sim` feature).
     #[arg(long, value_name = "SOURCE")]
     pub camera: Option<String>,
     /// Arena for `--camera sim` (TOML); default: the built-in paper arena.
@@ -90,6 +92,7 @@ pub struct GroundArgs {
     pub no_ground: bool,
 }
 
+#[cfg(feature = "sim")]
 #[derive(Debug, Args)]
 pub struct SimArgs {
     /// Run in simulated time, as fast as the machine allows.
@@ -119,9 +122,14 @@ pub struct SimArgs {
     /// Where to write the run folder (default: runs/sim-<seed>-<time>).
     #[arg(long, value_name = "DIR")]
     pub run_dir: Option<PathBuf>,
-    /// Give up after this much (simulated) time, seconds.
+    /// Abort and land after this much (simulated) time, seconds.
     #[arg(long, default_value_t = 240.0)]
     pub max_time_s: f64,
+    /// Inject a fault, KIND@T[+D]: at T seconds after takeoff, for D seconds (default: to
+    /// the end). Repeatable. Kinds: px4-link, px4-heartbeat, camera-stall, frame-drop=P,
+    /// camera-black, depth-stall, pilot-takeover. Lockstep only.
+    #[arg(long, value_name = "KIND@T[+D]", requires = "lockstep")]
+    pub fault: Vec<sim::faults::Fault>,
     #[command(flatten)]
     pub ground: GroundArgs,
 }

@@ -2,69 +2,22 @@
 //! depth model.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
-use opencv::core::{Mat, Point2f, Point3f, Vector};
-use opencv::prelude::*;
+use anyhow::{Result, bail};
 use serde::Serialize;
 
 use common::avoidance::{DecisionParams, MaskParams, Threshold, obstacle_mask};
-use common::camera::CameraIntrinsics;
+use vision::camera::{CameraSource, RawImage, list_images};
+use vision::capture::{VideoCaptureSource, read_image};
+use vision::depth::DepthConfig;
+use vision::detect::{Detection, DetectorConfig, TagDetector};
+use vision::intrinsics::load_intrinsics;
+use vision::obstacles::ObstacleDetector;
+use vision::onnx::DepthNet;
+use vision::pose::{TagPose, tag_pose};
 
-use crate::camera::{CameraSource, RawImage, VideoCaptureSource, list_images, read_image};
 use crate::cli::{DepthArgs, DetectArgs};
-use crate::depth::{DepthConfig, DepthNet};
-use crate::detect::{Detection, DetectorConfig, TagDetector};
-use crate::obstacles::ObstacleDetector;
-
-/// Tag pose in the camera frame: the tag frame is x right, y down, z into the tag.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct TagPose {
-    pub translation_m: [f64; 3],
-    pub rotation: [[f64; 3]; 3],
-    pub distance_m: f64,
-}
-
-/// Tag pose from its corners with OpenCV's IPPE_SQUARE solver, with lens distortion.
-pub fn tag_pose(d: &Detection, cam: &CameraIntrinsics, tag_size_m: f64) -> Result<TagPose> {
-    let h = (tag_size_m / 2.0) as f32;
-    // IPPE_SQUARE's object order with y down matches the detector's BL, BR, TR, TL.
-    let object: Vector<Point3f> = Vector::from_iter([
-        Point3f::new(-h, h, 0.0),
-        Point3f::new(h, h, 0.0),
-        Point3f::new(h, -h, 0.0),
-        Point3f::new(-h, -h, 0.0),
-    ]);
-    let image: Vector<Point2f> = d.corners_px.iter().map(|c| Point2f::new(c[0] as f32, c[1] as f32)).collect();
-    let k = Mat::from_slice_2d(&[[cam.fx, 0.0, cam.cx], [0.0, cam.fy, cam.cy], [0.0, 0.0, 1.0]])?;
-    let coefficients = cam.distortion.to_array();
-    let dist = Mat::from_slice(&coefficients)?;
-    let (mut rvec, mut tvec) = (Mat::default(), Mat::default());
-    let ok = opencv::calib3d::solve_pnp(
-        &object,
-        &image,
-        &k,
-        &dist,
-        &mut rvec,
-        &mut tvec,
-        false,
-        opencv::calib3d::SOLVEPNP_IPPE_SQUARE,
-    )?;
-    if !ok {
-        bail!("pose estimation failed for tag {}", d.id);
-    }
-    let mut r = Mat::default();
-    opencv::calib3d::rodrigues_def(&rvec, &mut r)?;
-    let t = [*tvec.at::<f64>(0)?, *tvec.at::<f64>(1)?, *tvec.at::<f64>(2)?];
-    let mut rot = [[0.0; 3]; 3];
-    for (i, row) in rot.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = *r.at_2d::<f64>(i as i32, j as i32)?;
-        }
-    }
-    Ok(TagPose { translation_m: t, rotation: rot, distance_m: (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt() })
-}
 
 #[derive(Debug, Serialize)]
 struct DetectionOut {
@@ -82,14 +35,42 @@ struct ImageOut {
     detections: Vec<DetectionOut>,
 }
 
-/// Loads intrinsics from YAML; the error names the file.
-pub fn load_intrinsics(path: &Path) -> Result<CameraIntrinsics> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read intrinsics {}", path.display()))?;
-    CameraIntrinsics::from_yaml_str(&text).with_context(|| format!("{}", path.display()))
-}
-
 fn is_device(input: &str) -> bool {
     input.parse::<i32>().is_ok() || input.starts_with("/dev/video") || input.contains('!')
+}
+
+/// The images of `air detect`'s inputs (files, folders, cameras), by name; inputs that
+/// are none of these go to `errors`.
+fn gather_inputs(a: &DetectArgs, errors: &mut Vec<String>) -> Vec<(String, vision::Result<RawImage>)> {
+    let mut images: Vec<(String, vision::Result<RawImage>)> = Vec::new();
+    for input in &a.inputs {
+        let p = PathBuf::from(input);
+        if p.is_dir() {
+            match list_images(&p) {
+                Ok(files) if files.is_empty() => errors.push(format!("{input}: no images in this folder")),
+                Ok(files) => images.extend(files.into_iter().map(|f| (f.display().to_string(), read_image(&f)))),
+                Err(e) => errors.push(e.report()),
+            }
+        } else if p.is_file() {
+            images.push((input.clone(), read_image(&p)));
+        } else if is_device(input) {
+            let mut src = VideoCaptureSource::new(input);
+            match src.open() {
+                Ok(()) => {
+                    for k in 0..a.frames {
+                        let frame = src.grab().and_then(|f| {
+                            f.ok_or_else(|| vision::Error::Camera { camera: input.clone(), reason: "stopped".into() })
+                        });
+                        images.push((format!("{input}#{k}"), frame));
+                    }
+                }
+                Err(e) => errors.push(e.report()),
+            }
+        } else {
+            errors.push(format!("{input}: no such file, folder or camera"));
+        }
+    }
+    images
 }
 
 /// `air detect`. Returns the text for stdout; failures per input go to `errors`.
@@ -103,40 +84,18 @@ pub fn detect(a: &DetectArgs, errors: &mut Vec<String>) -> Result<String> {
     {
         bail!("--tag-size-m = {s} must be a positive edge length in metres (the black square)");
     }
-    let config =
-        DetectorConfig { decimation: a.decimation, min_decision_margin: a.min_margin, ..DetectorConfig::default() };
+    let config = DetectorConfig {
+        decimation: a.decimation,
+        min_decision_margin: a.min_margin,
+        ..DetectorConfig::full_resolution()
+    };
     let mut det = TagDetector::new(config)?;
     let mut out = String::new();
-    let mut images: Vec<(String, Result<RawImage>)> = Vec::new();
-    for input in &a.inputs {
-        let p = PathBuf::from(input);
-        if p.is_dir() {
-            match list_images(&p) {
-                Ok(files) if files.is_empty() => errors.push(format!("{input}: no images in this folder")),
-                Ok(files) => images.extend(files.into_iter().map(|f| (f.display().to_string(), read_image(&f)))),
-                Err(e) => errors.push(format!("{e:#}")),
-            }
-        } else if p.is_file() {
-            images.push((input.clone(), read_image(&p)));
-        } else if is_device(input) {
-            let mut src = VideoCaptureSource::new(input);
-            match src.open() {
-                Ok(()) => {
-                    for k in 0..a.frames {
-                        images.push((format!("{input}#{k}"), src.grab().and_then(|f| f.context("the camera stopped"))));
-                    }
-                }
-                Err(e) => errors.push(format!("{e:#}")),
-            }
-        } else {
-            errors.push(format!("{input}: no such file, folder or camera"));
-        }
-    }
-    for (name, img) in images {
+    for (name, img) in gather_inputs(a, errors) {
         let img = match img {
             Ok(i) => i,
             Err(e) => {
-                errors.push(format!("{e:#}"));
+                errors.push(e.report());
                 continue;
             }
         };
@@ -228,14 +187,14 @@ pub fn depth(a: &DepthArgs) -> Result<String> {
     let (lo, hi) = aligned.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
     let span = (hi - lo).max(1e-6);
     let rgb: Vec<u8> = aligned.data.iter().flat_map(|v| colour((v - lo) / span)).collect();
-    sim::image::RgbImage { width: img.width, height: img.height, data: rgb }.write_png(&a.out)?;
+    vision::image::RgbImage { width: img.width, height: img.height, data: rgb }.write_png(&a.out)?;
     let mask = obstacle_mask(&aligned.data, aligned.width, aligned.height, &mask_params);
     let mask_path = a.mask_out.clone().unwrap_or_else(|| {
         let stem = a.out.file_stem().and_then(|s| s.to_str()).unwrap_or("depth");
         a.out.with_file_name(format!("{stem}_mask.png"))
     });
     let bytes: Vec<u8> = mask.iter().map(|m| if *m { 255 } else { 0 }).collect();
-    sim::image::write_gray_png(&mask_path, img.width, img.height, &bytes)?;
+    vision::image::write_gray_png(&mask_path, img.width, img.height, &bytes)?;
     let mut out = String::new();
     let s = &net.signature;
     let _ = writeln!(

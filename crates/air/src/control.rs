@@ -1,6 +1,7 @@
 //! The control step, once per camera frame: detect the tags, undistort, normalize and
-//! de-rotate their corners, and step the mission with the newest obstacle report.
-//! The same code runs in real time and in lockstep.
+//! de-rotate their corners, and step the supervised mission with the newest obstacle
+//! report. The same functions run in real time and in lockstep; only the I/O around them
+//! differs.
 
 use anyhow::Result;
 
@@ -9,8 +10,10 @@ use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::frames::{CameraMount, Derotation, Tilt};
 use common::mission::{Mission, MissionOutput, StepInput, TagObservation, VehicleState};
+use common::supervisor::{Observed, Supervisor, SupervisorParams};
+use vision::detect::{Detection, TagDetector};
 
-use crate::detect::{Detection, DetectorConfig, TagDetector};
+use crate::px4_link::Px4Link;
 use crate::runlog::Row;
 
 /// What one control step saw and decided.
@@ -36,14 +39,14 @@ impl StepResult {
         row.altitude_m = vehicle.altitude_m;
         row
     }
+}
 
-    /// A progress line: state, gate k/n, feature error.
-    pub fn status(&self, t: f64, mission: &Mission) -> String {
-        let err = self.output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
-        let n = mission.params().gates.len();
-        let gate = mission.state().gate().map_or(String::new(), |g| format!(" gate {}/{n}", g + 1));
-        format!("[{t:7.2} s] {}{gate}{err}", mission.state().name())
-    }
+/// A progress line: state, gate k/n, feature error.
+pub fn status_line(t: f64, mission: &Mission, output: &MissionOutput) -> String {
+    let err = output.ibvs.map_or(String::new(), |s| format!(" |e| {:.3}", s.error_norm));
+    let n = mission.params().gates.len();
+    let gate = mission.state().gate().map_or(String::new(), |g| format!(" gate {}/{n}", g + 1));
+    format!("[{t:7.2} s] {}{gate}{err}", mission.state().name())
 }
 
 /// A borrowed 8-bit grey image.
@@ -54,33 +57,18 @@ pub struct GrayView<'a> {
     pub height: usize,
 }
 
-/// Detection + IBVS + mission.
-pub struct ControlLoop {
-    pub mission: Mission,
+/// Detection and the geometry from pixels to the virtual camera.
+pub struct Perception {
     detector: TagDetector,
     intrinsics: CameraIntrinsics,
     mount: CameraMount,
     plan_ids: Vec<u32>,
 }
 
-impl ControlLoop {
-    pub fn new(
-        cfg: &Config,
-        detector: DetectorConfig,
-        intrinsics: CameraIntrinsics,
-        avoidance: bool,
-    ) -> Result<ControlLoop> {
-        let mission = Mission::new(
-            cfg.mission.clone(),
-            cfg.ibvs,
-            cfg.avoidance.decision,
-            cfg.avoidance.manoeuvre,
-            avoidance && cfg.avoidance.enabled,
-        )
-        .map_err(|e| anyhow::anyhow!("mission: {e}"))?;
-        Ok(ControlLoop {
-            mission,
-            detector: TagDetector::new(detector)?,
+impl Perception {
+    pub fn new(cfg: &Config, intrinsics: CameraIntrinsics) -> Result<Perception> {
+        Ok(Perception {
+            detector: TagDetector::new(cfg.detector.clone())?,
             intrinsics,
             mount: cfg.camera.mount(),
             plan_ids: cfg.mission.gates.iter().map(|g| g.tag_id).collect(),
@@ -102,18 +90,62 @@ impl ControlLoop {
         Some(TagObservation { id: d.id, corners })
     }
 
-    /// One step on a grey frame captured at `now_s`.
-    pub fn step(
-        &mut self,
-        now_s: f64,
-        gray: GrayView,
-        vehicle: VehicleState,
-        tilt: Tilt,
-        obstacle: Option<&ObstacleReport>,
-    ) -> StepResult {
+    /// The plan's tags in a grey frame, as detections and as observations.
+    pub fn perceive(&mut self, gray: GrayView, tilt: Tilt) -> (Vec<Detection>, Vec<TagObservation>) {
         let detections = self.detector.detect(gray.data, gray.width, gray.height, &self.plan_ids);
-        let tags: Vec<TagObservation> = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();
-        let output = self.mission.step(now_s, &StepInput { vehicle, tags: &tags, obstacle });
-        StepResult { detections, output }
+        let tags = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();
+        (detections, tags)
+    }
+}
+
+/// The mission of a config under a supervisor, started at `now_s`.
+pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: bool, now_s: f64) -> Result<Supervisor> {
+    let mission = Mission::new(
+        cfg.mission.clone(),
+        cfg.ibvs,
+        cfg.avoidance.decision,
+        cfg.avoidance.manoeuvre,
+        avoidance && cfg.avoidance.enabled,
+    )
+    .map_err(|e| anyhow::anyhow!("mission: {e}"))?;
+    Ok(Supervisor::new(params, mission, now_s))
+}
+
+/// One control step on a frame captured at `now_s`.
+pub fn step(
+    supervisor: &mut Supervisor,
+    perception: &mut Perception,
+    now_s: f64,
+    gray: GrayView,
+    link: (VehicleState, Tilt),
+    obstacle: Option<&ObstacleReport>,
+) -> StepResult {
+    let (vehicle, tilt) = link;
+    let (detections, tags) = perception.perceive(gray, tilt);
+    let input = StepInput { vehicle, tags: &tags, obstacle };
+    let output = supervisor.step(now_s, &input, obstacle.is_some());
+    StepResult { detections, output }
+}
+
+/// Hands a mission output to the PX4 link: the setpoint to stream (or the end of the
+/// stream) and the requests.
+pub fn apply(link: &mut Px4Link, now_s: f64, output: &MissionOutput) {
+    match output.setpoint {
+        Some(sp) => link.set_command(now_s, sp),
+        None => link.stop_stream(),
+    }
+    for r in &output.requests {
+        link.request(*r);
+    }
+}
+
+/// What the supervisor needs from the PX4 link, plus what the loop knows.
+pub fn observed(link: &Px4Link, last_frame_s: Option<f64>, last_depth_s: Option<f64>) -> Observed {
+    Observed {
+        vehicle: link.vehicle_state(),
+        heartbeat_s: link.autopilot.heartbeat_s,
+        last_frame_s,
+        last_depth_s,
+        ..Observed::default()
     }
 }

@@ -62,19 +62,19 @@ impl GroundOptions {
             );
             return Ok(None);
         }
-        let key =
-            if a.insecure {
-                None
-            } else {
-                let path = a.key.clone().unwrap_or_else(groundlink::key::default_key_path);
-                if create_key && a.key.is_none() && !path.exists() {
-                    groundlink::key::write_key(&path, false)?;
-                    eprintln!("air: wrote a new ground-link key to {} (gcs-tui reads it from there)", path.display());
-                }
-                Some(groundlink::key::read_key(&path).map_err(|e| {
-                    e.context("the ground link needs a key: `air keygen`, or --insecure, or --no-ground")
-                })?)
-            };
+        let key = if a.insecure {
+            None
+        } else {
+            let path = a.key.clone().unwrap_or_else(groundlink::key::default_key_path);
+            if create_key && a.key.is_none() && !path.exists() {
+                groundlink::key::write_key(&path, false)?;
+                eprintln!("air: wrote a new ground-link key to {} (gcs-tui reads it from there)", path.display());
+            }
+            Some(groundlink::key::read_key(&path).map_err(|e| {
+                anyhow::Error::new(e)
+                    .context("the ground link needs a key: `air keygen`, or --insecure, or --no-ground")
+            })?)
+        };
         Ok(Some(GroundOptions { listen, key }))
     }
 }
@@ -116,7 +116,7 @@ pub struct GroundLink {
     shared: Arc<Mutex<Shared>>,
     local: SocketAddr,
     signed: bool,
-    thread: Option<std::thread::JoinHandle<()>>,
+    thread: crate::workers::Worker,
 }
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
@@ -151,12 +151,12 @@ impl GroundLink {
             next_slow_s: 0.0,
             relayed: None,
         };
-        let thread = std::thread::Builder::new().name("ground-link".into()).spawn(move || {
+        let thread = crate::workers::Worker::spawn("ground-link", move || {
             while !stop.load(Ordering::Relaxed) {
                 server.turn();
             }
         })?;
-        Ok(GroundLink { commands, snapshot, out, shared, local, signed: opts.key.is_some(), thread: Some(thread) })
+        Ok(GroundLink { commands, snapshot, out, shared, local, signed: opts.key.is_some(), thread })
     }
 
     /// The address actually bound (useful with port 0).
@@ -200,11 +200,14 @@ impl GroundLink {
         lock(&self.shared).last_rejection.take()
     }
 
-    /// Waits for the thread (after `stop` was set).
-    pub fn join(mut self) {
-        if let Some(h) = self.thread.take() {
-            let _ = h.join();
-        }
+    /// If the link's thread has died of a panic, its report (once).
+    pub fn failure(&mut self) -> Option<String> {
+        self.thread.failure()
+    }
+
+    /// Waits for the thread (after `stop` was set); its panic report, if it panicked.
+    pub fn join(self) -> Option<String> {
+        self.thread.join()
     }
 }
 

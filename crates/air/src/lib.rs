@@ -5,33 +5,38 @@
 //! | [`cli`] | the command line (clap) |
 //! | [`clock`] | the runtime clock (the only reader of the wall clock) |
 //! | [`slot`] | latest-value slots between threads |
-//! | [`camera`] | camera sources (OpenCV VideoCapture, image folders) and the camera worker |
-//! | [`detect`] | AprilTag detection through the C library, in OpenCV pixel convention |
-//! | [`depth`] | MiDaS through ONNX Runtime: loading, signature check, pre/post-processing |
-//! | [`sim_depth`] | a MiDaS-like depth source from the simulator's depth buffer |
-//! | [`obstacles`] | depth map → obstacle report |
+//! | [`workers`] | named threads whose panics are reported, never swallowed |
+//! | [`camera`] | the camera worker thread around a `vision` camera source |
+//! | [`depth`] | the depth engine trait (MiDaS through ONNX Runtime implements it) |
 //! | [`px4_link`] | the PX4 offboard link rules as a state machine |
-//! | [`control`] | one control step: detect, normalize, de-rotate, mission |
-//! | [`flight`] | the simulated mission (lockstep) and its summary |
-//! | [`realtime`] | the threaded runtime for `air run` and `air sim` |
+//! | [`control`] | one control step: detect, normalize, de-rotate, supervised mission |
+//! | [`outputs`] | progress lines, the run folder and the ground station, for both loops |
+//! | [`summary`] | the end-of-flight summary |
+//! | [`runtime`] | the threaded real-time runtime for `air run` and `air sim` |
 //! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
 //! | [`ground`] | the ground link server (signed MAVLink to `gcs-tui`) |
-//! | [`commands`] | `air detect` and `air depth` |
+//! | `commands` | `air detect` and `air depth` (features `opencv` and `onnx`) |
 //! | [`demo`] | `air ibvs-demo` |
+//! | `sim` | the simulator's camera, depth and PX4, and the lockstep loop (feature `sim`) |
+//!
+//! The supervisor (start, failsafes, limits, end) is `common::supervisor`; perception is
+//! the `vision` crate. Without the `sim` feature nothing here depends on the simulator.
 
 pub mod camera;
 pub mod cli;
 pub mod clock;
+#[cfg(all(feature = "opencv", feature = "onnx"))]
 pub mod commands;
 pub mod control;
 pub mod demo;
 pub mod depth;
-pub mod detect;
-pub mod flight;
 pub mod ground;
-pub mod obstacles;
+pub mod outputs;
 pub mod px4_link;
-pub mod realtime;
 pub mod runlog;
-pub mod sim_depth;
+pub mod runtime;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod slot;
+pub mod summary;
+pub mod workers;

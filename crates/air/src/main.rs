@@ -1,14 +1,21 @@
-//! `air`: the onboard stack's command line. Parsing and dispatch only.
+//! `air`: the onboard stack's command line. Parsing, wiring and dispatch only.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context, Result};
 use clap::Parser;
 
 use air::cli::{Cli, Command};
+use air::clock::{Clock, WallClock};
+use air::runtime::Realtime;
+use air::summary::Summary;
 use common::config::Config;
+use vision::camera::CameraSource;
 
-fn check_config(path: &std::path::Path) -> Result<()> {
+fn check_config(path: &Path) -> Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let cfg = Config::from_toml_str(&text, &path.display().to_string())?;
     println!("# {}: valid. Resolved, with every default filled in:", path.display());
@@ -16,7 +23,7 @@ fn check_config(path: &std::path::Path) -> Result<()> {
     Ok(())
 }
 
-fn load_config(path: Option<&std::path::Path>) -> Result<Config> {
+fn load_config(path: Option<&Path>) -> Result<Config> {
     match path {
         None => Ok(Config::default()),
         Some(p) => {
@@ -26,94 +33,30 @@ fn load_config(path: Option<&std::path::Path>) -> Result<Config> {
     }
 }
 
-fn load_arena(path: Option<&std::path::Path>) -> Result<sim::arena::Arena> {
-    match path {
-        None => Ok(sim::arena::Arena::paper_default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read arena file {}", p.display()))?;
-            Ok(sim::arena::Arena::from_toml_str(&text, &p.display().to_string())?)
-        }
-    }
+/// A new run folder under `runs/` that no earlier run used.
+fn new_run_dir(prefix: &str) -> PathBuf {
+    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let base = PathBuf::from(format!("runs/{prefix}-{stamp}"));
+    (1..)
+        .map(|k| if k == 1 { base.clone() } else { PathBuf::from(format!("{}-{k}", base.display())) })
+        .find(|p| !p.exists())
+        .unwrap_or(base)
 }
 
-fn sim(a: &air::cli::SimArgs) -> Result<()> {
-    let config = load_config(a.config.as_deref())?;
-    let arena = load_arena(a.arena.as_deref())?;
-    if !(a.max_time_s > 0.0 && a.max_time_s <= 3600.0) {
-        anyhow::bail!("--max-time-s = {} must be in (0, 3600]", a.max_time_s);
-    }
-    let run_dir = a.run_dir.clone().unwrap_or_else(|| {
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-        std::path::PathBuf::from(format!("runs/sim-{}-{stamp}", a.seed))
-    });
-    let mut opts = air::flight::SimOptions::new(arena, config, a.seed);
-    opts.avoidance = !a.no_avoidance;
-    opts.max_time_s = a.max_time_s;
-    opts.run_dir = Some(run_dir.clone());
-    if a.wait_for_gcs && a.ground.no_ground {
-        anyhow::bail!("--wait-for-gcs needs the ground link; drop --no-ground");
-    }
-    let headless = a.headless;
-    if !a.lockstep {
-        // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
-        // The simulated camera draws its frames on rayon's global pool: name its threads.
-        // (This fails only if the pool already exists, and then it is merely unnamed.)
-        let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
-        let truth = std::sync::Arc::new(air::realtime::SimTruth::default());
-        let sim_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let (port, sim_thread) =
-            air::realtime::spawn_sim_px4(opts.arena.clone(), a.seed, sim_stop.clone(), truth.clone())?;
-        println!("simulated PX4 on udp 127.0.0.1:{port}; flying the mission in real time (Ctrl-C lands and stops)");
-        let rt = air::realtime::RealtimeOptions {
-            config: opts.config.clone(),
-            link: common::link::LinkAddress::UdpOut { host: "127.0.0.1".into(), port },
-            camera: air::realtime::CameraChoice::Sim { arena: opts.arena.clone(), seed: a.seed },
-            intrinsics: opts.intrinsics.clone(),
-            depth: air::realtime::DepthChoice::SimLike { seed: a.seed },
-            detector: opts.detector.clone(),
-            avoidance: opts.avoidance,
-            run_dir: run_dir.clone(),
-            max_time_s: opts.max_time_s,
-            autostart_after_s: if a.wait_for_gcs { None } else { Some(3.0) },
-            camera_stall_ms: 500.0,
-            depth_stall_s: 3.0,
-            camera_rate_hz: 30.0,
-            ground: air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?,
-        };
-        let result = air::realtime::run(rt, interrupt_flag(), Some(truth.clone()), |line| {
-            if !headless {
-                println!("{line}");
-            }
-        });
-        sim_stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        let _ = sim_thread.join();
-        let summary = result?.with_truth(&truth);
-        return finish(&summary, &run_dir, a.summary_json.as_deref());
-    }
-    let summary = air::flight::run_lockstep(&opts, |line| {
-        if !headless {
-            println!("{line}");
-        }
-    })?;
-    finish(&summary, &run_dir, a.summary_json.as_deref())
-}
-
-fn finish(summary: &air::flight::Summary, run_dir: &std::path::Path, json: Option<&std::path::Path>) -> Result<()> {
+fn finish(summary: &Summary, run_dir: &Path, json: Option<&Path>) -> Result<()> {
     println!("{}", summary.text());
     println!("run folder: {}", run_dir.display());
-    let text = serde_json::to_string_pretty(summary)?;
-    std::fs::write(run_dir.join("summary.json"), &text)
-        .with_context(|| format!("writing {}/summary.json", run_dir.display()))?;
     if let Some(p) = json {
-        std::fs::write(p, text).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(summary)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     Ok(())
 }
 
 /// Ctrl-C sets the flag (the runtime lands, then stops); a second Ctrl-C exits at once.
-fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+fn interrupt_flag() -> Arc<AtomicBool> {
     use std::sync::atomic::Ordering;
-    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let flag = Arc::new(AtomicBool::new(false));
     let f = flag.clone();
     let _ = ctrlc::set_handler(move || {
         if f.swap(true, Ordering::Relaxed) {
@@ -125,65 +68,205 @@ fn interrupt_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
     flag
 }
 
+fn intrinsics_of(config: &Config, file: &Path) -> Result<common::camera::CameraIntrinsics> {
+    if config.camera.intrinsics.is_empty() {
+        return Ok(common::camera::CameraIntrinsics::d435i_640x480());
+    }
+    vision::intrinsics::load_intrinsics(Path::new(&config.camera.intrinsics))
+        .with_context(|| format!("camera.intrinsics in {}", file.display()))
+}
+
 fn run(a: &air::cli::RunArgs) -> Result<()> {
     let config = load_config(Some(&a.config))?;
     let link: common::link::LinkAddress = a.mavlink.parse()?;
-    let intrinsics = if config.camera.intrinsics.is_empty() {
-        common::camera::CameraIntrinsics::d435i_640x480()
-    } else {
-        air::commands::load_intrinsics(std::path::Path::new(&config.camera.intrinsics))
-            .with_context(|| format!("camera.intrinsics in {}", a.config.display()))?
-    };
-    let sim_camera = a.camera.as_deref() == Some("sim");
-    let camera = match a.camera.as_deref() {
-        Some("sim") => air::realtime::CameraChoice::Sim { arena: load_arena(a.arena.as_deref())?, seed: 1 },
-        Some(dir) if std::path::Path::new(dir).is_dir() => {
-            air::realtime::CameraChoice::Source(Box::new(air::camera::FolderSource::new(std::path::Path::new(dir))))
-        }
-        Some(spec) => air::realtime::CameraChoice::Source(Box::new(air::camera::VideoCaptureSource::new(spec))),
+    let intrinsics = intrinsics_of(&config, &a.config)?;
+    let clock: Arc<dyn Clock> = WallClock::new();
+    let px4 = Realtime::px4_link(&config);
+    let (camera, depth) = match a.camera.as_deref() {
         None => anyhow::bail!(
             "--camera is required: a device (/dev/video0 or 0), a video file, a GStreamer pipeline, a folder, or `sim`"
         ),
-    };
-    let depth = match (&a.model, sim_camera) {
-        (Some(m), _) => {
-            air::realtime::DepthChoice::Model(air::depth::DepthConfig { model: m.clone(), ..Default::default() })
+        Some("sim") => sim_wiring::telemetry_camera(a, &config, &intrinsics, &px4, &clock)?,
+        Some(dir) if Path::new(dir).is_dir() => {
+            (Box::new(vision::capture::FolderSource::new(Path::new(dir))) as Box<dyn CameraSource>, None)
         }
-        (None, true) => air::realtime::DepthChoice::SimLike { seed: 1 },
-        (None, false) => air::realtime::DepthChoice::Model(air::depth::DepthConfig::default()),
+        Some(spec) => (Box::new(vision::capture::VideoCaptureSource::new(spec)) as Box<dyn CameraSource>, None),
     };
-    let run_dir = a.run_dir.clone().unwrap_or_else(|| {
-        let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-        std::path::PathBuf::from(format!("runs/run-{stamp}"))
-    });
-    let rt = air::realtime::RealtimeOptions {
+    let depth = match (depth, &a.model) {
+        (Some(d), None) => d,
+        (_, model) => {
+            let cfg = vision::depth::DepthConfig {
+                model: model.clone().unwrap_or_else(|| vision::depth::DepthConfig::default().model),
+                ..Default::default()
+            };
+            // Loaded here so that a bad model stops the program before it flies.
+            Box::new(vision::onnx::DepthNet::load(&cfg)?) as Box<dyn air::depth::DepthEngine>
+        }
+    };
+    let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir("run"));
+    let ground = air::ground::GroundOptions::from_args(&a.ground, false, false)?;
+    if !a.start && ground.is_none() {
+        anyhow::bail!("nothing could start the mission: without the ground link (--no-ground), pass --start");
+    }
+    let rt = Realtime {
         config,
         link,
+        px4,
+        clock,
         camera,
         intrinsics,
-        depth,
-        detector: air::detect::DetectorConfig { decimation: 2.0, ..Default::default() },
+        depth: Some(depth),
         avoidance: !a.no_avoidance,
         run_dir: run_dir.clone(),
         max_time_s: a.max_time_s,
-        autostart_after_s: a.start.then_some(3.0),
-        camera_stall_ms: 500.0,
-        depth_stall_s: 3.0,
-        camera_rate_hz: 30.0,
-        ground: air::ground::GroundOptions::from_args(&a.ground, false, false)?,
+        autostart: a.start,
+        ground,
+        truth: None,
+        mode: "real-time",
+        seed: 0,
     };
-    if !a.start && rt.ground.is_none() {
-        anyhow::bail!("nothing could start the mission: without the ground link (--no-ground), pass --start");
-    }
-    let summary = air::realtime::run(rt, interrupt_flag(), None, |line| println!("{line}"))?.summary;
+    let summary = air::runtime::run(rt, interrupt_flag(), |line| println!("{line}"))?;
     finish(&summary, &run_dir, None)
+}
+
+/// The simulator's parts, wired as values into the runtime (feature `sim`).
+#[cfg(feature = "sim")]
+mod sim_wiring {
+    use super::*;
+    use air::sim::camera::SimCameraSource;
+    use air::sim::lockstep::{SimOptions, run_lockstep};
+    use air::sim::midas::{MidasLike, MidasLikeParams};
+    use air::sim::px4::{SimPx4, TruePose};
+    use common::rng::Stream;
+    use sim::faults::FaultPlan;
+    use sim::lockstep::SimCamera;
+
+    pub fn load_arena(path: Option<&Path>) -> Result<sim::arena::Arena> {
+        match path {
+            None => Ok(sim::arena::Arena::paper_default()),
+            Some(p) => {
+                let text =
+                    std::fs::read_to_string(p).with_context(|| format!("cannot read arena file {}", p.display()))?;
+                Ok(sim::arena::Arena::from_toml_str(&text, &p.display().to_string())?)
+            }
+        }
+    }
+
+    fn midas(seed: u64) -> Box<dyn air::depth::DepthEngine> {
+        Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
+    }
+
+    /// `air run --camera sim`: frames rendered from the pose the autopilot reports (an
+    /// external `sim px4`), with MiDaS-like depth unless a model is given.
+    pub fn telemetry_camera(
+        a: &air::cli::RunArgs,
+        config: &Config,
+        intrinsics: &common::camera::CameraIntrinsics,
+        px4: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
+        clock: &Arc<dyn Clock>,
+    ) -> Result<(Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>)> {
+        let arena = load_arena(a.arena.as_deref())?;
+        let origin = arena.takeoff.position_m;
+        let link = Arc::clone(px4);
+        let feed = Box::new(move || {
+            let s = link.lock().map_or_else(|e| e.into_inner().autopilot, |l| l.autopilot);
+            s.heartbeat_s?;
+            let p = s.position_ned;
+            Some(TruePose {
+                position: nalgebra::Vector3::new(origin[0] + p[0], origin[1] + p[1], p[2]),
+                rpy: [s.roll_rad, s.pitch_rad, s.yaw_rad],
+                rates: nalgebra::Vector3::zeros(),
+            })
+        });
+        let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
+        let source = SimCameraSource::new(camera, feed, Arc::clone(clock), config.runtime.camera_rate_hz);
+        Ok((Box::new(source), Some(midas(1))))
+    }
+
+    pub fn sim(a: &air::cli::SimArgs) -> Result<()> {
+        let config = load_config(a.config.as_deref())?;
+        let arena = load_arena(a.arena.as_deref())?;
+        if !(a.max_time_s > 0.0 && a.max_time_s <= 3600.0) {
+            anyhow::bail!("--max-time-s = {} must be in (0, 3600]", a.max_time_s);
+        }
+        if a.wait_for_gcs && a.ground.no_ground {
+            anyhow::bail!("--wait-for-gcs needs the ground link; drop --no-ground");
+        }
+        let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir(&format!("sim-{}", a.seed)));
+        let headless = a.headless;
+        let progress = |line: &str| {
+            if !headless {
+                println!("{line}");
+            }
+        };
+        if a.lockstep {
+            let mut opts = SimOptions::new(arena, config, a.seed);
+            opts.avoidance = !a.no_avoidance;
+            opts.max_time_s = a.max_time_s;
+            opts.run_dir = Some(run_dir.clone());
+            opts.faults = FaultPlan { faults: a.fault.clone() };
+            let summary = run_lockstep(&opts, progress)?;
+            return finish(&summary, &run_dir, a.summary_json.as_deref());
+        }
+        // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
+        // The simulated camera draws its frames on rayon's global pool: name its threads.
+        // (This fails only if the pool already exists, and then it is merely unnamed.)
+        let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
+        let clock: Arc<dyn Clock> = WallClock::new();
+        let px4 = SimPx4::spawn(arena.clone(), a.seed)?;
+        println!(
+            "simulated PX4 on udp 127.0.0.1:{}; flying the mission in real time (Ctrl-C lands and stops)",
+            px4.port()
+        );
+        let intrinsics = common::camera::CameraIntrinsics::d435i_640x480();
+        let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(a.seed));
+        let truth = Arc::clone(&px4);
+        let feed = Box::new(move || truth.pose());
+        let source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
+        let rt = Realtime {
+            px4: Realtime::px4_link(&config),
+            link: common::link::LinkAddress::UdpOut { host: "127.0.0.1".into(), port: px4.port() },
+            clock,
+            camera: Box::new(source),
+            intrinsics,
+            depth: Some(midas(a.seed)),
+            avoidance: !a.no_avoidance,
+            run_dir: run_dir.clone(),
+            max_time_s: a.max_time_s,
+            autostart: !a.wait_for_gcs,
+            ground: air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?,
+            truth: Some(px4 as Arc<dyn air::runtime::TruthProbe>),
+            mode: "real-time",
+            seed: a.seed,
+            config,
+        };
+        let summary = air::runtime::run(rt, interrupt_flag(), progress)?;
+        finish(&summary, &run_dir, a.summary_json.as_deref())
+    }
+}
+
+/// Without the simulator, `--camera sim` says how to get it.
+#[cfg(not(feature = "sim"))]
+mod sim_wiring {
+    use super::*;
+
+    pub fn telemetry_camera(
+        _: &air::cli::RunArgs,
+        _: &Config,
+        _: &common::camera::CameraIntrinsics,
+        _: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
+        _: &Arc<dyn Clock>,
+    ) -> Result<(Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>)> {
+        anyhow::bail!("--camera sim needs the simulator: this is the flight build (built without the `sim` feature)")
+    }
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(a) => run(&a),
-        Command::Sim(a) => sim(&a),
+        #[cfg(feature = "sim")]
+        Command::Sim(a) => sim_wiring::sim(&a),
         Command::Detect(a) => {
             let mut errors = Vec::new();
             let result = air::commands::detect(&a, &mut errors).map(|text| print!("{text}"));
@@ -199,7 +282,7 @@ fn main() -> ExitCode {
         Command::Depth(a) => air::commands::depth(&a).map(|text| print!("{text}")),
         Command::Keygen(a) => {
             let out = a.out.clone().unwrap_or_else(groundlink::key::default_key_path);
-            groundlink::key::write_key(&out, a.force).map(|()| {
+            groundlink::key::write_key(&out, a.force).map_err(anyhow::Error::from).map(|()| {
                 println!(
                     "wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy",
                     out.display()

@@ -15,50 +15,15 @@
 
 use mavlink::dialects::common::{
     COMMAND_LONG_DATA, HEARTBEAT_DATA, MavAutopilot, MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag,
-    MavResult, MavState, MavType, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA,
+    MavResult, MavState, MavType, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
 use common::frames::{BodyVelocitySetpoint, Tilt};
 use common::mission::{VehicleRequest, VehicleState};
 
-/// Our component id (MAV_COMP_ID_ONBOARD_COMPUTER... PX4 expects 191 for offboard).
-pub const COMPANION_COMPONENT: u8 = 191;
-/// Velocity + yaw rate, everything else ignored.
-pub const TYPE_MASK_VELOCITY_YAW_RATE: u16 = 1479;
-/// PX4's OFFBOARD main mode.
-pub const PX4_MAIN_OFFBOARD: u8 = 6;
-
-/// Link settings.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LinkParams {
-    /// The vehicle's MAVLink system id.
-    pub target_system: u8,
-    /// Setpoint stream rate, Hz (PX4 needs more than 2; 20 or more is the rule here).
-    pub setpoint_rate_hz: f64,
-    /// A command older than this is replaced by zero velocity, s.
-    pub stale_after_s: f64,
-    /// Stream this long before asking for OFFBOARD, s (PX4's rule is "more than 1 s").
-    pub stream_before_offboard_s: f64,
-    /// Autopilot heartbeat missing this long counts as lost, s.
-    pub heartbeat_timeout_s: f64,
-    /// Retry an unacknowledged command after this long, s; give up after `retries`.
-    pub retry_after_s: f64,
-    pub retries: u32,
-}
-
-impl Default for LinkParams {
-    fn default() -> Self {
-        LinkParams {
-            target_system: 1,
-            setpoint_rate_hz: 30.0,
-            stale_after_s: 0.5,
-            stream_before_offboard_s: 1.2,
-            heartbeat_timeout_s: 3.0,
-            retry_after_s: 0.5,
-            retries: 3,
-        }
-    }
-}
+pub use common::config::LinkSection as LinkParams;
+pub use groundlink::px4::COMPANION_COMPONENT;
+use groundlink::px4::{FORCE_DISARM, main_mode, main_of, sub_of, velocity_yaw_rate_mask};
 
 /// The companion computer's HEARTBEAT (ONBOARD_CONTROLLER, autopilot INVALID), on the PX4
 /// link and on the ground link alike.
@@ -152,7 +117,7 @@ impl Px4Link {
     pub fn vehicle_state(&self) -> VehicleState {
         VehicleState {
             armed: self.autopilot.armed,
-            offboard: self.autopilot.main_mode == PX4_MAIN_OFFBOARD,
+            offboard: self.autopilot.main_mode == main_mode::OFFBOARD,
             landed: self.autopilot.landed,
             altitude_m: self.autopilot.altitude_m,
         }
@@ -195,7 +160,7 @@ impl Px4Link {
 
     /// Force disarm (kill), whatever the vehicle is doing.
     pub fn kill(&mut self) {
-        self.queue(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        self.queue(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0, FORCE_DISARM, 0.0, 0.0, 0.0, 0.0, 0.0]);
     }
 
     fn queue(&mut self, command: MavCmd, params: [f32; 7]) {
@@ -220,9 +185,9 @@ impl Px4Link {
                 let a = &mut self.autopilot;
                 a.heartbeat_s = Some(now_s);
                 a.armed = hb.base_mode.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                a.main_mode = ((hb.custom_mode >> 16) & 0xFF) as u8;
-                a.sub_mode = ((hb.custom_mode >> 24) & 0xFF) as u8;
-                let offboard = a.main_mode == PX4_MAIN_OFFBOARD;
+                a.main_mode = main_of(hb.custom_mode);
+                a.sub_mode = sub_of(hb.custom_mode);
+                let offboard = a.main_mode == main_mode::OFFBOARD;
                 if offboard {
                     // OFFBOARD confirmed: the request is done.
                     self.offboard_wanted = false;
@@ -296,7 +261,7 @@ impl Px4Link {
             afz: 0.0,
             yaw: 0.0,
             yaw_rate: sp.yaw_rate_rad_s as f32,
-            type_mask: PositionTargetTypemask::from_bits_truncate(TYPE_MASK_VELOCITY_YAW_RATE),
+            type_mask: velocity_yaw_rate_mask(),
             target_system: self.params.target_system,
             target_component: 1,
             coordinate_frame: MavFrame::MAV_FRAME_BODY_NED,
@@ -349,7 +314,7 @@ impl Px4Link {
         if self.offboard_wanted && streamed && !self.pending.iter().any(|p| p.command == MavCmd::MAV_CMD_DO_SET_MODE) {
             self.pending.push(PendingCommand {
                 command: MavCmd::MAV_CMD_DO_SET_MODE,
-                params: [1.0, f32::from(PX4_MAIN_OFFBOARD), 0.0, 0.0, 0.0, 0.0, 0.0],
+                params: [1.0, f32::from(main_mode::OFFBOARD), 0.0, 0.0, 0.0, 0.0, 0.0],
                 sent_at: None,
                 tries: 0,
             });

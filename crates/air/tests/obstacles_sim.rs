@@ -3,13 +3,13 @@
 
 use nalgebra::Vector3;
 
-use air::obstacles::ObstacleDetector;
-use air::sim_depth::{MidasLike, MidasLikeParams};
+use air::sim::midas::{MidasLike, MidasLikeParams};
 use common::avoidance::{DecisionParams, MaskParams, ObstacleSide};
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
 use sim::arena::{Arena, Cylinder};
 use sim::render::{CameraPose, Effects, Renderer};
+use vision::obstacles::ObstacleDetector;
 
 fn decision(offset_right_m: Option<f64>, seed: u64) -> ObstacleSide {
     let mut arena = Arena::paper_default();

@@ -11,7 +11,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use yaml_rust2::{Yaml, YamlLoader};
 
-use sim::board::Board;
+use vision::board::Board;
 
 fn number(y: &Yaml) -> Option<f64> {
     match y {
@@ -126,7 +126,7 @@ pub fn write_board(b: &Board, out: &Path, dpi: f64) -> Result<String> {
             if pw * ph > 200_000_000 {
                 bail!("{}: {pw}x{ph} px is too large; lower --dpi", out.display());
             }
-            let mut img = sim::image::RgbImage { width: pw, height: ph, data: vec![255; pw * ph * 3] };
+            let mut img = vision::image::RgbImage { width: pw, height: ph, data: vec![255; pw * ph * 3] };
             for (x, y, cw, ch) in &cells {
                 let (u0, v0) = ((x * ppm).round() as usize, (y * ppm).round() as usize);
                 let (u1, v1) = (((x + cw) * ppm).round() as usize, ((y + ch) * ppm).round() as usize);

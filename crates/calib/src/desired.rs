@@ -9,12 +9,12 @@ use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 
-use air::camera::read_image;
-use air::commands::tag_pose;
-use air::detect::{DetectorConfig, TagDetector};
 use common::camera::CameraIntrinsics;
 use common::ibvs::{DesiredFeatures, features};
 use common::moments::Moments;
+use vision::capture::read_image;
+use vision::detect::{DetectorConfig, TagDetector};
+use vision::pose::tag_pose;
 
 /// The goal measured from one capture.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,7 +46,7 @@ pub fn measure(image: &Path, cam: &CameraIntrinsics, tag_size_m: f64, id: Option
         );
     }
     let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
-    let mut det = TagDetector::new(DetectorConfig::default())?;
+    let mut det = TagDetector::new(DetectorConfig::full_resolution())?;
     let dets = det.detect(&gray, img.width, img.height, &id.into_iter().collect::<Vec<_>>());
     let d = match (dets.len(), id) {
         (0, Some(i)) => bail!("{}: tag {i} not found", image.display()),

@@ -7,10 +7,11 @@ use anyhow::{Context, Result, bail};
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
 
-use air::camera::{list_images, read_image};
-use air::detect::{DetectorConfig, TagDetector};
 use common::camera::{CameraIntrinsics, Distortion};
-use sim::board::Board;
+use vision::board::Board;
+use vision::camera::list_images;
+use vision::capture::read_image;
+use vision::detect::{DetectorConfig, TagDetector};
 
 /// One usable view: board points and where they were seen.
 #[derive(Debug, Clone)]
@@ -49,7 +50,7 @@ pub fn collect_views(
     if files.is_empty() {
         bail!("{}: no images (png, jpg, bmp, pgm, ppm, tif): capture some with `calib capture`", dir.display());
     }
-    let mut det = TagDetector::new(DetectorConfig { min_decision_margin: 30.0, ..DetectorConfig::default() })?;
+    let mut det = TagDetector::new(DetectorConfig { min_decision_margin: 30.0, ..DetectorConfig::full_resolution() })?;
     let mut size: Option<(u32, u32)> = None;
     let mut views = Vec::new();
     let mut foreign_ids = std::collections::BTreeSet::new();
@@ -271,7 +272,7 @@ pub fn calibrate(views: &[View], size: (u32, u32), min_views: usize) -> Result<C
 /// The PNG report: coverage map (left), per-view RMS bars (middle), residual scatter (right).
 pub fn write_report(c: &Calibration, path: &Path) -> Result<()> {
     let (pw, ph) = (960usize, 320usize);
-    let mut img = sim::image::RgbImage { width: pw, height: ph, data: vec![255; pw * ph * 3] };
+    let mut img = vision::image::RgbImage { width: pw, height: ph, data: vec![255; pw * ph * 3] };
     let mut put = |x: i64, y: i64, rgb: [u8; 3]| {
         if x >= 0 && y >= 0 && (x as usize) < pw && (y as usize) < ph {
             let i = (y as usize * pw + x as usize) * 3;
@@ -315,7 +316,7 @@ pub fn write_report(c: &Calibration, path: &Path) -> Result<()> {
         put(800 + k, 160, [180, 180, 180]);
         put(800, 160 + k, [180, 180, 180]);
     }
-    img.write_png(path)
+    Ok(img.write_png(path)?)
 }
 
 /// A fisheye (equidistant) calibration: K and k1..k4 of OpenCV's `cv::fisheye` model.

@@ -7,10 +7,11 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
-use air::camera::{CameraSource, FolderSource, VideoCaptureSource};
-use air::detect::{DetectorConfig, TagDetector};
 use calib::{boardfile, desired, intrinsics};
-use sim::board::Board;
+use vision::board::Board;
+use vision::camera::CameraSource;
+use vision::capture::{FolderSource, VideoCaptureSource};
+use vision::detect::{DetectorConfig, TagDetector};
 
 /// Calibrate a camera from AprilTag board captures, and compute the desired IBVS features
 /// (z*, a*) from a capture at the goal pose.
@@ -235,7 +236,7 @@ fn capture_cmd(device: &str, board: &Path, out: &Path, max_frames: usize) -> Res
         let save = dets.len() >= 4 && (wanted || new_cells >= 3);
         if save {
             let path = out.join(format!("capture_{saved:03}.png"));
-            sim::image::RgbImage { width: img.width, height: img.height, data: img.rgb.clone() }.write_png(&path)?;
+            vision::image::RgbImage { width: img.width, height: img.height, data: img.rgb.clone() }.write_png(&path)?;
             for d in &dets {
                 for p in d.corners_px {
                     covered[cell(p)] += 1;
@@ -277,7 +278,8 @@ fn main() -> ExitCode {
         Command::Intrinsics { board, dir, out, min_views, model } => {
             intrinsics_cmd(board, dir, out, *min_views, *model)
         }
-        Command::Desired { intrinsics, tag_size, id, image } => air::commands::load_intrinsics(intrinsics)
+        Command::Desired { intrinsics, tag_size, id, image } => vision::intrinsics::load_intrinsics(intrinsics)
+            .map_err(anyhow::Error::from)
             .and_then(|cam| desired::measure(image, &cam, *tag_size, *id).map(|d| print!("{}", d.toml(*tag_size)))),
     };
     match result {

@@ -9,11 +9,8 @@ use nalgebra::{Matrix3, Vector3};
 
 use calib::{boardfile, desired, intrinsics};
 use common::camera::CameraIntrinsics;
-use common::frames::CameraMount;
 use common::rng::SplitMix64;
-use sim::arena::Arena;
-use sim::board::{Board, render_view};
-use sim::render::{CameraPose, Effects, Renderer};
+use vision::board::{Board, render_view};
 
 fn board() -> Board {
     Board { rows: 6, cols: 6, tag_size_m: 0.04, spacing: 0.3, first_id: 0 }
@@ -154,20 +151,19 @@ fn a_board_file_that_does_not_match_is_refused() {
 
 #[test]
 fn desired_features_at_a_known_distance() {
-    let arena = Arena::paper_default();
+    // Tag 0 (0.16 m) seen square-on from 1.5 m, its centre on the optical axis.
     let cam = CameraIntrinsics::d435i_640x480();
-    let g = &arena.gates[0];
-    let c = g.tag_centre_world();
-    let (n, _, _) = g.axes();
+    let size = 0.16;
+    let tag = Board { rows: 1, cols: 1, tag_size_m: size, spacing: 0.3, first_id: 0 };
     let distance = 1.5;
-    let pose = CameraPose::from_body(c - n * distance, 0.0, 0.0, g.yaw_rad, &CameraMount::default());
-    let (rgb, _) =
-        Renderer::new(cam.clone(), &arena).render(&pose, &Effects { noise_sigma: 2.0, seed: 3, ..Effects::default() });
+    let t_cam_board = Vector3::new(-size / 2.0, -size / 2.0, distance);
+    let patterns = tag.patterns().expect("pattern");
+    let rgb = render_view(&tag, &patterns, &cam, &Matrix3::identity(), &t_cam_board, 2.0, 3);
     let dir = tmp("desired");
     let img = dir.join("goal.png");
     rgb.write_png(&img).expect("png");
-    let d = desired::measure(&img, &cam, g.tag.size_m, Some(g.tag.id)).expect("measured");
-    let a_true = (g.tag.size_m / distance).powi(2);
+    let d = desired::measure(&img, &cam, size, Some(0)).expect("measured");
+    let a_true = (size / distance).powi(2);
     eprintln!("z* {:.4} a* {:.6} (true {a_true:.6})", d.z_star_m, d.a_star);
     assert!((d.z_star_m / distance - 1.0).abs() < 0.01, "z* {}", d.z_star_m);
     assert!((d.a_star / a_true - 1.0).abs() < 0.01, "a* {} vs {a_true}", d.a_star);
@@ -175,7 +171,7 @@ fn desired_features_at_a_known_distance() {
     // The vanishing-point yaw of a tag seen square-on is noise-limited (two nearly parallel
     // edges): a few hundredths of a radian here.
     assert!(d.q_star[3].abs() < 0.08, "{d:?}");
-    let snippet = d.toml(g.tag.size_m);
+    let snippet = d.toml(size);
     assert!(snippet.contains("z_star_m = 1.5") || snippet.contains("z_star_m = 1.4"), "{snippet}");
 }
 

@@ -64,6 +64,155 @@ impl Default for AvoidanceSection {
     }
 }
 
+/// Detector settings (the `[detector]` table of the runtime config).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorConfig {
+    /// Tag family; only tag36h11 is supported (the arena and the paper use it).
+    pub family: String,
+    /// Quad decimation: detect on an image downsampled by this factor (>= 1). Corners are
+    /// still refined on the full image when `refine_edges` is on.
+    pub decimation: f32,
+    /// Gaussian blur sigma applied before detection, pixels (0 = none).
+    pub blur_sigma: f32,
+    /// Worker threads of the C detector.
+    pub threads: u8,
+    /// Refine quad edges on the full-resolution image (recommended).
+    pub refine_edges: bool,
+    /// Detections with a lower decision margin are dropped.
+    pub min_decision_margin: f32,
+    /// Largest number of corrected bits accepted (0..=2 for tag36h11).
+    pub max_hamming: u8,
+    /// Smallest difference between the white and the black of a candidate quad's
+    /// neighbourhood, grey levels (the C library's `qtp.min_white_black_diff`, default 5
+    /// there). Regions with less contrast are not segmented at all, which removes most of
+    /// the candidate quads that floor and wall texture make; a printed tag has about 200
+    /// levels at nominal exposure, so 25 still finds one at an eighth of that.
+    pub min_white_black_diff: u8,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        DetectorConfig {
+            family: "tag36h11".into(),
+            decimation: 2.0,
+            blur_sigma: 0.0,
+            threads: 1,
+            refine_edges: true,
+            min_decision_margin: 20.0,
+            max_hamming: 1,
+            min_white_black_diff: 25,
+        }
+    }
+}
+
+impl DetectorConfig {
+    /// No decimation: the slowest and most precise setting (calibration, `air detect`).
+    pub fn full_resolution() -> DetectorConfig {
+        DetectorConfig { decimation: 1.0, ..DetectorConfig::default() }
+    }
+
+    /// Checks the ranges; the message names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.family != "tag36h11" {
+            return Err(format!("detector.family = `{}`: only tag36h11 is supported", self.family));
+        }
+        if !(self.decimation >= 1.0 && self.decimation <= 8.0) {
+            return Err(format!("detector.decimation = {} must be in [1, 8]", self.decimation));
+        }
+        if !(0.0..=10.0).contains(&self.blur_sigma) {
+            return Err(format!("detector.blur_sigma = {} must be in [0, 10] px", self.blur_sigma));
+        }
+        if self.threads == 0 || self.threads > 16 {
+            return Err(format!("detector.threads = {} must be in 1..=16", self.threads));
+        }
+        if self.max_hamming > 2 {
+            return Err(format!("detector.max_hamming = {} must be 0, 1 or 2 for tag36h11", self.max_hamming));
+        }
+        if self.min_white_black_diff > 128 {
+            return Err(format!(
+                "detector.min_white_black_diff = {} must be in 0..=128 grey levels (a tag with less contrast than \
+                 that between its black and white is still a tag)",
+                self.min_white_black_diff
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The `[runtime]` section: rates and the supervisor's limits, the same for `air run`,
+/// `air sim` in real time and `air sim --lockstep`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RuntimeSection {
+    /// Camera frame rate asked of the source (and the simulated camera's rate), Hz, (0, 240].
+    pub camera_rate_hz: f64,
+    /// No new frame for this long raises the failsafe ("camera stalled"), s, (0, 10].
+    pub camera_stall_s: f64,
+    /// No depth result for this long while a gate is being flown raises the failsafe
+    /// ("depth stalled"), s, (0, 60].
+    pub depth_stall_s: f64,
+    /// The autopilot's HEARTBEAT missing this long raises the failsafe, s, (0, 30].
+    pub heartbeat_timeout_s: f64,
+    /// With autostart, the mission starts this long after the runtime started (and not
+    /// before the autopilot has been heard), s, [0, 600].
+    pub autostart_after_s: f64,
+    /// After a collision (simulation only), the run ends this long later, s, [0, 30].
+    pub end_after_crash_s: f64,
+    /// After the time limit, the vehicle is given this long to land before the run ends, s,
+    /// [0, 300].
+    pub land_grace_s: f64,
+}
+
+impl Default for RuntimeSection {
+    fn default() -> Self {
+        RuntimeSection {
+            camera_rate_hz: 30.0,
+            camera_stall_s: 0.5,
+            depth_stall_s: 3.0,
+            heartbeat_timeout_s: 3.0,
+            autostart_after_s: 3.0,
+            end_after_crash_s: 1.0,
+            land_grace_s: 30.0,
+        }
+    }
+}
+
+/// The `[link]` section: how the companion talks to PX4 (DESIGN.md, "PX4 offboard").
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkSection {
+    /// The vehicle's MAVLink system id, 1..=255.
+    pub target_system: u8,
+    /// Setpoint stream rate, Hz, [20, 100] (PX4 needs more than 2; 20 or more is the rule here).
+    pub setpoint_rate_hz: f64,
+    /// A command older than this is replaced by zero velocity, s, (0, 5].
+    pub stale_after_s: f64,
+    /// Stream this long before asking for OFFBOARD, s, (1, 10] (the companion's habit:
+    /// more than 1 s).
+    pub stream_before_offboard_s: f64,
+    /// Autopilot heartbeat missing this long counts as lost (a link event), s, (0, 30].
+    pub heartbeat_timeout_s: f64,
+    /// Retry an unacknowledged command after this long, s, (0, 10].
+    pub retry_after_s: f64,
+    /// Tries of a command before giving up, 1..=10.
+    pub retries: u32,
+}
+
+impl Default for LinkSection {
+    fn default() -> Self {
+        LinkSection {
+            target_system: 1,
+            setpoint_rate_hz: 30.0,
+            stale_after_s: 0.5,
+            stream_before_offboard_s: 1.2,
+            heartbeat_timeout_s: 3.0,
+            retry_after_s: 0.5,
+            retries: 3,
+        }
+    }
+}
+
 /// The whole mission file.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -75,6 +224,12 @@ pub struct Config {
     pub mission: MissionParams,
     #[serde(default)]
     pub avoidance: AvoidanceSection,
+    #[serde(default)]
+    pub detector: DetectorConfig,
+    #[serde(default)]
+    pub runtime: RuntimeSection,
+    #[serde(default)]
+    pub link: LinkSection,
 }
 
 impl Default for Config {
@@ -99,6 +254,9 @@ impl Default for Config {
                 ..MissionParams::default()
             },
             avoidance: AvoidanceSection::default(),
+            detector: DetectorConfig::default(),
+            runtime: RuntimeSection::default(),
+            link: LinkSection::default(),
         }
     }
 }
@@ -188,6 +346,12 @@ impl Config {
         c.positive(s.forward_m_s, 5.0, "ibvs.saturation.forward_m_s", "m/s")?;
         c.positive(s.yaw_rate_rad_s, 3.0, "ibvs.saturation.yaw_rate_rad_s", "rad/s")?;
 
+        self.validate_mission(&c)?;
+        self.validate_avoidance(&c)?;
+        self.validate_runtime(&c)
+    }
+
+    fn validate_mission(&self, c: &Check) -> Result<(), ConfigError> {
         let m = &self.mission;
         c.range(m.takeoff_altitude_m, 0.3, 20.0, "mission.takeoff_altitude_m", "m")?;
         c.positive(m.vertical_speed_m_s, 3.0, "mission.vertical_speed_m_s", "m/s")?;
@@ -227,7 +391,10 @@ impl Config {
             c.range(g.climb_m, 0.0, 10.0, f("climb_m"), "m")?;
             c.positive(g.pass_distance_m, 50.0, f("pass_distance_m"), "m")?;
         }
+        Ok(())
+    }
 
+    fn validate_avoidance(&self, c: &Check) -> Result<(), ConfigError> {
         let a = &self.avoidance;
         match a.mask.threshold {
             Threshold::Raw(t) => {
@@ -266,6 +433,40 @@ impl Config {
         c.range(mv.forward_m_s, 0.0, 5.0, "avoidance.manoeuvre.forward_m_s", "m/s")?;
         c.range(mv.forward_s, 0.0, 30.0, "avoidance.manoeuvre.forward_s", "s")?;
         c.range(mv.hold_s, 0.0, 30.0, "avoidance.manoeuvre.hold_s", "s")?;
+        Ok(())
+    }
+
+    fn validate_runtime(&self, c: &Check) -> Result<(), ConfigError> {
+        if let Err(reason) = self.detector.validate() {
+            let field = reason.split_whitespace().next().unwrap_or("detector").to_string();
+            return c.that(false, field, &reason, "see config/mission.example.toml, [detector]");
+        }
+        let r = &self.runtime;
+        c.positive(r.camera_rate_hz, 240.0, "runtime.camera_rate_hz", "Hz")?;
+        c.positive(r.camera_stall_s, 10.0, "runtime.camera_stall_s", "s")?;
+        c.positive(r.depth_stall_s, 60.0, "runtime.depth_stall_s", "s")?;
+        c.positive(r.heartbeat_timeout_s, 30.0, "runtime.heartbeat_timeout_s", "s")?;
+        c.range(r.autostart_after_s, 0.0, 600.0, "runtime.autostart_after_s", "s")?;
+        c.range(r.end_after_crash_s, 0.0, 30.0, "runtime.end_after_crash_s", "s")?;
+        c.range(r.land_grace_s, 0.0, 300.0, "runtime.land_grace_s", "s")?;
+        let l = &self.link;
+        c.that(l.target_system >= 1, "link.target_system", "= 0 is not a vehicle", "use PX4's MAV_SYS_ID, usually 1")?;
+        c.range(l.setpoint_rate_hz, 20.0, 100.0, "link.setpoint_rate_hz", "Hz")?;
+        c.positive(l.stale_after_s, 5.0, "link.stale_after_s", "s")?;
+        c.that(
+            l.stream_before_offboard_s > 1.0 && l.stream_before_offboard_s <= 10.0,
+            "link.stream_before_offboard_s",
+            &format!("= {} must lie in (1, 10] s", l.stream_before_offboard_s),
+            "stream more than 1 s before asking for OFFBOARD, e.g. 1.2",
+        )?;
+        c.positive(l.heartbeat_timeout_s, 30.0, "link.heartbeat_timeout_s", "s")?;
+        c.positive(l.retry_after_s, 10.0, "link.retry_after_s", "s")?;
+        c.that(
+            (1..=10).contains(&l.retries),
+            "link.retries",
+            &format!("= {} must be 1..=10", l.retries),
+            "use e.g. 3",
+        )?;
         Ok(())
     }
 }

@@ -17,6 +17,8 @@
 //! | [`kinematic`] | the ideal camera that moves as commanded (demo and convergence tests) |
 //! | [`avoidance`] | depth-mask analysis, decision with persistence, LOCK/UNLOCK manoeuvres |
 //! | [`mission`] | the gate plan and the switching-law state machine |
+//! | [`supervisor`] | the rules around the mission both flight loops share: start, failsafes, limits, end |
+//! | [`truth`] | the simulator's ground truth records (gate crossings, collisions) |
 //! | [`link`] | MAVLink link addresses (udpin, udpout, serial) |
 //! | [`config`] | typed TOML configuration, checked on load |
 //! | [`rng`] | a seeded random generator for deterministic runs |
@@ -31,3 +33,5 @@ pub mod link;
 pub mod mission;
 pub mod moments;
 pub mod rng;
+pub mod supervisor;
+pub mod truth;

@@ -3,6 +3,33 @@
 //! The simulator and the tests draw every random quantity from a seed, so a run replays bit
 //! for bit. SplitMix64 is tiny, fast, passes BigCrush, and has no platform-dependent parts.
 
+/// The random streams of a simulated run. Each is seeded from the run's one seed here and
+/// nowhere else, so the lockstep and the real-time simulation draw the same streams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// Sensor noise and exposure of the rendered camera.
+    Camera,
+    /// Scale, shift and noise of the MiDaS-like depth.
+    Depth,
+    /// Gusts of the wind model.
+    Wind,
+    /// Random faults (dropped frames).
+    Faults,
+}
+
+impl Stream {
+    /// The seed of this stream in the run seeded with `run_seed`.
+    pub fn seed(self, run_seed: u64) -> u64 {
+        run_seed
+            ^ match self {
+                Stream::Camera => 0xCA,
+                Stream::Depth => 0xDE,
+                Stream::Wind => 0x57_1D,
+                Stream::Faults => 0xFA_17,
+            }
+    }
+}
+
 /// SplitMix64 (Steele, Lea, Flood 2014).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct SplitMix64 {

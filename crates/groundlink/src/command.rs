@@ -3,8 +3,7 @@
 
 use mavlink::dialects::common::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavMessage, MavResult};
 
-/// PX4's magic number for a forced disarm in MAV_CMD_COMPONENT_ARM_DISARM's param2.
-pub const FORCE_DISARM: f32 = 21196.0;
+pub use crate::px4::FORCE_DISARM;
 
 /// What the ground station can ask for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -8,7 +8,7 @@
 //! | [`codec`] | signed encode / verified decode of datagrams, with the rejection counters |
 //! | [`command`] | the operator's commands and how they travel (COMMAND_LONG / COMMAND_ACK) |
 //! | [`key`] | key files: 64 hex digits, mode 0600 |
-//! | [`px4`] | PX4 flight-mode names from HEARTBEAT.custom_mode |
+//! | [`px4`] | PX4's protocol constants: component ids, modes, force disarm, setpoint type mask |
 //! | [`status`] | mission state and avoidance decision <-> the dialect's enums |
 //!
 //! Standard messages are used wherever one fits (HEARTBEAT, SYS_STATUS, ATTITUDE,
@@ -43,30 +43,53 @@ pub const DEFAULT_LISTEN: &str = "127.0.0.1:14600";
 /// MAVLink system id of the vehicle; PX4's messages are relayed as component 1, `air`'s
 /// own as component 191 (MAV_COMP_ID_ONBOARD_COMPUTER).
 pub const VEHICLE_SYSTEM: u8 = 1;
-pub const AUTOPILOT_COMPONENT: u8 = 1;
-pub const AIR_COMPONENT: u8 = 191;
+pub const AUTOPILOT_COMPONENT: u8 = px4::AUTOPILOT_COMPONENT;
+pub const AIR_COMPONENT: u8 = px4::COMPANION_COMPONENT;
 /// The ground station's ids (MAV_COMP_ID_MISSIONPLANNER).
 pub const GCS_SYSTEM: u8 = 255;
 pub const GCS_COMPONENT: u8 = 190;
 
+/// The address of `host` and `port` (a name or an address; IPv4 preferred).
+pub fn resolve(host: &str, port: u16) -> Result<std::net::SocketAddr, AddressError> {
+    use std::net::ToSocketAddrs;
+    let all: Vec<std::net::SocketAddr> = (host, port)
+        .to_socket_addrs()
+        .map_err(|source| AddressError::Resolve { address: format!("{host}:{port}"), source })?
+        .collect();
+    prefer_ipv4(&all).ok_or_else(|| AddressError::NoAddress(format!("{host}:{port}")))
+}
+
+fn prefer_ipv4(all: &[std::net::SocketAddr]) -> Option<std::net::SocketAddr> {
+    // IPv4 first: `localhost` must meet `air`'s default 127.0.0.1.
+    all.iter().find(|a| a.is_ipv4()).or(all.first()).copied()
+}
+
+/// An address that does not parse or resolve.
+#[derive(Debug, thiserror::Error)]
+pub enum AddressError {
+    #[error("`{0}` is not HOST:PORT (e.g. 127.0.0.1:14600)")]
+    NotHostPort(String),
+    #[error("cannot resolve `{address}` (expected HOST:PORT, e.g. 127.0.0.1:14600)")]
+    Resolve {
+        address: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("`{0}` resolves to no address")]
+    NoAddress(String),
+}
+
 /// Parses `HOST:PORT` (a name or an address), resolving names (IPv4 preferred); the error
 /// says what is expected.
-pub fn parse_socket_addr(text: &str) -> anyhow::Result<std::net::SocketAddr> {
+pub fn parse_socket_addr(text: &str) -> Result<std::net::SocketAddr, AddressError> {
     use std::net::ToSocketAddrs;
     let t = text.trim();
     if !t.contains(':') {
-        anyhow::bail!("`{t}` is not HOST:PORT (e.g. 127.0.0.1:14600)");
+        return Err(AddressError::NotHostPort(t.into()));
     }
-    let all: Vec<std::net::SocketAddr> = t
-        .to_socket_addrs()
-        .map_err(|e| anyhow::anyhow!("cannot resolve `{t}`: {e} (expected HOST:PORT, e.g. 127.0.0.1:14600)"))?
-        .collect();
-    // IPv4 first: `localhost` must meet `air`'s default 127.0.0.1.
-    all.iter()
-        .find(|a| a.is_ipv4())
-        .or(all.first())
-        .copied()
-        .ok_or_else(|| anyhow::anyhow!("`{t}` resolves to no address"))
+    let all: Vec<std::net::SocketAddr> =
+        t.to_socket_addrs().map_err(|source| AddressError::Resolve { address: t.into(), source })?.collect();
+    prefer_ipv4(&all).ok_or_else(|| AddressError::NoAddress(t.into()))
 }
 
 #[cfg(test)]

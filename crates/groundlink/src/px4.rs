@@ -1,5 +1,63 @@
-//! PX4's flight modes as HEARTBEAT.custom_mode carries them (main mode in bits 16..24,
-//! sub mode in bits 24..32), for displays.
+//! PX4's side of MAVLink, in one place: component ids, flight modes as HEARTBEAT.custom_mode
+//! carries them (main mode in bits 16..24, sub mode in bits 24..32), the force-disarm
+//! magic number, and the setpoint type mask. `air`'s PX4 link, the simulated PX4 and the
+//! ground station all take them from here.
+
+use mavlink::dialects::common::PositionTargetTypemask;
+
+/// PX4's autopilot component (MAV_COMP_ID_AUTOPILOT1).
+pub const AUTOPILOT_COMPONENT: u8 = 1;
+/// The companion computer's component (MAV_COMP_ID_ONBOARD_COMPUTER); PX4 takes offboard
+/// setpoints from it.
+pub const COMPANION_COMPONENT: u8 = 191;
+/// PX4's magic number for a forced disarm in MAV_CMD_COMPONENT_ARM_DISARM's param2.
+pub const FORCE_DISARM: f32 = 21196.0;
+
+/// PX4's main modes (`px4_custom_mode.h`).
+pub mod main_mode {
+    pub const MANUAL: u8 = 1;
+    pub const ALTCTL: u8 = 2;
+    pub const POSCTL: u8 = 3;
+    pub const AUTO: u8 = 4;
+    pub const ACRO: u8 = 5;
+    pub const OFFBOARD: u8 = 6;
+    pub const STABILIZED: u8 = 7;
+    pub const RATTITUDE: u8 = 8;
+}
+
+/// PX4's AUTO sub modes (`px4_custom_mode.h`).
+pub mod auto_mode {
+    pub const READY: u8 = 1;
+    pub const TAKEOFF: u8 = 2;
+    pub const LOITER: u8 = 3;
+    pub const MISSION: u8 = 4;
+    pub const RTL: u8 = 5;
+    pub const LAND: u8 = 6;
+    pub const FOLLOW: u8 = 8;
+    pub const PRECLAND: u8 = 9;
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED's type mask for velocity and yaw rate only (1479):
+/// position, acceleration and yaw ignored.
+pub fn velocity_yaw_rate_mask() -> PositionTargetTypemask {
+    PositionTargetTypemask::POSITION_TARGET_TYPEMASK_X_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Y_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_Z_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AX_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AY_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+        | PositionTargetTypemask::POSITION_TARGET_TYPEMASK_YAW_IGNORE
+}
+
+/// The main mode in `custom_mode`.
+pub fn main_of(custom_mode: u32) -> u8 {
+    ((custom_mode >> 16) & 0xff) as u8
+}
+
+/// The sub mode in `custom_mode`.
+pub fn sub_of(custom_mode: u32) -> u8 {
+    ((custom_mode >> 24) & 0xff) as u8
+}
 
 /// `custom_mode` from PX4's main and sub mode.
 pub fn custom_mode(main: u8, sub: u8) -> u32 {
@@ -8,8 +66,7 @@ pub fn custom_mode(main: u8, sub: u8) -> u32 {
 
 /// "OFFBOARD", "AUTO.LAND", ... from `custom_mode`.
 pub fn mode_name(custom_mode: u32) -> String {
-    let main = ((custom_mode >> 16) & 0xff) as u8;
-    let sub = ((custom_mode >> 24) & 0xff) as u8;
+    let (main, sub) = (main_of(custom_mode), sub_of(custom_mode));
     let main_name = match main {
         1 => "MANUAL",
         2 => "ALTCTL",
@@ -50,5 +107,10 @@ mod tests {
         assert_eq!(mode_name(custom_mode(4, 3)), "AUTO.LOITER");
         assert_eq!(mode_name(0), "-");
         assert_eq!(mode_name(custom_mode(42, 1)), "mode 42.1");
+    }
+
+    #[test]
+    fn the_setpoint_mask_is_pxs_velocity_and_yaw_rate_mask() {
+        assert_eq!(velocity_yaw_rate_mask().bits(), 1479);
     }
 }

@@ -6,10 +6,9 @@
 //! replies and the telemetry that fell due. With `udpin` it answers every peer that has
 //! sent it something (as PX4 SITL does on 14540); with `udpout` it sends to one address.
 
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
@@ -37,13 +36,26 @@ pub struct Endpoint {
     pub stats: EndpointStats,
 }
 
-/// The first socket address of `host:port`; the error names both.
-pub fn resolve(host: &str, port: u16) -> Result<SocketAddr> {
-    (host, port)
-        .to_socket_addrs()
-        .with_context(|| format!("cannot resolve {host}:{port}"))?
-        .next()
-        .context("no address")
+/// Why the endpoint could not open.
+#[derive(Debug, thiserror::Error)]
+pub enum EndpointError {
+    #[error(transparent)]
+    Address(#[from] groundlink::AddressError),
+    #[error("cannot {what} (is another simulator running?)")]
+    Socket {
+        what: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("the simulator serves UDP only; use udpin:HOST:PORT or udpout:HOST:PORT")]
+    NotUdp,
+}
+
+type Result<T> = std::result::Result<T, EndpointError>;
+
+fn socket_error(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> EndpointError {
+    let what = what.into();
+    move |source| EndpointError::Socket { what, source }
 }
 
 impl Endpoint {
@@ -51,29 +63,23 @@ impl Endpoint {
     pub fn open(address: &LinkAddress) -> Result<Endpoint> {
         let (socket, fixed_peer) = match address {
             LinkAddress::UdpIn { host, port } => {
-                let a = resolve(host, *port)?;
-                (
-                    UdpSocket::bind(a)
-                        .with_context(|| format!("cannot listen on {address} (is another simulator running?)"))?,
-                    None,
-                )
+                let a = groundlink::resolve(host, *port)?;
+                (UdpSocket::bind(a).map_err(socket_error(format!("listen on {address}")))?, None)
             }
             LinkAddress::UdpOut { host, port } => {
-                let a = resolve(host, *port)?;
+                let a = groundlink::resolve(host, *port)?;
                 let bind = if a.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
-                (UdpSocket::bind(bind).context("cannot open a UDP socket")?, Some(a))
+                (UdpSocket::bind(bind).map_err(socket_error("open a UDP socket"))?, Some(a))
             }
-            LinkAddress::Serial { .. } => {
-                bail!("the simulator serves UDP only; use udpin:HOST:PORT or udpout:HOST:PORT")
-            }
+            LinkAddress::Serial { .. } => return Err(EndpointError::NotUdp),
         };
-        socket.set_nonblocking(true).context("setting the socket non-blocking")?;
+        socket.set_nonblocking(true).map_err(socket_error("make the socket non-blocking"))?;
         Ok(Endpoint { socket, fixed_peer, peers: Vec::new(), sequence: 0, stats: EndpointStats::default() })
     }
 
     /// The bound local address.
     pub fn local_addr(&self) -> Result<SocketAddr> {
-        Ok(self.socket.local_addr()?)
+        self.socket.local_addr().map_err(socket_error("read the local address"))
     }
 
     /// Reads every datagram waiting and hands each frame to the autopilot.

@@ -3,20 +3,24 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`arena`] | the arena file: room, gates and tags, cylinders, takeoff, light |
-//! | [`tags`] | tag36h11 bit patterns from the AprilTag C library |
 //! | [`render`] | ray-cast camera frames (distortion, supersampled tags, noise, blur) and depth |
-//! | [`image`] | image buffers and PNG output |
+//! | [`vehicle`] | 6-DoF quadrotor with PX4-like cascaded control, collisions, gate crossings |
+//! | [`px4`] | a PX4-like autopilot for the offboard subset (modes, arming, failsafes) |
+//! | [`endpoint`] | that autopilot behind a real UDP MAVLink socket |
+//! | [`lockstep`] | the autopilot and the camera stepped in simulated time |
+//! | [`faults`] | faults to inject into a simulated flight (`--fault KIND@T[+D]`) |
+//!
+//! Images, tag patterns and boards come from `vision`, so the simulator draws exactly the
+//! codes the detector reads.
 //!
 //! # Conventions
 //! World frame NED (x north, y east, z down) with the origin on the floor; body FRD;
 //! camera optical frame as in `common`.
 
 pub mod arena;
-pub mod board;
 pub mod endpoint;
-pub mod image;
+pub mod faults;
 pub mod lockstep;
 pub mod px4;
 pub mod render;
-pub mod tags;
 pub mod vehicle;

@@ -13,10 +13,10 @@ use common::frames::CameraMount;
 use common::rng::SplitMix64;
 
 use crate::arena::Arena;
-use crate::image::{DepthImage, RgbImage};
 use crate::px4::{Px4Params, Px4Sim};
 use crate::render::{CameraPose, Effects, Renderer};
 use crate::vehicle::{Vehicle, VehicleParams, Wind};
+use vision::image::{DepthImage, RgbImage};
 
 /// Physics step, s.
 pub const PHYSICS_DT_S: f64 = 0.002;

@@ -22,35 +22,15 @@
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA,
-    EXTENDED_SYS_STATE_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryFunction, MavBatteryType,
-    MavCmd, MavFrame, MavLandedState, MavMessage, MavModeFlag, MavResult, MavSeverity, MavState, MavSysStatusSensor,
-    MavType, MavVtolState, PositionTargetTypemask, SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
-    SYS_STATUS_DATA,
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavFrame, MavMessage, MavResult, MavSeverity,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, STATUSTEXT_DATA,
 };
 use nalgebra::Vector3;
 
 use crate::arena::Arena;
 use crate::vehicle::{ControlTarget, Vehicle, VehicleParams, YawTarget};
 
-/// PX4 main modes (`custom_mode` bits 16–23).
-pub mod main_mode {
-    pub const MANUAL: u8 = 1;
-    pub const ALTCTL: u8 = 2;
-    pub const POSCTL: u8 = 3;
-    pub const AUTO: u8 = 4;
-    pub const OFFBOARD: u8 = 6;
-}
-
-/// PX4 AUTO sub modes (`custom_mode` bits 24–31).
-pub mod auto_sub_mode {
-    pub const TAKEOFF: u8 = 2;
-    pub const LOITER: u8 = 3;
-    pub const LAND: u8 = 6;
-}
-
-/// Magic value of param2 that forces a disarm in the air (PX4 and ArduPilot).
-pub const FORCE_DISARM: f32 = 21196.0;
+pub use groundlink::px4::{FORCE_DISARM, auto_mode as auto_sub_mode, main_mode};
 
 /// What the autopilot is doing.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,7 +60,7 @@ impl FlightMode {
     /// HEARTBEAT.custom_mode.
     pub fn custom_mode(&self) -> u32 {
         let (main, sub) = self.px4_mode();
-        (u32::from(main) << 16) | (u32::from(sub) << 24)
+        groundlink::px4::custom_mode(main, sub)
     }
 }
 
@@ -225,6 +205,15 @@ impl Px4Sim {
             self.hold_yaw = self.vehicle.euler().2;
         }
         self.mode = mode;
+    }
+
+    /// A pilot flips the mode switch to POSCTL (position hold), as on a real radio: the
+    /// autopilot leaves OFFBOARD, or whatever it was doing, at once.
+    pub fn pilot_takeover(&mut self) {
+        if self.mode != FlightMode::Position {
+            self.status_text(MavSeverity::MAV_SEVERITY_WARNING, "Pilot took over: POSCTL");
+            self.enter_mode(FlightMode::Position);
+        }
     }
 
     fn stream_alive(&self) -> bool {
@@ -508,206 +497,11 @@ impl Px4Sim {
     pub fn drain_outbox(&mut self) -> Vec<MavMessage> {
         std::mem::take(&mut self.outbox)
     }
-
-    /// Telemetry due at the current time, at each stream's rate.
-    pub fn due_telemetry(&mut self) -> Vec<MavMessage> {
-        let now = self.now_s;
-        let mut out = Vec::new();
-        for (i, (name, rate)) in STREAMS.iter().enumerate() {
-            if now + 1e-9 >= self.next_stream_s[i] {
-                self.next_stream_s[i] = (self.next_stream_s[i] + 1.0 / rate).max(now);
-                out.push(self.telemetry(name));
-            }
-        }
-        out
-    }
-
-    /// Header for messages from this autopilot.
-    pub fn mav_header(&self) -> MavHeader {
-        self.header()
-    }
-
-    /// One telemetry message by name.
-    pub fn telemetry(&self, name: &str) -> MavMessage {
-        let b = &self.vehicle.body;
-        let (roll, pitch, yaw) = self.vehicle.euler();
-        let t_ms = (self.now_s * 1000.0) as u32;
-        match name {
-            "HEARTBEAT" => self.heartbeat(),
-            "ATTITUDE" => MavMessage::ATTITUDE(ATTITUDE_DATA {
-                time_boot_ms: t_ms,
-                roll: roll as f32,
-                pitch: pitch as f32,
-                yaw: yaw as f32,
-                rollspeed: b.rates.x as f32,
-                pitchspeed: b.rates.y as f32,
-                yawspeed: b.rates.z as f32,
-            }),
-            "ATTITUDE_QUATERNION" => {
-                let q = b.attitude.quaternion();
-                MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
-                    time_boot_ms: t_ms,
-                    q1: q.w as f32,
-                    q2: q.i as f32,
-                    q3: q.j as f32,
-                    q4: q.k as f32,
-                    rollspeed: b.rates.x as f32,
-                    pitchspeed: b.rates.y as f32,
-                    yawspeed: b.rates.z as f32,
-                })
-            }
-            "LOCAL_POSITION_NED" => {
-                // Relative to the takeoff point, as PX4's local origin is.
-                let o = self.arena.takeoff.position_m;
-                MavMessage::LOCAL_POSITION_NED(LOCAL_POSITION_NED_DATA {
-                    time_boot_ms: t_ms,
-                    x: (b.position.x - o[0]) as f32,
-                    y: (b.position.y - o[1]) as f32,
-                    z: b.position.z as f32,
-                    vx: b.velocity.x as f32,
-                    vy: b.velocity.y as f32,
-                    vz: b.velocity.z as f32,
-                })
-            }
-            "EXTENDED_SYS_STATE" => MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
-                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
-                landed_state: if !self.armed || self.vehicle.landed {
-                    MavLandedState::MAV_LANDED_STATE_ON_GROUND
-                } else if self.mode == FlightMode::Land {
-                    MavLandedState::MAV_LANDED_STATE_LANDING
-                } else {
-                    MavLandedState::MAV_LANDED_STATE_IN_AIR
-                },
-            }),
-            "SYS_STATUS" => {
-                let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
-                    | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                    | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                    | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_OPTICAL_FLOW;
-                MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-                    onboard_control_sensors_present: sensors,
-                    onboard_control_sensors_enabled: sensors,
-                    onboard_control_sensors_health: sensors,
-                    load: 350,
-                    voltage_battery: (self.battery_voltage() * 1000.0) as u16,
-                    current_battery: (self.battery_current_a() * 100.0) as i16,
-                    battery_remaining: self.battery_remaining_pct(),
-                    ..SYS_STATUS_DATA::default()
-                })
-            }
-            _ => {
-                let cell_mv = (self.battery_voltage() * 1000.0 / 4.0) as u16;
-                let mut voltages = [u16::MAX; 10];
-                voltages[..4].fill(cell_mv);
-                MavMessage::BATTERY_STATUS(BATTERY_STATUS_DATA {
-                    current_consumed: self.used_mah as i32,
-                    energy_consumed: -1,
-                    temperature: i16::MAX,
-                    voltages,
-                    current_battery: (self.battery_current_a() * 100.0) as i16,
-                    id: 0,
-                    battery_function: MavBatteryFunction::MAV_BATTERY_FUNCTION_ALL,
-                    mavtype: MavBatteryType::MAV_BATTERY_TYPE_LIPO,
-                    battery_remaining: self.battery_remaining_pct(),
-                })
-            }
-        }
-    }
-
-    fn battery_current_a(&self) -> f64 {
-        if !self.armed {
-            0.5
-        } else if self.vehicle.landed {
-            2.0
-        } else {
-            16.0
-        }
-    }
-
-    fn battery_remaining_pct(&self) -> i8 {
-        (100.0 * (1.0 - self.used_mah / 5000.0)).clamp(0.0, 100.0) as i8
-    }
-
-    fn battery_voltage(&self) -> f64 {
-        16.8 - 2.4 * (self.used_mah / 5000.0).min(1.0)
-    }
-
-    /// The autopilot's HEARTBEAT.
-    pub fn heartbeat(&self) -> MavMessage {
-        let mut flags = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        flags |= match self.mode {
-            FlightMode::Position => {
-                MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
-            }
-            FlightMode::Offboard => {
-                MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
-            }
-            _ => {
-                MavModeFlag::MAV_MODE_FLAG_STABILIZE_ENABLED
-                    | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
-                    | MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
-            }
-        };
-        if self.armed {
-            flags |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-        }
-        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: self.mode.custom_mode(),
-            mavtype: MavType::MAV_TYPE_QUADROTOR,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
-            base_mode: flags,
-            system_status: if self.vehicle.crashed {
-                MavState::MAV_STATE_EMERGENCY
-            } else if self.armed {
-                MavState::MAV_STATE_ACTIVE
-            } else {
-                MavState::MAV_STATE_STANDBY
-            },
-            mavlink_version: 3,
-        })
-    }
 }
 
-/// A setpoint as a companion computer sends it: BODY_NED velocity and yaw rate
-/// (type_mask 1479). For tests and for the in-process harness.
-#[allow(deprecated)] // frame 8, see on_setpoint
-pub fn body_velocity_setpoint(target_system: u8, forward: f32, right: f32, down: f32, yaw_rate: f32) -> MavMessage {
-    MavMessage::SET_POSITION_TARGET_LOCAL_NED(SET_POSITION_TARGET_LOCAL_NED_DATA {
-        time_boot_ms: 0,
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        vx: forward,
-        vy: right,
-        vz: down,
-        afx: 0.0,
-        afy: 0.0,
-        afz: 0.0,
-        yaw: 0.0,
-        yaw_rate,
-        type_mask: PositionTargetTypemask::from_bits_truncate(1479),
-        target_system,
-        target_component: 1,
-        coordinate_frame: MavFrame::MAV_FRAME_BODY_NED,
-    })
-}
+mod telemetry;
 
-/// A COMMAND_LONG to the autopilot.
-pub fn command_long(target_system: u8, command: MavCmd, params: [f32; 7]) -> MavMessage {
-    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
-        param1: params[0],
-        param2: params[1],
-        param3: params[2],
-        param4: params[3],
-        param5: params[4],
-        param6: params[5],
-        param7: params[6],
-        command,
-        target_system,
-        target_component: 1,
-        confirmation: 0,
-    })
-}
+pub use telemetry::{body_velocity_setpoint, command_long};
 
 #[cfg(test)]
 mod tests;

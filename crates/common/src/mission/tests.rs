@@ -1,7 +1,8 @@
 //! Table-driven tests of every transition of the switching law.
 
 use super::*;
-use crate::avoidance::{MaskAnalysis, ObstacleSide};
+use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide};
+use crate::ibvs::DesiredFeatures;
 
 fn gate(tag_id: u32, search: SearchHint) -> GatePlan {
     GatePlan {

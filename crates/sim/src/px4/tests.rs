@@ -2,6 +2,7 @@
 
 use super::*;
 use mavlink::Message as _;
+use mavlink::dialects::common::{MavAutopilot, MavModeFlag, MavType};
 
 const DT: f64 = 0.002;
 

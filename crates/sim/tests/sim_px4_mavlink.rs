@@ -3,17 +3,17 @@
 
 use std::process::{Command, Stdio};
 
-use tests::{Killed, bin, free_udp_port, python};
+use tests::{Killed, free_udp_port, python};
 
 fn fly(scenario: &str) -> serde_json::Value {
     let port = free_udp_port();
-    let sim = Command::new(bin("sim", "sim"))
+    let sim = Command::new(env!("CARGO_BIN_EXE_sim"))
         .args(["px4", "--mavlink", &format!("udpin:127.0.0.1:{port}"), "--duration-s", "60"])
         .stderr(Stdio::null())
         .spawn()
         .expect("start sim px4");
     let _sim = Killed(sim);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/px4_offboard.py");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../tests/py/px4_offboard.py");
     let out =
         Command::new(python()).args([script, &port.to_string(), scenario]).output().expect("run pymavlink client");
     let stdout = String::from_utf8_lossy(&out.stdout);

@@ -3,25 +3,28 @@
 
 use std::process::Command;
 
-use tests::bin;
+use tests::{TempDir, free_udp_port};
 
 #[test]
 fn air_sim_flies_the_default_arena_in_real_time() {
-    let dir = std::env::temp_dir().join(format!("ibvs-main-job-{}", std::process::id()));
-    let json = dir.with_extension("json");
+    let tmp = TempDir::new("main-job");
+    let dir = tmp.join("run");
+    let json = tmp.join("summary.json");
     // As the README runs it (ground link open), but with its key in a folder of its own.
-    let output = Command::new(bin("air", "air"))
+    let output = Command::new(env!("CARGO_BIN_EXE_air"))
         .args(["sim", "--headless", "--max-time-s", "150"])
+        // A port of its own, so that another `air sim` on this machine cannot take it.
+        .args(["--ground", &format!("127.0.0.1:{}", free_udp_port())])
         .arg("--run-dir")
         .arg(&dir)
         .arg("--summary-json")
         .arg(&json)
-        .env("XDG_CONFIG_HOME", dir.with_extension("config"))
+        .env("XDG_CONFIG_HOME", tmp.join("config"))
         .output()
         .expect("air sim");
     let (out, err) = (String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
     assert!(output.status.success(), "{out}\n{err}");
-    assert!(out.contains("outcome:") && out.contains("run folder:"), "{out}");
+    assert!(out.contains("run folder:"), "{out}");
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("summary")).expect("json");
     assert_eq!(s["mode"], "real-time");
     assert_eq!(s["outcome"], "completed", "{s}");
@@ -31,9 +34,5 @@ fn air_sim_flies_the_default_arena_in_real_time() {
     for f in ["config.toml", "telemetry.csv", "events.log", "summary.json"] {
         assert!(dir.join(f).exists(), "{f} in the run folder");
     }
-    assert!(
-        dir.with_extension("config").join("ibvs-drone/ground.key").exists()
-            || err.contains("ground link is not opened"),
-        "the ground link was opened with a fresh key:\n{err}"
-    );
+    assert!(tmp.join("config/ibvs-drone/ground.key").exists(), "the ground link was opened with a fresh key:\n{err}");
 }

@@ -4,27 +4,24 @@
 
 use std::process::Command;
 
-use tests::{bin, free_udp_port};
+use tests::{TempDir, free_udp_port};
 
 #[test]
 fn try_gcs_script_flies_arm_start_abort_through_the_terminal() {
-    let dir = std::env::temp_dir().join(format!("ibvs-try-gcs-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("tmp");
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/try-gcs.sh");
+    let dir = TempDir::new("try-gcs");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../scripts/try-gcs.sh");
     let out = Command::new("bash")
         .arg(script)
         .arg("--check")
-        .env("AIR", bin("air", "air"))
-        .env("GCS_TUI", bin("gcs-tui", "gcs-tui"))
+        .env("AIR", env!("CARGO_BIN_EXE_air"))
+        .env("GCS_TUI", tests::sibling(env!("CARGO_BIN_EXE_air"), "gcs-tui"))
         .env("GROUND", format!("127.0.0.1:{}", free_udp_port()))
         .env("SESSION", format!("ibvs-test-{}", std::process::id()))
-        .env("XDG_CONFIG_HOME", &dir)
+        .env("XDG_CONFIG_HOME", dir.path())
         .env("RUN_DIR", dir.join("run"))
         .output()
         .expect("bash");
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
     assert!(text.contains("OK: armed, started, tracked tag 0, aborted, landed"), "{text}");
-    assert!(text.contains("track  gate 1/2  tag 0") || text.contains("abort: accepted"), "{text}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,7 +3,7 @@
 use std::io::BufWriter;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::{Error, Result};
 
 /// 8-bit RGB, row-major, no padding.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -64,12 +64,12 @@ fn write_png(
     depth: png::BitDepth,
     data: &[u8],
 ) -> Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let file = std::fs::File::create(path).map_err(|e| Error::io("create", path, e))?;
     let mut enc = png::Encoder::new(BufWriter::new(file), width as u32, height as u32);
     enc.set_color(colour);
     enc.set_depth(depth);
-    let mut writer = enc.write_header().with_context(|| format!("writing {}", path.display()))?;
-    writer.write_image_data(data).with_context(|| format!("writing {}", path.display()))?;
-    writer.finish().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    let encoding = |e: png::EncodingError| Error::bad_file(path, format!("writing PNG: {e}"));
+    let mut writer = enc.write_header().map_err(encoding)?;
+    writer.write_image_data(data).map_err(encoding)?;
+    writer.finish().map_err(encoding)
 }

@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use air::depth::{DepthConfig, DepthNet, MEAN, STD};
+use vision::depth::{DepthConfig, MEAN, STD};
+use vision::onnx::DepthNet;
 
 fn models() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -25,7 +26,7 @@ fn models() -> &'static Path {
     })
 }
 
-fn load(name: &str) -> anyhow::Result<DepthNet> {
+fn load(name: &str) -> vision::Result<DepthNet> {
     DepthNet::load(&DepthConfig { model: models().join(name), threads: 1, ..DepthConfig::default() })
 }
 

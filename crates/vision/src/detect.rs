@@ -11,78 +11,11 @@
 //! simulator test (`tests/detect_sim.rs`) shows the corners then agree with projected
 //! ground truth to a fraction of a pixel; without the shift they are off by (0.5, 0.5).
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-/// Detector settings (the `[detector]` table of the runtime config).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DetectorConfig {
-    /// Tag family; only tag36h11 is supported (the arena and the paper use it).
-    pub family: String,
-    /// Quad decimation: detect on an image downsampled by this factor (>= 1). Corners are
-    /// still refined on the full image when `refine_edges` is on.
-    pub decimation: f32,
-    /// Gaussian blur sigma applied before detection, pixels (0 = none).
-    pub blur_sigma: f32,
-    /// Worker threads of the C detector.
-    pub threads: u8,
-    /// Refine quad edges on the full-resolution image (recommended).
-    pub refine_edges: bool,
-    /// Detections with a lower decision margin are dropped.
-    pub min_decision_margin: f32,
-    /// Largest number of corrected bits accepted (0..=2 for tag36h11).
-    pub max_hamming: u8,
-    /// Smallest difference between the white and the black of a candidate quad's
-    /// neighbourhood, grey levels (the C library's `qtp.min_white_black_diff`, default 5
-    /// there). Regions with less contrast are not segmented at all, which removes most of
-    /// the candidate quads that floor and wall texture make; a printed tag has about 200
-    /// levels at nominal exposure, so 25 still finds one at an eighth of that.
-    pub min_white_black_diff: u8,
-}
+pub use common::config::DetectorConfig;
 
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        DetectorConfig {
-            family: "tag36h11".into(),
-            decimation: 1.0,
-            blur_sigma: 0.0,
-            threads: 1,
-            refine_edges: true,
-            min_decision_margin: 20.0,
-            max_hamming: 1,
-            min_white_black_diff: 25,
-        }
-    }
-}
-
-impl DetectorConfig {
-    /// Checks the ranges; the message names the field.
-    pub fn validate(&self) -> Result<(), String> {
-        if self.family != "tag36h11" {
-            return Err(format!("detector.family = `{}`: only tag36h11 is supported", self.family));
-        }
-        if !(self.decimation >= 1.0 && self.decimation <= 8.0) {
-            return Err(format!("detector.decimation = {} must be in [1, 8]", self.decimation));
-        }
-        if !(0.0..=10.0).contains(&self.blur_sigma) {
-            return Err(format!("detector.blur_sigma = {} must be in [0, 10] px", self.blur_sigma));
-        }
-        if self.threads == 0 || self.threads > 16 {
-            return Err(format!("detector.threads = {} must be in 1..=16", self.threads));
-        }
-        if self.max_hamming > 2 {
-            return Err(format!("detector.max_hamming = {} must be 0, 1 or 2 for tag36h11", self.max_hamming));
-        }
-        if self.min_white_black_diff > 128 {
-            return Err(format!(
-                "detector.min_white_black_diff = {} must be in 0..=128 grey levels (a tag with less contrast than \
-                 that between its black and white is still a tag)",
-                self.min_white_black_diff
-            ));
-        }
-        Ok(())
-    }
-}
+use crate::error::{Error, Result};
 
 /// Sets the C detector's `qtp.min_white_black_diff`. The `apriltag` crate's
 /// `set_thresholds` would write every quad threshold, and it stores an angle where the C
@@ -135,12 +68,12 @@ impl std::fmt::Debug for TagDetector {
 }
 
 impl TagDetector {
-    pub fn new(config: DetectorConfig) -> anyhow::Result<TagDetector> {
-        config.validate().map_err(anyhow::Error::msg)?;
+    pub fn new(config: DetectorConfig) -> Result<TagDetector> {
+        config.validate().map_err(|reason| Error::Setting { field: "detector", reason })?;
         let mut inner = apriltag::DetectorBuilder::new()
             .add_family_bits(apriltag::Family::tag_36h11(), usize::from(config.max_hamming))
             .build()
-            .map_err(|e| anyhow::anyhow!("cannot create the AprilTag detector: {e:?}"))?;
+            .map_err(|e| Error::Detector(format!("cannot create the AprilTag detector: {e:?}")))?;
         inner.set_decimation(config.decimation);
         inner.set_sigma(config.blur_sigma);
         inner.set_thread_number(config.threads);

@@ -1,11 +1,11 @@
 //! The detector wrapper on simulator frames: the right ids, and corners within half a
 //! pixel of the projected ground truth (median over a sweep of poses).
 
-use air::detect::{DetectorConfig, TagDetector};
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
 use sim::arena::Arena;
 use sim::render::{CameraPose, Effects, Renderer};
+use vision::detect::{DetectorConfig, TagDetector};
 
 fn facing(arena: &Arena, gate: usize, distance: f64, bearing: f64) -> CameraPose {
     let g = &arena.gates[gate];
@@ -23,7 +23,7 @@ fn ids_and_subpixel_corners_on_rendered_frames() {
     arena.obstacles.clear();
     let cam = CameraIntrinsics::d435i_640x480();
     let renderer = Renderer::new(cam.clone(), &arena);
-    let mut det = TagDetector::new(DetectorConfig::default()).expect("detector");
+    let mut det = TagDetector::new(DetectorConfig::full_resolution()).expect("detector");
     let mut errors = vec![];
     let mut seed = 10;
     for gate in 0..2 {

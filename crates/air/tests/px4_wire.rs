@@ -1,7 +1,8 @@
-//! The PX4 rules hold on the wire. `air run --camera sim` flies `sim px4` through a UDP
-//! proxy in this test (the test's fake middle of the link), which records every message
-//! the companion sends: heartbeat, setpoint rate, frame and type_mask, and OFFBOARD asked
-//! only after more than 1 s of setpoints.
+//! The PX4 rules hold on the wire. `air run --camera sim` flies the simulated PX4 (the
+//! same endpoint `sim px4` serves, started in this test) through a UDP proxy (the test's
+//! fake middle of the link), which records every message the companion sends: heartbeat,
+//! setpoint rate, frame and type_mask, and OFFBOARD asked only after more than 1 s of
+//! setpoints.
 
 use std::net::UdpSocket;
 use std::process::{Command, Stdio};
@@ -10,36 +11,33 @@ use std::time::{Duration, Instant};
 use mavlink::dialects::common::{MavCmd, MavMessage};
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
-use tests::{Killed, bin, free_udp_port};
+use air::runtime::TruthProbe;
+use tests::{Killed, TempDir, free_udp_port};
 
 #[test]
 fn companion_traffic_follows_the_px4_offboard_rules() {
-    let (p_proxy, p_sim) = (free_udp_port(), free_udp_port());
-    let _sim = Killed(
-        Command::new(bin("sim", "sim"))
-            .args(["px4", "--mavlink", &format!("udpin:127.0.0.1:{p_sim}"), "--duration-s", "40"])
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("sim px4"),
-    );
+    let p_proxy = free_udp_port();
+    let px4 = air::sim::px4::SimPx4::spawn(sim::arena::Arena::paper_default(), 1).expect("simulated PX4");
+    let p_sim = px4.port();
     let front = UdpSocket::bind(("127.0.0.1", p_proxy)).expect("proxy socket");
     let back = UdpSocket::bind("127.0.0.1:0").expect("proxy back socket");
     front.set_read_timeout(Some(Duration::from_millis(1))).expect("timeout");
     back.set_read_timeout(Some(Duration::from_millis(1))).expect("timeout");
-    let dir = std::env::temp_dir().join(format!("ibvs-wire-{}", std::process::id()));
+    let dir = TempDir::new("wire");
     let _air = Killed(
-        Command::new(bin("air", "air"))
+        Command::new(env!("CARGO_BIN_EXE_air"))
             .args([
                 "run",
                 "--config",
-                concat!(env!("CARGO_MANIFEST_DIR"), "/../config/mission.example.toml"),
+                concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/mission.example.toml"),
                 "--camera",
                 "sim",
                 "--start",
+                "--no-ground",
                 "--mavlink",
                 &format!("udpout:127.0.0.1:{p_proxy}"),
                 "--run-dir",
-                dir.to_str().expect("utf8"),
+                &dir.arg("run"),
             ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -117,4 +115,6 @@ fn companion_traffic_follows_the_px4_offboard_rules() {
     assert!(first - setpoints[0] > 1.0, "OFFBOARD {:.2} s after the first setpoint", first - setpoints[0]);
     let armed = sent.iter().any(|(_, _, m)| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM && c.param1 == 1.0));
     assert!(armed, "the companion armed the vehicle");
+    drop(_air);
+    px4.finish();
 }

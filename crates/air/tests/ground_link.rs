@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use gcs_tui::app::{App, Key};
 use gcs_tui::net::Link;
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
-use tests::{Killed, bin, free_udp_port};
+use tests::{Killed, TempDir, free_udp_port};
 
 struct Client {
     app: App,
@@ -47,8 +47,8 @@ impl Client {
 
 #[test]
 fn a_ground_station_arms_starts_watches_and_aborts_a_live_air_sim() {
-    let dir = std::env::temp_dir().join(format!("ibvs-ground-link-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("tmp");
+    let tmp = TempDir::new("ground-link");
+    let dir = tmp.path();
     let (key_path, wrong_path) = (dir.join("ground.key"), dir.join("wrong.key"));
     groundlink::key::write_key(&key_path, true).expect("key");
     groundlink::key::write_key(&wrong_path, true).expect("key");
@@ -58,7 +58,7 @@ fn a_ground_station_arms_starts_watches_and_aborts_a_live_air_sim() {
     let addr: SocketAddr = format!("127.0.0.1:{port}").parse().expect("addr");
     let log = std::fs::File::create(dir.join("air.log")).expect("log");
     let json = dir.join("summary.json");
-    let child = Command::new(bin("air", "air"))
+    let child = Command::new(env!("CARGO_BIN_EXE_air"))
         .args(["sim", "--wait-for-gcs", "--headless", "--max-time-s", "120", "--ground", &addr.to_string()])
         .arg("--key")
         .arg(&key_path)
@@ -168,5 +168,4 @@ fn a_ground_station_arms_starts_watches_and_aborts_a_live_air_sim() {
     let events = std::fs::read_to_string(dir.join("run/events.log")).expect("events.log");
     assert!(events.contains("ground: arm accepted") && events.contains("ground: abort accepted"), "{events}");
     assert!(events.contains("ground: rejected a packet from") && events.contains("bad signature"), "{events}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

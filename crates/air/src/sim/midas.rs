@@ -6,9 +6,9 @@
 //! where MiDaS small's raw output put near obstacles in the paper's setup.
 
 use common::rng::SplitMix64;
-use sim::image::DepthImage;
+use vision::image::DepthImage;
 
-use crate::depth::{DepthMap, resize_bilinear_with};
+use vision::depth::{DepthMap, resize_bilinear_with};
 
 /// How MiDaS-like the output is.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,6 +78,16 @@ impl MidasLike {
 
 /// Separable box blur with clamped borders: a running sum along each row, then each
 /// column, so the cost does not grow with the radius.
+impl crate::depth::DepthEngine for MidasLike {
+    fn describe(&self) -> String {
+        "MiDaS-like depth from the simulator's depth buffer".into()
+    }
+
+    fn infer(&mut self, frame: &vision::camera::Frame) -> anyhow::Result<Option<DepthMap>> {
+        Ok(frame.depth_m.as_ref().map(|d| self.map_raw(d, frame.width, frame.height)))
+    }
+}
+
 fn box_blur(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
     if r == 0 || w == 0 || h == 0 {
         return src.to_vec();

@@ -1,0 +1,116 @@
+//! Where a flight's words and numbers go: the operator's progress lines, the run folder
+//! (events.log, telemetry.csv, summary.json) and, in real time, the ground station. Both
+//! flight loops hand their notes, link events and rows to one [`Outputs`], so a line looks
+//! the same whichever loop wrote it.
+
+use anyhow::Result;
+use mavlink::dialects::common::MavSeverity;
+
+use common::mission::{Mission, MissionOutput};
+use common::supervisor::{Note, NoteSource};
+
+use crate::ground::GroundLink;
+use crate::px4_link::LinkEvent;
+use crate::runlog::{Row, RunLog};
+
+/// Seconds between two status lines.
+const STATUS_EVERY_S: f64 = 2.0;
+
+/// The sinks of one flight.
+pub struct Outputs<'a> {
+    progress: Box<dyn FnMut(&str) + 'a>,
+    log: Option<RunLog>,
+    ground: Option<GroundLink>,
+    next_status_s: f64,
+}
+
+impl<'a> Outputs<'a> {
+    pub fn new(progress: impl FnMut(&str) + 'a, log: Option<RunLog>, ground: Option<GroundLink>) -> Outputs<'a> {
+        Outputs { progress: Box::new(progress), log, ground, next_status_s: 0.0 }
+    }
+
+    pub fn ground(&self) -> Option<&GroundLink> {
+        self.ground.as_ref()
+    }
+
+    pub fn ground_mut(&mut self) -> Option<&mut GroundLink> {
+        self.ground.as_mut()
+    }
+
+    pub fn take_ground(&mut self) -> Option<GroundLink> {
+        self.ground.take()
+    }
+
+    pub fn log_mut(&mut self) -> Option<&mut RunLog> {
+        self.log.as_mut()
+    }
+
+    /// A line to the operator only.
+    pub fn say(&mut self, line: &str) {
+        (self.progress)(line);
+    }
+
+    /// A timed line to the operator and the event log.
+    pub fn event(&mut self, t: f64, text: &str) -> Result<()> {
+        (self.progress)(&format!("[{t:7.2} s] {text}"));
+        if let Some(l) = self.log.as_mut() {
+            l.event(t, text)?;
+        }
+        Ok(())
+    }
+
+    /// The supervisor's and the mission's notes, to every sink.
+    pub fn notes(&mut self, notes: Vec<Note>) -> Result<()> {
+        for n in notes {
+            self.event(n.time_s, &n.text)?;
+            if let Some(g) = &self.ground {
+                let severity = match n.source {
+                    NoteSource::Mission => MavSeverity::MAV_SEVERITY_INFO,
+                    NoteSource::Supervisor if n.text.starts_with("failsafe") => MavSeverity::MAV_SEVERITY_CRITICAL,
+                    NoteSource::Supervisor => MavSeverity::MAV_SEVERITY_NOTICE,
+                };
+                g.text(severity, &n.text);
+            }
+        }
+        Ok(())
+    }
+
+    /// What the PX4 link reported: PX4's own texts go to the ground station too.
+    pub fn link_events(&mut self, t: f64, events: Vec<LinkEvent>) -> Result<()> {
+        for ev in events {
+            match &ev {
+                LinkEvent::StatusText(text) => {
+                    (self.progress)(&format!("[{t:7.2} s] PX4: {text}"));
+                    if let Some(g) = &self.ground {
+                        g.text(MavSeverity::MAV_SEVERITY_INFO, &format!("PX4: {text}"));
+                    }
+                }
+                other => (self.progress)(&format!("[{t:7.2} s] link: {other:?}")),
+            }
+            if let Some(l) = self.log.as_mut() {
+                l.event(t, &format!("link: {ev:?}"))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// A telemetry row, and every two seconds a status line.
+    pub fn row(&mut self, row: &Row, mission: &Mission, output: &MissionOutput) -> Result<()> {
+        if let Some(l) = self.log.as_mut() {
+            l.row(row)?;
+        }
+        if row.time_s >= self.next_status_s {
+            self.next_status_s = row.time_s + STATUS_EVERY_S;
+            (self.progress)(&crate::control::status_line(row.time_s, mission, output));
+        }
+        Ok(())
+    }
+
+    /// Writes the summary into the run folder.
+    pub fn summary(&mut self, json: &str) -> Result<()> {
+        match self.log.as_mut() {
+            Some(l) => l.write_summary(json),
+            None => Ok(()),
+        }
+    }
+}

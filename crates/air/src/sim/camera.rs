@@ -1,0 +1,67 @@
+//! The simulated camera of the real-time simulation: renders the arena, at the configured
+//! rate and stamped on the runtime's clock, from a pose it is given: the simulated
+//! vehicle's true pose (`air sim`), or the pose an external simulated autopilot reports
+//! (`air run --camera sim` against `sim px4`).
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use sim::lockstep::SimCamera;
+use vision::camera::{CameraSource, RawImage};
+
+use crate::clock::Clock;
+use crate::sim::px4::TruePose;
+
+/// Where the camera is, asked before each frame (`None`: not known yet).
+pub type PoseFeed = Box<dyn FnMut() -> Option<TruePose> + Send>;
+
+/// Frames of the simulated camera.
+pub struct SimCameraSource {
+    camera: SimCamera,
+    pose: PoseFeed,
+    clock: Arc<dyn Clock>,
+    period_s: f64,
+    next_s: f64,
+    sequence: u64,
+}
+
+impl SimCameraSource {
+    pub fn new(camera: SimCamera, pose: PoseFeed, clock: Arc<dyn Clock>, rate_hz: f64) -> SimCameraSource {
+        SimCameraSource { camera, pose, clock, period_s: 1.0 / rate_hz, next_s: 0.0, sequence: 0 }
+    }
+}
+
+impl CameraSource for SimCameraSource {
+    fn describe(&self) -> String {
+        "simulated camera".into()
+    }
+
+    fn open(&mut self) -> vision::Result<()> {
+        Ok(())
+    }
+
+    fn grab(&mut self) -> vision::Result<Option<RawImage>> {
+        let now = self.clock.now_s();
+        if self.next_s > now {
+            std::thread::sleep(Duration::from_secs_f64(self.next_s - now));
+        }
+        self.next_s = self.next_s.max(now) + self.period_s;
+        let Some(pose) = (self.pose)() else {
+            return Err(vision::Error::Camera { camera: self.describe(), reason: "no pose yet".into() });
+        };
+        let time_s = self.clock.now_s();
+        // On the ground the body sits at the floor: keep the eye just above it.
+        let mut position = pose.position;
+        position.z = position.z.min(-0.02);
+        let f = self.camera.capture_at(position, pose.rpy, pose.rates, time_s, self.sequence);
+        self.sequence += 1;
+        Ok(Some(RawImage {
+            width: f.rgb.width,
+            height: f.rgb.height,
+            rgb: f.rgb.data,
+            time_s: Some(time_s),
+            luma: Some(f.gray),
+            depth_m: Some(f.depth.data),
+        }))
+    }
+}

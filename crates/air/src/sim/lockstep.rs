@@ -1,0 +1,367 @@
+//! The mission in simulated time (`air sim --lockstep`): deterministic, as fast as the
+//! machine allows, with the same supervisor, control step, PX4 link state machine and
+//! outputs as the real-time stack. Only the I/O differs: the simulated PX4 and camera are
+//! stepped in process, and faults are injected between them and the companion.
+//!
+//! It models the parallelism of the real-time stack: depth results arrive
+//! `depth_latency_s` after their frame at `depth_rate_hz`, and each setpoint leaves
+//! `processing_latency_s` after its frame while the vehicle flies on. When that latency is
+//! longer than a frame period, frame k + 1 does not depend on frame k's control step, so
+//! the two run at once on the run's thread pool; the data flow is the same either way, so
+//! a seed replays byte for byte.
+
+use std::collections::VecDeque;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use mavlink::dialects::common::MavMessage;
+
+use common::avoidance::ObstacleReport;
+use common::camera::CameraIntrinsics;
+use common::config::Config;
+use common::mission::MissionOutput;
+use common::rng::{SplitMix64, Stream};
+use common::supervisor::{Observed, Supervisor, SupervisorParams};
+use sim::arena::Arena;
+use sim::faults::{FaultKind, FaultPlan};
+use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
+use sim::vehicle::Vehicle;
+use vision::obstacles::ObstacleDetector;
+
+use crate::control::{self, GrayView, Perception};
+use crate::outputs::Outputs;
+use crate::px4_link::Px4Link;
+use crate::runlog::RunLog;
+use crate::sim::midas::{MidasLike, MidasLikeParams};
+use crate::summary::{LoopFigures, Summary, Truth};
+
+/// Options of a simulated flight.
+#[derive(Debug, Clone)]
+pub struct SimOptions {
+    pub seed: u64,
+    pub arena: Arena,
+    pub config: Config,
+    pub avoidance: bool,
+    /// Abort and land after this much simulated time, s.
+    pub max_time_s: f64,
+    pub run_dir: Option<PathBuf>,
+    pub intrinsics: CameraIntrinsics,
+    pub depth_rate_hz: f64,
+    /// Time from a frame to its depth result, s (the network runs in parallel).
+    pub depth_latency_s: f64,
+    /// Time from a frame to its setpoint, s (detection, IBVS, transport).
+    pub processing_latency_s: f64,
+    /// Faults to inject, timed from takeoff.
+    pub faults: FaultPlan,
+}
+
+impl SimOptions {
+    pub fn new(arena: Arena, config: Config, seed: u64) -> SimOptions {
+        SimOptions {
+            seed,
+            arena,
+            config,
+            avoidance: true,
+            max_time_s: 240.0,
+            run_dir: None,
+            intrinsics: CameraIntrinsics::d435i_640x480(),
+            depth_rate_hz: 10.0,
+            depth_latency_s: 0.1,
+            processing_latency_s: 0.04,
+            faults: FaultPlan::default(),
+        }
+    }
+}
+
+/// A decision waiting for its departure time.
+type Queued = (f64, MissionOutput);
+
+/// The simulated autopilot and the companion's view of it (the camera is apart, so that
+/// it can render on one thread while this is used on another).
+struct World {
+    ls: Lockstep,
+    link: Px4Link,
+    midas: MidasLike,
+    obstacles: ObstacleDetector,
+    outbox: VecDeque<Queued>,
+    pending_depth: Vec<(f64, ObstacleReport)>,
+    faults: FaultPlan,
+    fault_rng: SplitMix64,
+    depth_every: u64,
+    depth_latency_s: f64,
+}
+
+impl World {
+    fn new(opts: &SimOptions) -> World {
+        let cfg = &opts.config;
+        World {
+            ls: Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() }),
+            link: Px4Link::new(cfg.link.clone()),
+            midas: MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(opts.seed)),
+            obstacles: ObstacleDetector { mask: cfg.avoidance.mask, decision: cfg.avoidance.decision },
+            outbox: VecDeque::new(),
+            pending_depth: Vec::new(),
+            faults: opts.faults.clone(),
+            fault_rng: SplitMix64::new(Stream::Faults.seed(opts.seed)),
+            depth_every: (cfg.runtime.camera_rate_hz / opts.depth_rate_hz).round().max(1.0) as u64,
+            depth_latency_s: opts.depth_latency_s,
+        }
+    }
+}
+
+/// The run's threads, one per core (at most four): the control step and the renderer's
+/// bands are tasks of this pool, so a thread done with one takes the other's work and no
+/// third thread competes for the cores.
+fn lockstep_pool() -> Result<rayon::ThreadPool> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("lockstep-{i}"))
+        .build()
+        .map_err(|e| anyhow::anyhow!("cannot start the lockstep threads: {e}"))
+}
+
+/// What the loop keeps between frames.
+#[derive(Default)]
+struct LoopState {
+    frames: u64,
+    last_frame_s: Option<f64>,
+    last_depth_s: Option<f64>,
+    latencies_ms: Vec<f64>,
+}
+
+/// What the lockstep camera renders from: the body pose and rates at the frame's time.
+struct CaptureJob {
+    position: nalgebra::Vector3<f64>,
+    rpy: [f64; 3],
+    rates: nalgebra::Vector3<f64>,
+    time_s: f64,
+    sequence: u64,
+}
+
+impl CaptureJob {
+    /// The frame the camera on `vehicle` takes at `time_s`.
+    fn of(vehicle: &Vehicle, time_s: f64, sequence: u64) -> CaptureJob {
+        let (roll, pitch, yaw) = vehicle.euler();
+        CaptureJob {
+            position: vehicle.body.position,
+            rpy: [roll, pitch, yaw],
+            rates: vehicle.body.rates,
+            time_s,
+            sequence,
+        }
+    }
+
+    fn capture(self, camera: &mut SimCamera) -> Frame {
+        camera.capture_at(self.position, self.rpy, self.rates, self.time_s, self.sequence)
+    }
+}
+
+/// Flies the mission in simulated time. `progress` receives human-readable lines.
+pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Summary> {
+    let wall = Instant::now();
+    let cfg = &opts.config;
+    let period = 1.0 / cfg.runtime.camera_rate_hz;
+    let mut world = World::new(opts);
+    let mut camera =
+        SimCamera::new(opts.intrinsics.clone(), &opts.arena, cfg.camera.mount(), Stream::Camera.seed(opts.seed));
+    let mut perception = Perception::new(cfg, opts.intrinsics.clone())?;
+    let params = SupervisorParams {
+        runtime: cfg.runtime.clone(),
+        autostart: true,
+        max_time_s: opts.max_time_s,
+        depth_expected: opts.avoidance,
+    };
+    let mut sup = control::supervised_mission(cfg, params, opts.avoidance, 0.0)?;
+    let log = opts.run_dir.as_ref().map(|d| RunLog::create(d, &cfg.to_toml())).transpose()?;
+    let mut out = Outputs::new(progress, log, None);
+    for f in &opts.faults.faults {
+        out.say(&format!("fault planned: {f} (seconds after takeoff)"));
+    }
+    // When the setpoint of frame k leaves after frame k + 1 is taken, the two run at once.
+    let overlap = opts.processing_latency_s >= period - 1e-9;
+    let pool = lockstep_pool()?;
+    let mut st = LoopState::default();
+    let mut frame = pool.install(|| CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).capture(&mut camera));
+    loop {
+        let t = st.frames as f64 * period;
+        let since_takeoff = sup.takeoff_s().map(|s| t - s);
+        if world.faults.is(since_takeoff, FaultKind::PilotTakeover) {
+            world.ls.px4.pilot_takeover();
+        }
+        if let Some(o) = sup.tick(t, &observe(&world, &st)) {
+            world.outbox.push_back((t + opts.processing_latency_s, o));
+        }
+        out.notes(sup.take_notes())?;
+        let delivered = deliver(&mut world, &mut frame, since_takeoff);
+        // What the autopilot has reported by the time of this frame.
+        let reported = (world.link.vehicle_state(), world.link.tilt());
+        let mut step = |world: &mut World, frame: &Frame| {
+            let ctx = Step { t, reported, delivered, since_takeoff };
+            perceive(world, &mut sup, &mut perception, &mut st, frame, &ctx)
+        };
+        let (output, next_frame) = if overlap {
+            fly_frame(&mut world, t, period, since_takeoff);
+            let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
+            pool.join(|| step(&mut world, &frame), || job.capture(&mut camera))
+        } else {
+            let output = step(&mut world, &frame);
+            if let Some((_, o)) = &output {
+                world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
+            }
+            fly_frame(&mut world, t, period, since_takeoff);
+            let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
+            (output, pool.install(|| job.capture(&mut camera)))
+        };
+        if let Some((mut row, o)) = output {
+            if overlap {
+                world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
+            }
+            // The row's vehicle state and truth are those at the end of the frame.
+            let v = &world.ls.px4.vehicle;
+            row.truth = Some([v.body.position.x, v.body.position.y, v.body.position.z, v.euler().2]);
+            let vs = world.link.vehicle_state();
+            (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
+            out.row(&row, sup.mission(), &o)?;
+        }
+        frame = next_frame;
+        out.link_events(t, world.link.take_events())?;
+        st.frames += 1;
+        let over = sup.is_over(t, &observe(&world, &st));
+        out.notes(sup.take_notes())?;
+        if over {
+            break;
+        }
+    }
+    summarize(opts, &world, &sup, &st, wall, &mut out)
+}
+
+/// The control step's context in one frame.
+struct Step {
+    t: f64,
+    reported: (common::mission::VehicleState, common::frames::Tilt),
+    delivered: bool,
+    since_takeoff: Option<f64>,
+}
+
+/// Depth beside the control loop (its result arrives after its latency), then detection
+/// and the mission; `None` when the frame did not reach the control loop.
+fn perceive(
+    world: &mut World,
+    sup: &mut Supervisor,
+    perception: &mut Perception,
+    st: &mut LoopState,
+    frame: &Frame,
+    ctx: &Step,
+) -> Option<(crate::runlog::Row, MissionOutput)> {
+    let t = ctx.t;
+    if !ctx.delivered {
+        return None;
+    }
+    st.last_frame_s = Some(t);
+    let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
+    if st.frames % world.depth_every == 0 && !depth_stalled {
+        let map = world.midas.map(&frame.depth);
+        world.pending_depth.push((t + world.depth_latency_s, world.obstacles.report(&map, t)));
+    }
+    let ready = world.pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
+    let obstacle = ready.map(|i| {
+        let r = world.pending_depth[i].1;
+        world.pending_depth.drain(..=i);
+        st.last_depth_s = Some(t);
+        r
+    });
+    let t0 = Instant::now();
+    let view = GrayView { data: &frame.gray, width: frame.rgb.width, height: frame.rgb.height };
+    let step = control::step(sup, perception, t, view, ctx.reported, obstacle.as_ref());
+    st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
+    let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
+    Some((row, step.output))
+}
+
+/// What the supervisor is told at a frame.
+fn observe(world: &World, st: &LoopState) -> Observed {
+    let mut seen = control::observed(&world.link, st.last_frame_s, st.last_depth_s);
+    seen.crashed = world.ls.px4.vehicle.crashed;
+    seen
+}
+
+/// Whether this frame reaches the control loop, and what it looks like when it does.
+fn deliver(world: &mut World, frame: &mut Frame, since_takeoff: Option<f64>) -> bool {
+    let f = &world.faults;
+    if f.is(since_takeoff, FaultKind::CameraStall) {
+        return false;
+    }
+    if let Some(FaultKind::FrameDrop { probability }) =
+        f.active(since_takeoff, |k| matches!(k, FaultKind::FrameDrop { .. }))
+        && world.fault_rng.next_f64() < probability
+    {
+        return false;
+    }
+    if f.is(since_takeoff, FaultKind::CameraBlack) {
+        frame.gray.fill(0);
+        frame.rgb.data.fill(0);
+        // A black frame shows MiDaS nothing near: a flat, far map.
+        frame.depth.data.fill(f32::INFINITY);
+    }
+    true
+}
+
+/// Flies the simulation from `t` to `t + period` in ten steps, handing each queued
+/// decision to the link in the step that reaches its departure time, and passing messages
+/// both ways unless a fault stops them.
+fn fly_frame(world: &mut World, t: f64, period: f64, since_takeoff: Option<f64>) {
+    let link_down = world.faults.is(since_takeoff, FaultKind::Px4Link);
+    let no_heartbeat = world.faults.is(since_takeoff, FaultKind::Px4Heartbeat);
+    let chunks = 10;
+    for j in 1..=chunks {
+        let target = t + period * f64::from(j) / f64::from(chunks);
+        while world.outbox.front().is_some_and(|(at, _)| *at <= target + 1e-12) {
+            let Some((_, output)) = world.outbox.pop_front() else { break };
+            control::apply(&mut world.link, world.ls.now_s(), &output);
+        }
+        let now = target - world.ls.now_s();
+        for m in world.ls.advance(now) {
+            let dropped = link_down || (no_heartbeat && matches!(m, MavMessage::HEARTBEAT(_)));
+            if !dropped {
+                world.link.on_message(world.ls.now_s(), groundlink::px4::AUTOPILOT_COMPONENT, &m);
+            }
+        }
+        for m in world.link.poll(world.ls.now_s()) {
+            if !link_down {
+                world.ls.send(m);
+            }
+        }
+    }
+}
+
+/// The summary of the run, written into its folder.
+fn summarize(
+    opts: &SimOptions,
+    world: &World,
+    sup: &Supervisor,
+    st: &LoopState,
+    wall: Instant,
+    out: &mut Outputs,
+) -> Result<Summary> {
+    let sim_time_s = world.ls.now_s();
+    let v = &world.ls.px4.vehicle;
+    let truth = Truth {
+        crossings: v.crossings.clone(),
+        collisions: v.collisions.clone(),
+        min_obstacle_clearance_m: v.min_obstacle_clearance_m,
+    };
+    let figures = LoopFigures {
+        gates_total: opts.config.mission.gates.len(),
+        latencies_ms: &st.latencies_ms,
+        run_time_s: sim_time_s,
+        wall_time_s: wall.elapsed().as_secs_f64(),
+        mode: "lockstep",
+        seed: opts.seed,
+        run_dir: opts.run_dir.as_ref().map(|d| d.display().to_string()),
+    };
+    let summary = Summary::new(&sup.measured(sim_time_s), &figures, Some(&truth));
+    out.summary(&serde_json::to_string_pretty(&summary)?)?;
+    Ok(summary)
+}

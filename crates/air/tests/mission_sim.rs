@@ -1,0 +1,166 @@
+//! The paper's experiment and the supervisor's failsafes, in lockstep (simulated time):
+//! - in the default arena the mission flies both gates through their openings (simulator
+//!   ground truth) and touches nothing; with IBVS alone the same seed hits the first
+//!   cylinder;
+//! - the same seed twice gives byte-identical telemetry;
+//! - the autopilot's heartbeat missing for 5 s, or the camera stalling for 2 s, mid-mission,
+//!   ends in the failsafe's documented outcome: land, never re-enter OFFBOARD, no collision,
+//!   the event in the run folder.
+
+use std::sync::OnceLock;
+
+use tests::{TempDir, run};
+
+const AIR: &str = env!("CARGO_BIN_EXE_air");
+
+/// One lockstep flight of seed 1 and what it left: the summary and the run folder.
+struct Flight {
+    summary: serde_json::Value,
+    dir: TempDir,
+}
+
+impl Flight {
+    fn fly(name: &str, extra: &[&str]) -> Flight {
+        let dir = TempDir::new(&format!("mission-{name}"));
+        let (run_dir, json) = (dir.arg("run"), dir.arg("summary.json"));
+        let mut args = vec!["sim", "--lockstep", "--headless", "--seed", "1", "--run-dir", &run_dir];
+        args.extend(["--summary-json", &json]);
+        args.extend(extra);
+        let (code, out, err) = run(AIR, &args);
+        assert_eq!(code, 0, "{out}\n{err}");
+        let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary written");
+        Flight { summary: serde_json::from_str(&text).expect("summary JSON"), dir }
+    }
+
+    fn file(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join("run").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    }
+
+    fn collisions(&self) -> usize {
+        self.summary["collisions"].as_array().map_or(usize::MAX, Vec::len)
+    }
+
+    /// The `offboard` column of telemetry.csv, row by row.
+    fn offboard(&self) -> Vec<bool> {
+        let csv = self.file("telemetry.csv");
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+        let col = header.iter().position(|h| *h == "offboard").expect("offboard column");
+        lines.map(|l| l.split(',').nth(col) == Some("1")).collect()
+    }
+}
+
+fn with_avoidance() -> &'static Flight {
+    static F: OnceLock<Flight> = OnceLock::new();
+    F.get_or_init(|| Flight::fly("avoid", &[]))
+}
+
+fn ibvs_alone() -> &'static Flight {
+    static F: OnceLock<Flight> = OnceLock::new();
+    F.get_or_init(|| Flight::fly("no-avoid", &["--no-avoidance"]))
+}
+
+fn heartbeat_lost() -> &'static Flight {
+    static F: OnceLock<Flight> = OnceLock::new();
+    F.get_or_init(|| Flight::fly("heartbeat", &["--fault", "px4-heartbeat@12+5"]))
+}
+
+fn camera_stalled() -> &'static Flight {
+    static F: OnceLock<Flight> = OnceLock::new();
+    F.get_or_init(|| Flight::fly("camera", &["--fault", "camera-stall@12+2"]))
+}
+
+#[test]
+fn the_papers_mission_completes() {
+    assert_eq!(with_avoidance().summary["outcome"], "completed", "{}", with_avoidance().summary);
+}
+
+#[test]
+fn the_papers_mission_flies_each_gate_once_through_its_opening() {
+    let s = &with_avoidance().summary;
+    let through: Vec<bool> =
+        s["gate_crossings"].as_array().expect("crossings").iter().map(|c| c["through_opening"] == true).collect();
+    assert_eq!(through, vec![true, true], "{s}");
+}
+
+#[test]
+fn the_papers_mission_touches_nothing() {
+    assert_eq!(with_avoidance().collisions(), 0, "{}", with_avoidance().summary);
+}
+
+#[test]
+fn the_papers_mission_avoids_the_cylinders() {
+    let events = with_avoidance().file("events.log");
+    assert_eq!(events.matches("avoidance UNLOCKED").count(), 2, "{events}");
+}
+
+#[test]
+fn ibvs_alone_hits_the_first_cylinder() {
+    let s = &ibvs_alone().summary;
+    assert_eq!(s["outcome"], "collision", "{s}");
+}
+
+#[test]
+fn the_same_seed_gives_identical_telemetry() {
+    let again = Flight::fly("again", &[]);
+    assert!(again.file("telemetry.csv") == with_avoidance().file("telemetry.csv"), "telemetry differs");
+}
+
+#[test]
+fn the_same_seed_gives_identical_events() {
+    let again = Flight::fly("again-events", &["--no-avoidance"]);
+    assert_eq!(again.file("events.log"), ibvs_alone().file("events.log"));
+}
+
+#[test]
+fn a_lost_heartbeat_ends_in_the_failsafe() {
+    let s = &heartbeat_lost().summary;
+    assert_eq!(s["outcome"], "failsafe", "{s}");
+}
+
+#[test]
+fn a_lost_heartbeat_is_the_failsafe_raised() {
+    let s = &heartbeat_lost().summary;
+    assert_eq!(s["failsafes"], serde_json::json!(["HeartbeatLost"]), "{s}");
+}
+
+#[test]
+fn a_lost_heartbeat_lands_without_a_collision() {
+    assert_eq!(heartbeat_lost().collisions(), 0, "{}", heartbeat_lost().summary);
+}
+
+#[test]
+fn a_lost_heartbeat_is_in_the_event_log() {
+    let events = heartbeat_lost().file("events.log");
+    assert!(events.contains("failsafe: autopilot heartbeat lost for 3 s"), "{events}");
+}
+
+#[test]
+fn after_a_lost_heartbeat_offboard_is_never_entered_again() {
+    let offboard = heartbeat_lost().offboard();
+    let entries = offboard.windows(2).filter(|w| !w[0] && w[1]).count();
+    assert_eq!(entries, 1, "entered OFFBOARD once, before the failsafe");
+}
+
+#[test]
+fn a_camera_stall_ends_in_the_failsafe() {
+    let s = &camera_stalled().summary;
+    assert_eq!(s["failsafes"], serde_json::json!(["CameraStalled"]), "{s}");
+}
+
+#[test]
+fn a_camera_stall_lands_without_a_collision() {
+    assert_eq!(camera_stalled().collisions(), 0, "{}", camera_stalled().summary);
+}
+
+#[test]
+fn a_camera_stall_is_in_the_event_log() {
+    let events = camera_stalled().file("events.log");
+    assert!(events.contains("failsafe: camera stalled"), "{events}");
+}
+
+#[test]
+fn a_camera_gap_under_the_limit_changes_nothing() {
+    let s = Flight::fly("camera-short", &["--fault", "camera-stall@12+0.3"]).summary;
+    assert_eq!(s["outcome"], "completed", "{s}");
+}

@@ -1,0 +1,210 @@
+//! The legs of the switching law: take off, search, track (with avoidance first), avoid,
+//! pass a gate.
+
+use crate::avoidance::{AvoidanceCommand, Manoeuvre};
+use crate::frames::BodyVelocitySetpoint;
+
+use super::*;
+
+impl Mission {
+    pub(super) fn climb(&self) -> BodyVelocitySetpoint {
+        BodyVelocitySetpoint { down_m_s: -self.params.vertical_speed_m_s, ..BodyVelocitySetpoint::HOLD }
+    }
+
+    pub(super) fn start_search(&mut self, now_s: f64, gate: usize) {
+        let hint = self.params.gates[gate].search;
+        self.start_search_with(now_s, gate, hint);
+    }
+
+    pub(super) fn start_search_with(&mut self, now_s: f64, gate: usize, hint: SearchHint) {
+        let phase = if hint == SearchHint::Unknown { SearchPhase::FullTurn } else { SearchPhase::Hinted(hint) };
+        self.converge.reset();
+        self.transition(now_s, MissionState::Search { gate, phase, since_s: now_s, progress: 0.0 });
+    }
+
+    pub(super) fn visible<'a>(&self, gate: usize, input: &StepInput<'a>) -> Option<&'a TagObservation> {
+        let id = self.params.gates[gate].tag_id;
+        input.tags.iter().find(|t| t.id == id)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn search(
+        &mut self,
+        now_s: f64,
+        dt: f64,
+        input: &StepInput,
+        gate: usize,
+        phase: SearchPhase,
+        since_s: f64,
+        progress: f64,
+    ) -> BodyVelocitySetpoint {
+        if self.visible(gate, input).is_some() {
+            self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
+            return self.track(now_s, input, gate, now_s);
+        }
+        if now_s - since_s > self.params.search_timeout_s {
+            let reason = format!(
+                "tag {} not found within {:.0} s",
+                self.params.gates[gate].tag_id, self.params.search_timeout_s
+            );
+            self.failsafe(now_s, &reason);
+            return BodyVelocitySetpoint::HOLD;
+        }
+        let p = &self.params;
+        let (sp, step, limit) = match phase {
+            SearchPhase::Hinted(SearchHint::Left) => {
+                (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
+            }
+            SearchPhase::Hinted(SearchHint::Right) => {
+                (yaw(p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
+            }
+            SearchPhase::Hinted(SearchHint::Up) => {
+                (vertical(-p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
+            }
+            SearchPhase::Hinted(SearchHint::Down) => {
+                (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
+            }
+            SearchPhase::Hinted(SearchHint::Unknown) | SearchPhase::FullTurn => {
+                // Keep turning the way the hint pointed, so the full turn continues it.
+                let dir = if self.params.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
+                (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
+            }
+        };
+        let progress = progress + step;
+        if progress >= limit {
+            if phase == SearchPhase::FullTurn {
+                let reason = format!("tag {} not found after a full turn", self.params.gates[gate].tag_id);
+                self.failsafe(now_s, &reason);
+                return BodyVelocitySetpoint::HOLD;
+            }
+            self.transition(now_s, MissionState::Search { gate, phase: SearchPhase::FullTurn, since_s, progress: 0.0 });
+        } else {
+            self.state = MissionState::Search { gate, phase, since_s, progress };
+        }
+        sp
+    }
+
+    pub(super) fn track(
+        &mut self,
+        now_s: f64,
+        input: &StepInput,
+        gate: usize,
+        last_seen_s: f64,
+    ) -> BodyVelocitySetpoint {
+        let servo = self.visible(gate, input).and_then(|t| self.controllers[gate].step(&t.corners).ok());
+        let Some(servo) = servo else {
+            if now_s - last_seen_s > self.params.lost_target_s {
+                let hint = match self.last_xg {
+                    Some(x) if x < 0.0 => SearchHint::Left,
+                    Some(_) => SearchHint::Right,
+                    None => self.params.gates[gate].search,
+                };
+                self.event(now_s, format!("lost tag {}", self.params.gates[gate].tag_id));
+                self.start_search_with(now_s, gate, hint);
+            }
+            return BodyVelocitySetpoint::HOLD;
+        };
+        self.last_xg = Some(servo.features.xg);
+        self.state = MissionState::Track { gate, last_seen_s: now_s };
+        self.pending.ibvs = Some(servo);
+
+        // Avoidance first: a decided obstacle preempts the servo.
+        let far_enough = servo.features.q[2] > self.params.avoid_beyond_tag_m;
+        if self.avoidance_enabled
+            && far_enough
+            && let Some(report) = input.obstacle
+            && let Some(manoeuvre) = self.avoidance.on_report(now_s, report)
+        {
+            self.event(now_s, format!("obstacle {}: {:?}", report.side, manoeuvre));
+            self.transition(now_s, MissionState::Avoid { gate, manoeuvre });
+            return self.avoid(now_s, gate);
+        }
+
+        if self.converge.update(now_s, servo.error_norm) {
+            let start_altitude_m = input.vehicle.altitude_m;
+            self.converge.reset();
+            self.transition(
+                now_s,
+                MissionState::Pass { gate, phase: PassPhase::Climb, since_s: now_s, start_altitude_m },
+            );
+            return self.pass(now_s, input.vehicle, gate, PassPhase::Climb, now_s, start_altitude_m);
+        }
+        servo.twist.into()
+    }
+
+    pub(super) fn avoid(&mut self, now_s: f64, gate: usize) -> BodyVelocitySetpoint {
+        match self.avoidance.command(now_s) {
+            AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint,
+            AvoidanceCommand::Completed { manoeuvre } => {
+                self.event(now_s, "avoidance UNLOCKED".into());
+                // The tag is now on the side we turned away from.
+                let hint = match manoeuvre {
+                    Manoeuvre::TurnRightThenForward => SearchHint::Left,
+                    Manoeuvre::TurnLeftThenForward => SearchHint::Right,
+                    Manoeuvre::Hold => self.params.gates[gate].search,
+                };
+                self.start_search_with(now_s, gate, hint);
+                BodyVelocitySetpoint::HOLD
+            }
+            AvoidanceCommand::Free => {
+                self.start_search(now_s, gate);
+                BodyVelocitySetpoint::HOLD
+            }
+        }
+    }
+
+    pub(super) fn pass(
+        &mut self,
+        now_s: f64,
+        v: VehicleState,
+        gate: usize,
+        phase: PassPhase,
+        since_s: f64,
+        start_altitude_m: f64,
+    ) -> BodyVelocitySetpoint {
+        let g = &self.params.gates[gate];
+        let (climb, distance) = (g.climb_m, g.pass_distance_m);
+        let p = &self.params;
+        let elapsed = now_s - since_s;
+        // Vertical legs end on altitude, with a time cap in case the estimate stalls.
+        let vertical_cap_s = 3.0 * climb / p.vertical_speed_m_s + 1.0;
+        let next = match phase {
+            PassPhase::Climb
+                if climb <= 0.0 || v.altitude_m >= start_altitude_m + climb || elapsed > vertical_cap_s =>
+            {
+                Some(PassPhase::Forward)
+            }
+            PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => Some(PassPhase::Descend),
+            PassPhase::Descend if climb <= 0.0 || v.altitude_m <= start_altitude_m || elapsed > vertical_cap_s => {
+                if gate + 1 < self.params.gates.len() {
+                    self.start_search(now_s, gate + 1);
+                } else {
+                    self.transition(now_s, MissionState::Land { outcome: Outcome::Completed });
+                }
+                return BodyVelocitySetpoint::HOLD;
+            }
+            _ => None,
+        };
+        let phase = match next {
+            Some(n) => {
+                self.transition(now_s, MissionState::Pass { gate, phase: n, since_s: now_s, start_altitude_m });
+                n
+            }
+            None => phase,
+        };
+        let p = &self.params;
+        match phase {
+            PassPhase::Climb => vertical(-p.vertical_speed_m_s),
+            PassPhase::Forward => BodyVelocitySetpoint { forward_m_s: p.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD },
+            PassPhase::Descend => vertical(p.vertical_speed_m_s),
+        }
+    }
+}
+
+fn yaw(rate: f64) -> BodyVelocitySetpoint {
+    BodyVelocitySetpoint { yaw_rate_rad_s: rate, ..BodyVelocitySetpoint::HOLD }
+}
+
+fn vertical(down_m_s: f64) -> BodyVelocitySetpoint {
+    BodyVelocitySetpoint { down_m_s, ..BodyVelocitySetpoint::HOLD }
+}

@@ -1,0 +1,324 @@
+//! The mission's vocabulary: the gate plan and its parameters, what the vehicle reports,
+//! what the mission asks for, its states and outcomes, and what one step returns.
+
+use crate::avoidance::{Manoeuvre, ObstacleReport};
+use crate::frames::BodyVelocitySetpoint;
+use crate::ibvs::{Corners, DesiredFeatures, IbvsOutput};
+
+/// Where to look for a gate's tag first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchHint {
+    Left,
+    Right,
+    Up,
+    Down,
+    #[default]
+    Unknown,
+}
+
+/// One gate of the plan.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GatePlan {
+    /// tag36h11 id of the gate's tag.
+    pub tag_id: u32,
+    /// Edge length of the tag's black square, metres.
+    pub tag_size_m: f64,
+    /// Distance from the tag plane at which to stop and pass, metres (z*).
+    pub z_star_m: f64,
+    /// Desired area in normalized units (a*); default: the tag faced squarely at z*.
+    #[serde(default)]
+    pub a_star: Option<f64>,
+    /// Desired centroid in normalized units (default centred).
+    #[serde(default)]
+    pub xg_star: f64,
+    #[serde(default)]
+    pub yg_star: f64,
+    /// Height to climb before flying through, metres (0 = fly straight through).
+    pub climb_m: f64,
+    /// Distance to fly forward through the gate, metres.
+    pub pass_distance_m: f64,
+    /// Where the tag is expected when the search starts.
+    #[serde(default)]
+    pub search: SearchHint,
+}
+
+impl GatePlan {
+    pub fn desired(&self) -> DesiredFeatures {
+        let square = DesiredFeatures::facing(self.tag_size_m, self.z_star_m);
+        DesiredFeatures {
+            a_star: self.a_star.unwrap_or(square.a_star),
+            xg_star: self.xg_star,
+            yg_star: self.yg_star,
+            ..square
+        }
+    }
+}
+
+/// What to do on a failsafe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailsafeAction {
+    #[default]
+    Land,
+    /// Hover in OFFBOARD with zero velocity until the operator acts.
+    Hold,
+}
+
+/// Timing and speeds of the switching law (`[mission]`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionParams {
+    /// Altitude above the takeoff point to reach before searching, metres.
+    pub takeoff_altitude_m: f64,
+    /// Vertical speed for takeoff, climb and descent, m/s.
+    pub vertical_speed_m_s: f64,
+    /// Forward speed through a gate, m/s.
+    pub pass_speed_m_s: f64,
+    /// Yaw rate while searching, rad/s.
+    pub search_yaw_rate_rad_s: f64,
+    /// How far to turn toward a left/right hint before a full turn, radians.
+    pub hint_turn_rad: f64,
+    /// How far to move toward an up/down hint before a full turn, metres.
+    pub hint_vertical_m: f64,
+    /// Give up a search after this long, seconds.
+    pub search_timeout_s: f64,
+    /// Tag unseen for this long while tracking: search again, seconds.
+    pub lost_target_s: f64,
+    /// IBVS error norm under which the tag counts as reached.
+    pub converge_threshold: f64,
+    /// How long the error must stay under the threshold, seconds.
+    pub converge_hold_s: f64,
+    /// Arming and OFFBOARD must succeed within this, seconds.
+    pub arming_timeout_s: f64,
+    /// Avoidance acts only while the tracked tag is farther than this, metres (nearer,
+    /// the gate itself fills the view).
+    pub avoid_beyond_tag_m: f64,
+    #[serde(default)]
+    pub failsafe: FailsafeAction,
+    /// The gates, in order.
+    pub gates: Vec<GatePlan>,
+}
+
+impl Default for MissionParams {
+    fn default() -> Self {
+        MissionParams {
+            takeoff_altitude_m: 1.0,
+            vertical_speed_m_s: 0.4,
+            pass_speed_m_s: 0.5,
+            search_yaw_rate_rad_s: 0.4,
+            hint_turn_rad: std::f64::consts::FRAC_PI_2,
+            hint_vertical_m: 0.5,
+            search_timeout_s: 40.0,
+            lost_target_s: 1.0,
+            converge_threshold: 0.05,
+            converge_hold_s: 1.0,
+            arming_timeout_s: 10.0,
+            avoid_beyond_tag_m: 1.6,
+            failsafe: FailsafeAction::Land,
+            gates: Vec::new(),
+        }
+    }
+}
+
+/// The vehicle as the autopilot reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct VehicleState {
+    pub armed: bool,
+    /// PX4 is in OFFBOARD mode.
+    pub offboard: bool,
+    /// On the ground (landed state from EXTENDED_SYS_STATE).
+    pub landed: bool,
+    /// Height above the takeoff point, metres (up positive).
+    pub altitude_m: f64,
+}
+
+/// One tag seen this frame, corners already normalized and de-rotated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TagObservation {
+    pub id: u32,
+    pub corners: Corners,
+}
+
+/// What the mission asks of the vehicle link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum VehicleRequest {
+    Arm,
+    /// Switch to OFFBOARD (the link streams setpoints for more than 1 s first).
+    StartOffboard,
+    Land,
+}
+
+/// Operator commands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OperatorCommand {
+    /// Arm on the ground; the mission stays idle until `Start`.
+    Arm,
+    /// Arm, take off and fly the plan.
+    Start,
+    /// Stop the mission and land. Always accepted.
+    Abort,
+    /// Land now (same as abort, but the outcome says "landed on request").
+    Land,
+    /// The operator force-disarmed the vehicle (the runtime sends the disarm): the mission
+    /// ends at once and commands nothing more. Always accepted.
+    Kill,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum SearchPhase {
+    Hinted(SearchHint),
+    FullTurn,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum PassPhase {
+    Climb,
+    Forward,
+    Descend,
+}
+
+/// How a mission ended.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Outcome {
+    Completed,
+    Aborted,
+    LandedOnRequest,
+    Failsafe(String),
+    /// PX4 left OFFBOARD (pilot or autopilot failsafe); the mission stopped.
+    Stopped(String),
+    ArmingFailed(String),
+    /// Force-disarmed by the operator.
+    Killed,
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Outcome::Completed => f.write_str("completed"),
+            Outcome::Aborted => f.write_str("aborted"),
+            Outcome::LandedOnRequest => f.write_str("landed on request"),
+            Outcome::Failsafe(r) => write!(f, "failsafe: {r}"),
+            Outcome::Stopped(r) => write!(f, "stopped: {r}"),
+            Outcome::ArmingFailed(r) => write!(f, "arming failed: {r}"),
+            Outcome::Killed => f.write_str("killed (force disarm)"),
+        }
+    }
+}
+
+/// The state of the switching law.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum MissionState {
+    Idle,
+    Arming {
+        since_s: f64,
+    },
+    Takeoff,
+    Search {
+        gate: usize,
+        phase: SearchPhase,
+        since_s: f64,
+        progress: f64,
+    },
+    Track {
+        gate: usize,
+        last_seen_s: f64,
+    },
+    Avoid {
+        gate: usize,
+        manoeuvre: Manoeuvre,
+    },
+    Pass {
+        gate: usize,
+        phase: PassPhase,
+        since_s: f64,
+        start_altitude_m: f64,
+    },
+    /// Hovering after a failsafe with `FailsafeAction::Hold`.
+    Hold {
+        reason: String,
+    },
+    Land {
+        outcome: Outcome,
+    },
+    /// PX4 left OFFBOARD: the mission sends nothing until restarted.
+    Stopped {
+        reason: String,
+    },
+    Done {
+        outcome: Outcome,
+    },
+}
+
+impl MissionState {
+    /// A short name for displays and logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            MissionState::Idle => "idle",
+            MissionState::Arming { .. } => "arming",
+            MissionState::Takeoff => "takeoff",
+            MissionState::Search { .. } => "search",
+            MissionState::Track { .. } => "track",
+            MissionState::Avoid { .. } => "avoid",
+            MissionState::Pass { phase: PassPhase::Climb, .. } => "pass-climb",
+            MissionState::Pass { phase: PassPhase::Forward, .. } => "pass-forward",
+            MissionState::Pass { phase: PassPhase::Descend, .. } => "pass-descend",
+            MissionState::Hold { .. } => "hold",
+            MissionState::Land { .. } => "land",
+            MissionState::Stopped { .. } => "stopped",
+            MissionState::Done { .. } => "done",
+        }
+    }
+
+    /// The gate being worked on, if any.
+    pub fn gate(&self) -> Option<usize> {
+        match self {
+            MissionState::Search { gate, .. }
+            | MissionState::Track { gate, .. }
+            | MissionState::Avoid { gate, .. }
+            | MissionState::Pass { gate, .. } => Some(*gate),
+            _ => None,
+        }
+    }
+
+    pub(crate) fn is_flying_offboard(&self) -> bool {
+        matches!(
+            self,
+            MissionState::Takeoff
+                | MissionState::Search { .. }
+                | MissionState::Track { .. }
+                | MissionState::Avoid { .. }
+                | MissionState::Pass { .. }
+                | MissionState::Hold { .. }
+        )
+    }
+}
+
+/// A line for the event log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissionEvent {
+    pub time_s: f64,
+    pub message: String,
+}
+
+/// What one step produced.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MissionOutput {
+    /// The setpoint to stream; `None` when the mission does not command the vehicle.
+    pub setpoint: Option<BodyVelocitySetpoint>,
+    pub requests: Vec<VehicleRequest>,
+    pub events: Vec<MissionEvent>,
+    /// The servo step, when the target was tracked this frame.
+    pub ibvs: Option<IbvsOutput>,
+}
+
+/// Inputs of one control step.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    pub vehicle: VehicleState,
+    /// Tags detected in this frame (any ids).
+    pub tags: &'a [TagObservation],
+    /// A depth result that arrived since the last step.
+    pub obstacle: Option<&'a ObstacleReport>,
+}
