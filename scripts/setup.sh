@@ -26,7 +26,7 @@ else
 fi
 
 # --- Debian packages --------------------------------------------------------------------
-apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip python3-venv tmux)
+apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip python3-venv tmux parallel)
 if [ "${SETUP_SKIP_APT:-0}" != "1" ] && command -v apt-get >/dev/null 2>&1; then
   missing=()
   for p in "${apt_pkgs[@]}"; do

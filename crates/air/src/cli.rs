@@ -32,6 +32,78 @@ pub enum Command {
     IbvsDemo(IbvsDemoArgs),
     /// Check a mission file and print it with every default filled in.
     CheckConfig(CheckConfigArgs),
+    /// Evaluate the mission over many seeded arenas, in lockstep: generate them, fly them
+    /// (sharded for a batch engine), and report the rates.
+    #[cfg(feature = "sim")]
+    #[command(subcommand)]
+    Eval(EvalCommand),
+}
+
+#[cfg(feature = "sim")]
+#[derive(Debug, Subcommand)]
+pub enum EvalCommand {
+    /// Generate seeded, flyable arenas with their mission files, one folder per arena.
+    Gen(EvalGenArgs),
+    /// Fly one shard of a folder of arenas and append one JSON line per flight.
+    Run(EvalRunArgs),
+    /// Turn results into a Markdown report with rates, causes and plots.
+    Report(EvalReportArgs),
+}
+
+#[cfg(feature = "sim")]
+#[derive(Debug, Args)]
+pub struct EvalGenArgs {
+    /// The distribution (TOML; see docs/eval/spec.toml); default: the built-in one.
+    #[arg(long, value_name = "FILE")]
+    pub spec: Option<PathBuf>,
+    /// How many arenas.
+    #[arg(long, default_value_t = 200)]
+    pub count: u64,
+    /// The first arena's seed; arena k has seed SEED + k. Keep one range to tune on and
+    /// another you only measure.
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    /// Where the arena folders go.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+}
+
+#[cfg(feature = "sim")]
+#[derive(Debug, Args)]
+pub struct EvalRunArgs {
+    /// The folder `air eval gen` wrote.
+    pub dir: PathBuf,
+    /// Fly shard i of n (cases k with k % n == i, in name order). Default: from
+    /// SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX, else all.
+    #[arg(long, value_name = "i/n")]
+    pub shard: Option<crate::eval::run::Shard>,
+    /// The number of shards, when the index comes from the environment (a Kubernetes
+    /// indexed Job's JOB_COMPLETION_INDEX).
+    #[arg(long, value_name = "N", conflicts_with = "shard")]
+    pub shards: Option<usize>,
+    /// Fly IBVS alone, without obstacle avoidance.
+    #[arg(long)]
+    pub no_avoidance: bool,
+    /// The results file; lines are appended, and cases already in it are skipped.
+    #[arg(long, value_name = "FILE")]
+    pub out: PathBuf,
+    /// Flights at once in this process (the cores are shared among them).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Where the run folders go (default: runs/ beside the results file).
+    #[arg(long, value_name = "DIR")]
+    pub runs: Option<PathBuf>,
+}
+
+#[cfg(feature = "sim")]
+#[derive(Debug, Args)]
+pub struct EvalReportArgs {
+    /// Results files (JSON Lines from `air eval run`).
+    #[arg(required = true)]
+    pub results: Vec<PathBuf>,
+    /// Write README.md and the plots into this folder (default: print the Markdown).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

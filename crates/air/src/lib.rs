@@ -18,6 +18,7 @@
 //! | `commands` | `air detect` and `air depth` (features `opencv` and `onnx`) |
 //! | [`demo`] | `air ibvs-demo` |
 //! | `sim` | the simulator's camera, depth and PX4, and the lockstep loop (feature `sim`) |
+//! | `eval` | `air eval`: seeded arenas, sharded batch flights, the report (feature `sim`) |
 //!
 //! The supervisor (start, failsafes, limits, end) is `common::supervisor`; perception is
 //! the `vision` crate. Without the `sim` feature nothing here depends on the simulator.
@@ -30,6 +31,8 @@ pub mod commands;
 pub mod control;
 pub mod demo;
 pub mod depth;
+#[cfg(feature = "sim")]
+pub mod eval;
 pub mod ground;
 pub mod outputs;
 pub mod px4_link;

@@ -15,6 +15,9 @@ use air::summary::Summary;
 use common::config::Config;
 use vision::camera::CameraSource;
 
+/// A camera source, and the depth engine that belongs to it (the simulated camera's).
+type CameraAndDepth = (Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>);
+
 fn check_config(path: &Path) -> Result<()> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let cfg = Config::from_toml_str(&text, &path.display().to_string())?;
@@ -164,7 +167,7 @@ mod sim_wiring {
         intrinsics: &common::camera::CameraIntrinsics,
         px4: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
         clock: &Arc<dyn Clock>,
-    ) -> Result<(Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>)> {
+    ) -> Result<CameraAndDepth> {
         let arena = load_arena(a.arena.as_deref())?;
         let origin = arena.takeoff.position_m;
         let link = Arc::clone(px4);
@@ -245,6 +248,83 @@ mod sim_wiring {
     }
 }
 
+/// `air eval gen | run | report`.
+#[cfg(feature = "sim")]
+mod eval_wiring {
+    use super::*;
+    use air::cli::EvalCommand;
+    use air::eval::run::{Batch, Shard, run_batch};
+
+    pub fn eval(cmd: &EvalCommand) -> Result<()> {
+        match cmd {
+            EvalCommand::Gen(a) => {
+                let spec = match &a.spec {
+                    None => air::eval::spec::Spec::default(),
+                    Some(p) => {
+                        let text =
+                            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+                        air::eval::spec::Spec::from_toml_str(&text, &p.display().to_string())?
+                    }
+                };
+                let within = air::eval::generate_cases(&spec, a.count, a.seed, &a.out)?;
+                println!(
+                    "wrote {} arenas (seeds {}..{}) to {}: {within} within the paper's assumptions, {} beyond",
+                    a.count,
+                    a.seed,
+                    a.seed + a.count,
+                    a.out.display(),
+                    a.count as usize - within
+                );
+                Ok(())
+            }
+            EvalCommand::Run(a) => {
+                let shard = Shard::resolve(a.shard, a.shards, |k| std::env::var(k).ok())?;
+                let runs = a.runs.clone().unwrap_or_else(|| {
+                    a.out
+                        .parent()
+                        .filter(|p| !p.as_os_str().is_empty())
+                        .map_or_else(|| "runs".into(), |p| p.join("runs"))
+                });
+                let batch = Batch {
+                    dir: a.dir.clone(),
+                    shard,
+                    avoidance: !a.no_avoidance,
+                    out: a.out.clone(),
+                    jobs: a.jobs.max(1),
+                    runs_dir: runs,
+                };
+                let started = std::time::Instant::now();
+                let (flown, ok) = run_batch(&batch)?;
+                let hours = started.elapsed().as_secs_f64() / 3600.0;
+                println!(
+                    "shard {}/{}: flew {flown}, {ok} completed; {:.0} missions an hour; results in {}",
+                    shard.index,
+                    shard.count,
+                    flown as f64 / hours.max(1e-9),
+                    a.out.display()
+                );
+                Ok(())
+            }
+            EvalCommand::Report(a) => {
+                let mut results = Vec::new();
+                for p in &a.results {
+                    results.extend(air::eval::report::read_results(p)?);
+                }
+                let md = air::eval::report::report(&results, a.out.as_deref())?;
+                match &a.out {
+                    Some(dir) => {
+                        let p = dir.join("README.md");
+                        std::fs::write(&p, &md).with_context(|| format!("cannot write {}", p.display()))?;
+                        println!("wrote {}", p.display());
+                    }
+                    None => print!("{md}"),
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Without the simulator, `--camera sim` says how to get it.
 #[cfg(not(feature = "sim"))]
 mod sim_wiring {
@@ -256,7 +336,7 @@ mod sim_wiring {
         _: &common::camera::CameraIntrinsics,
         _: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
         _: &Arc<dyn Clock>,
-    ) -> Result<(Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>)> {
+    ) -> Result<CameraAndDepth> {
         anyhow::bail!("--camera sim needs the simulator: this is the flight build (built without the `sim` feature)")
     }
 }
@@ -290,6 +370,8 @@ fn main() -> ExitCode {
             })
         }
         Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
+        #[cfg(feature = "sim")]
+        Command::Eval(e) => eval_wiring::eval(&e),
         Command::CheckConfig(a) => check_config(&a.config),
     };
     match result {

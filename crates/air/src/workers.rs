@@ -78,7 +78,7 @@ mod tests {
 
     #[test]
     fn a_running_thread_has_no_failure_yet() {
-        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let (tx, rx) = std::sync::mpsc::sync_channel::<()>(1);
         let mut w = Worker::spawn("test-waits", move || {
             let _ = rx.recv();
         })

@@ -172,7 +172,9 @@ fn desired_features_at_a_known_distance() {
     // edges): a few hundredths of a radian here.
     assert!(d.q_star[3].abs() < 0.08, "{d:?}");
     let snippet = d.toml(size);
-    assert!(snippet.contains("z_star_m = 1.5") || snippet.contains("z_star_m = 1.4"), "{snippet}");
+    let z_line = snippet.lines().find_map(|l| l.trim().strip_prefix("z_star_m = ")).expect("a z_star_m line");
+    let z: f64 = z_line.split_whitespace().next().and_then(|v| v.parse().ok()).expect("a number");
+    assert!((z - distance).abs() < 0.02, "{snippet}");
 }
 
 #[test]

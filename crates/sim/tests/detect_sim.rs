@@ -39,7 +39,7 @@ fn ids_and_subpixel_corners_on_rendered_frames() {
                     .iter()
                     .find(|d| d.id == id)
                     .unwrap_or_else(|| panic!("tag {id} at {distance} m, {bearing_deg} deg"));
-                assert!(dets.iter().all(|d| d.id == 0 || d.id == 1), "only the arena's ids");
+                assert!(dets.iter().all(|d| [0, 1].contains(&d.id)), "only the arena's ids");
                 for (k, p) in truth.iter().enumerate() {
                     let (u, v) = cam.project(&pose.to_camera(p)).expect("in front");
                     errors.push(((d.corners_px[k][0] - u).powi(2) + (d.corners_px[k][1] - v).powi(2)).sqrt());

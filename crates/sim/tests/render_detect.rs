@@ -133,7 +133,9 @@ fn adaptive_sampling_matches_tracing_every_pixel() {
         assert!(p99 < 0.005, "pose {k}: depth p99 relative difference {p99:.5}");
         let (ta, tb) = (detect(&ga, a.width, a.height), detect(&gb, b.width, b.height));
         assert_eq!(ta.len(), tb.len(), "pose {k}");
-        assert!(k >= 3 || !ta.is_empty(), "pose {k} faces the tag");
+        if k < 3 {
+            assert!(!ta.is_empty(), "pose {k} faces the tag");
+        }
         eprintln!("pose {k}: mean grey difference {mean:.3}, depth p99 relative {p99:.5}, {} tags", ta.len());
         for (p, q) in ta.iter().zip(&tb) {
             assert_eq!((p.id, p.corners), (q.id, q.corners), "pose {k}: the tag is traced pixel by pixel");

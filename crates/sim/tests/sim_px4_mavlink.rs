@@ -13,7 +13,7 @@ fn fly(scenario: &str) -> serde_json::Value {
         .spawn()
         .expect("start sim px4");
     let _sim = Killed(sim);
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../tests/py/px4_offboard.py");
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/py/px4_offboard.py");
     let out =
         Command::new(python()).args([script, &port.to_string(), scenario]).output().expect("run pymavlink client");
     let stdout = String::from_utf8_lossy(&out.stdout);

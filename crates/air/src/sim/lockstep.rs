@@ -54,6 +54,13 @@ pub struct SimOptions {
     pub processing_latency_s: f64,
     /// Faults to inject, timed from takeoff.
     pub faults: FaultPlan,
+    /// Mean wind, north and east, m/s, and its gusts' standard deviation, m/s.
+    pub wind_mean_m_s: [f64; 2],
+    pub gust_sigma_m_s: f64,
+    /// Camera sensor noise, grey levels (standard deviation).
+    pub noise_sigma: f64,
+    /// Threads of the run's pool (0: one per core, at most four).
+    pub threads: usize,
 }
 
 impl SimOptions {
@@ -70,6 +77,10 @@ impl SimOptions {
             depth_latency_s: 0.1,
             processing_latency_s: 0.04,
             faults: FaultPlan::default(),
+            wind_mean_m_s: [0.0, 0.0],
+            gust_sigma_m_s: LockstepOptions::default().gust_sigma_m_s,
+            noise_sigma: 2.0,
+            threads: 0,
         }
     }
 }
@@ -96,7 +107,15 @@ impl World {
     fn new(opts: &SimOptions) -> World {
         let cfg = &opts.config;
         World {
-            ls: Lockstep::new(opts.arena.clone(), LockstepOptions { seed: opts.seed, ..LockstepOptions::default() }),
+            ls: Lockstep::new(
+                opts.arena.clone(),
+                LockstepOptions {
+                    seed: opts.seed,
+                    wind_mean_m_s: nalgebra::Vector3::new(opts.wind_mean_m_s[0], opts.wind_mean_m_s[1], 0.0),
+                    gust_sigma_m_s: opts.gust_sigma_m_s,
+                    ..LockstepOptions::default()
+                },
+            ),
             link: Px4Link::new(cfg.link.clone()),
             midas: MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(opts.seed)),
             obstacles: ObstacleDetector { mask: cfg.avoidance.mask, decision: cfg.avoidance.decision },
@@ -110,11 +129,12 @@ impl World {
     }
 }
 
-/// The run's threads, one per core (at most four): the control step and the renderer's
+/// The run's threads, `threads` or one per core (at most four): the control step and the renderer's
 /// bands are tasks of this pool, so a thread done with one takes the other's work and no
 /// third thread competes for the cores.
-fn lockstep_pool() -> Result<rayon::ThreadPool> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+fn lockstep_pool(threads: usize) -> Result<rayon::ThreadPool> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()).min(4);
+    let threads = if threads == 0 { cores } else { threads };
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .thread_name(|i| format!("lockstep-{i}"))
@@ -166,6 +186,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let mut world = World::new(opts);
     let mut camera =
         SimCamera::new(opts.intrinsics.clone(), &opts.arena, cfg.camera.mount(), Stream::Camera.seed(opts.seed));
+    camera.noise_sigma = opts.noise_sigma;
     let mut perception = Perception::new(cfg, opts.intrinsics.clone())?;
     let params = SupervisorParams {
         runtime: cfg.runtime.clone(),
@@ -181,7 +202,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     }
     // When the setpoint of frame k leaves after frame k + 1 is taken, the two run at once.
     let overlap = opts.processing_latency_s >= period - 1e-9;
-    let pool = lockstep_pool()?;
+    let pool = lockstep_pool(opts.threads)?;
     let mut st = LoopState::default();
     let mut frame = pool.install(|| CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).capture(&mut camera));
     loop {
@@ -261,7 +282,7 @@ fn perceive(
     }
     st.last_frame_s = Some(t);
     let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
-    if st.frames % world.depth_every == 0 && !depth_stalled {
+    if st.frames.is_multiple_of(world.depth_every) && !depth_stalled {
         let map = world.midas.map(&frame.depth);
         world.pending_depth.push((t + world.depth_latency_s, world.obstacles.report(&map, t)));
     }

@@ -234,7 +234,7 @@ fn full_mission_through_two_gates() {
     assert!(servo.error_norm > 0.1);
     let sp = far.setpoint.expect("sp");
     assert!(sp.forward_m_s > 0.0, "a small tag means fly closer: {sp:?}");
-    assert!(sp.right_m_s < 0.0 || sp.yaw_rate_rad_s < 0.0, "tag on the left means go left: {sp:?}");
+    assert!(sp.right_m_s < 0.0, "tag on the left means go left: {sp:?}");
     assert!(outs.iter().any(|o| o.requests.contains(&VehicleRequest::Land)));
     // Climb, forward and descent command the right axes.
     assert!(outs[8].setpoint.expect("sp").down_m_s < 0.0);
