@@ -8,8 +8,8 @@ use common::kinematic::{KinematicCamera, Sample, fly};
 
 use crate::cli::{IbvsDemoArgs, InteractionArg};
 
-/// Runs the demo and returns the text to print.
-pub fn run(a: &IbvsDemoArgs) -> Result<String> {
+/// Checks the arguments' ranges; the error names the flag.
+fn check(a: &IbvsDemoArgs) -> Result<()> {
     for (name, v, lo, hi) in [
         ("--distance-m", a.distance_m, 0.3, 20.0),
         ("--tag-size-m", a.tag_size_m, 0.01, 5.0),
@@ -23,6 +23,31 @@ pub fn run(a: &IbvsDemoArgs) -> Result<String> {
             bail!("{name} = {v} is out of range; use a value between {lo} and {hi}");
         }
     }
+    Ok(())
+}
+
+/// One row of the table.
+fn row(out: &mut String, s: &Sample) {
+    let _ = writeln!(
+        out,
+        "{:>6.2} {:>8.4} | {:>+8.4} {:>+8.4} {:>+8.4} {:>+8.4} | {:>+7.3} {:>+7.3} {:>+7.3} {:>+8.3}{}",
+        s.time_s,
+        s.error_norm,
+        s.error[0],
+        s.error[1],
+        s.error[2],
+        s.error[3],
+        s.twist.vz_m_s,
+        s.twist.vx_m_s,
+        s.twist.vy_m_s,
+        s.twist.wy_rad_s,
+        if s.saturated { "  (saturated)" } else { "" }
+    );
+}
+
+/// Runs the demo and returns the text to print.
+pub fn run(a: &IbvsDemoArgs) -> Result<String> {
+    check(a)?;
     let interaction = match a.interaction {
         InteractionArg::Current => InteractionModel::Current,
         InteractionArg::Desired => InteractionModel::Desired,
@@ -62,23 +87,6 @@ pub fn run(a: &IbvsDemoArgs) -> Result<String> {
         "t_s", "|e|", "e_xn", "e_yn", "e_an", "e_yaw", "fwd", "right", "down", "yaw_r/s"
     );
     let every = (a.every_s / dt).round().max(1.0) as usize;
-    let row = |out: &mut String, s: &Sample| {
-        let _ = writeln!(
-            out,
-            "{:>6.2} {:>8.4} | {:>+8.4} {:>+8.4} {:>+8.4} {:>+8.4} | {:>+7.3} {:>+7.3} {:>+7.3} {:>+8.3}{}",
-            s.time_s,
-            s.error_norm,
-            s.error[0],
-            s.error[1],
-            s.error[2],
-            s.error[3],
-            s.twist.vz_m_s,
-            s.twist.vx_m_s,
-            s.twist.vy_m_s,
-            s.twist.wy_rad_s,
-            if s.saturated { "  (saturated)" } else { "" }
-        );
-    };
     for s in samples.iter().step_by(every) {
         row(&mut out, s);
     }

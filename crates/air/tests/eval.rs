@@ -99,6 +99,7 @@ fn gnu_parallel_shards_merge_to_the_unsharded_results() {
     let status = Command::new("bash")
         .args([script, &b.dir.arg("cases"), &out.path().display().to_string(), "2"])
         .env("AIR", AIR)
+        .env("RUNS", b.dir.join("runs"))
         .output()
         .expect("bash");
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));

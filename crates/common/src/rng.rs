@@ -15,6 +15,8 @@ pub enum Stream {
     Wind,
     /// Random faults (dropped frames).
     Faults,
+    /// The draws of a generated arena (`air eval gen`).
+    Arena,
 }
 
 impl Stream {
@@ -26,6 +28,7 @@ impl Stream {
                 Stream::Depth => 0xDE,
                 Stream::Wind => 0x57_1D,
                 Stream::Faults => 0xFA_17,
+                Stream::Arena => 0xA7E4_A5EE_D000_0000,
             }
     }
 }

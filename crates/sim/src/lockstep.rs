@@ -136,7 +136,8 @@ pub struct Lockstep {
 impl Lockstep {
     pub fn new(arena: Arena, options: LockstepOptions) -> Lockstep {
         let mut px4 = Px4Sim::new(arena, options.vehicle.clone(), options.px4.clone());
-        px4.vehicle.wind = Wind::new(options.wind_mean_m_s, options.gust_sigma_m_s, 2.0, options.seed ^ 0x57_1D);
+        px4.vehicle.wind =
+            Wind::new(options.wind_mean_m_s, options.gust_sigma_m_s, 2.0, common::rng::Stream::Wind.seed(options.seed));
         Lockstep {
             px4,
             companion: MavHeader { system_id: 1, component_id: 191, sequence: 0 },

@@ -280,7 +280,7 @@ fn mission(c: &Course) -> Config {
 
 /// The case of seed `seed`: the first flyable draw.
 pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, String> {
-    let mut rng = SplitMix64::new(seed ^ 0xA7E4_A5EE_D000_0000);
+    let mut rng = SplitMix64::new(common::rng::Stream::Arena.seed(seed));
     let mut why = std::collections::BTreeMap::new();
     for _ in 0..ATTEMPTS {
         let c = course(&mut rng, spec);
