@@ -62,12 +62,12 @@ fn ibvs_alone() -> &'static Flight {
 
 fn heartbeat_lost() -> &'static Flight {
     static F: OnceLock<Flight> = OnceLock::new();
-    F.get_or_init(|| Flight::fly("heartbeat", &["--fault", "px4-heartbeat@12+5"]))
+    F.get_or_init(|| Flight::fly("heartbeat", &["--fault", "px4-heartbeat@1+5"]))
 }
 
 fn camera_stalled() -> &'static Flight {
     static F: OnceLock<Flight> = OnceLock::new();
-    F.get_or_init(|| Flight::fly("camera", &["--fault", "camera-stall@12+2"]))
+    F.get_or_init(|| Flight::fly("camera", &["--fault", "camera-stall@4+2"]))
 }
 
 #[test]
@@ -161,6 +161,6 @@ fn a_camera_stall_is_in_the_event_log() {
 
 #[test]
 fn a_camera_gap_under_the_limit_changes_nothing() {
-    let s = Flight::fly("camera-short", &["--fault", "camera-stall@12+0.3"]).summary;
+    let s = Flight::fly("camera-short", &["--fault", "camera-stall@4+0.3"]).summary;
     assert_eq!(s["outcome"], "completed", "{s}");
 }

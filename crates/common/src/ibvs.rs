@@ -315,32 +315,49 @@ impl IbvsController {
     }
 }
 
-/// Declares convergence once the error norm has stayed under a threshold for a hold time.
+/// Declares convergence once the error norm, averaged over the last hold time, is under a
+/// threshold and no sample in that window is above three times it. Averaging keeps the
+/// measurement noise of a small or distant tag (a few pixels of corner jitter move the
+/// area and yaw features by a few hundredths) from holding the vehicle in front of a gate
+/// forever, while a real transient (a spike, or a servo still closing in) still restarts
+/// the wait until it has left the window.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConvergenceMonitor {
     threshold: f64,
     hold_s: f64,
-    below_since: Option<f64>,
+    /// When the current run of samples began (since the last reset).
+    since_s: Option<f64>,
+    /// The samples of the last `hold_s`: (time, error norm).
+    window: std::collections::VecDeque<(f64, f64)>,
 }
+
+/// A sample above this many thresholds keeps the window from counting as converged.
+const SPIKE_FACTOR: f64 = 3.0;
 
 impl ConvergenceMonitor {
     pub fn new(threshold: f64, hold_s: f64) -> ConvergenceMonitor {
-        ConvergenceMonitor { threshold, hold_s, below_since: None }
+        ConvergenceMonitor { threshold, hold_s, since_s: None, window: std::collections::VecDeque::new() }
     }
 
     /// Feeds one error norm at time `now_s`; true once converged.
     pub fn update(&mut self, now_s: f64, error_norm: f64) -> bool {
-        if error_norm < self.threshold {
-            let since = *self.below_since.get_or_insert(now_s);
-            now_s - since >= self.hold_s
-        } else {
-            self.below_since = None;
-            false
+        let since = *self.since_s.get_or_insert(now_s);
+        self.window.push_back((now_s, error_norm));
+        while self.window.front().is_some_and(|(t, _)| *t < now_s - self.hold_s - 1e-9) {
+            self.window.pop_front();
         }
+        if now_s - since < self.hold_s - 1e-9 {
+            return false;
+        }
+        let n = self.window.len() as f64;
+        let mean = self.window.iter().map(|(_, e)| e).sum::<f64>() / n;
+        let spike = self.window.iter().any(|(_, e)| *e > SPIKE_FACTOR * self.threshold);
+        mean < self.threshold && !spike
     }
 
     pub fn reset(&mut self) {
-        self.below_since = None;
+        self.since_s = None;
+        self.window.clear();
     }
 }
 
@@ -444,6 +461,22 @@ mod tests {
         assert!(!m.update(1.0, 0.01));
         assert!(!m.update(1.9, 0.01));
         assert!(m.update(2.0, 0.01));
+    }
+
+    #[test]
+    fn noise_around_the_goal_converges_on_its_mean() {
+        let mut m = ConvergenceMonitor::new(0.05, 1.0);
+        // Jitter of a small tag at its goal: above the threshold every third frame.
+        let noisy = |k: u32| if k % 3 == 0 { 0.08 } else { 0.02 };
+        let done = (0..31).map(|k| m.update(f64::from(k) / 30.0, noisy(k))).last();
+        assert_eq!(done, Some(true));
+    }
+
+    #[test]
+    fn an_error_still_closing_in_does_not_converge() {
+        let mut m = ConvergenceMonitor::new(0.05, 1.0);
+        let done = (0..31).map(|k| m.update(f64::from(k) / 30.0, 0.3 - 0.005 * f64::from(k))).any(|c| c);
+        assert!(!done);
     }
 
     fn random_start(rng: &mut SplitMix64) -> KinematicCamera {
