@@ -467,7 +467,7 @@ mod tests {
     fn noise_around_the_goal_converges_on_its_mean() {
         let mut m = ConvergenceMonitor::new(0.05, 1.0);
         // Jitter of a small tag at its goal: above the threshold every third frame.
-        let noisy = |k: u32| if k % 3 == 0 { 0.08 } else { 0.02 };
+        let noisy = |k: u32| if k.is_multiple_of(3) { 0.08 } else { 0.02 };
         let done = (0..31).map(|k| m.update(f64::from(k) / 30.0, noisy(k))).last();
         assert_eq!(done, Some(true));
     }
@@ -475,7 +475,7 @@ mod tests {
     #[test]
     fn an_error_still_closing_in_does_not_converge() {
         let mut m = ConvergenceMonitor::new(0.05, 1.0);
-        let done = (0..31).map(|k| m.update(f64::from(k) / 30.0, 0.3 - 0.005 * f64::from(k))).any(|c| c);
+        let done = (0..31).any(|k| m.update(f64::from(k) / 30.0, 0.3 - 0.005 * f64::from(k)));
         assert!(!done);
     }
 
