@@ -235,17 +235,7 @@ pub struct Config {
 impl Default for Config {
     /// The paper's experiment: tag 0 on gate 1, then tag 1 on gate 2 found by turning left.
     fn default() -> Self {
-        let gate = |tag_id, search| GatePlan {
-            tag_id,
-            tag_size_m: 0.16,
-            z_star_m: 1.2,
-            a_star: None,
-            xg_star: 0.0,
-            yg_star: 0.0,
-            climb_m: 0.6,
-            pass_distance_m: 2.2,
-            search,
-        };
+        let gate = |tag_id, search| GatePlan::standard(tag_id, 0.16, search);
         Config {
             camera: CameraSection::default(),
             ibvs: IbvsParams::default(),

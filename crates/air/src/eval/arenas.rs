@@ -259,22 +259,8 @@ fn room(c: &Course, cylinders: &[Cylinder]) -> Room {
 /// The mission a person would write for the course.
 fn mission(c: &Course) -> Config {
     let mut cfg = Config::default();
-    cfg.mission.gates = c
-        .gates
-        .iter()
-        .zip(&c.hints)
-        .map(|(g, hint)| GatePlan {
-            tag_id: g.tag.id,
-            tag_size_m: g.tag.size_m,
-            z_star_m: 1.2,
-            a_star: None,
-            xg_star: 0.0,
-            yg_star: 0.0,
-            climb_m: 0.6,
-            pass_distance_m: 2.2,
-            search: *hint,
-        })
-        .collect();
+    cfg.mission.gates =
+        c.gates.iter().zip(&c.hints).map(|(g, hint)| GatePlan::standard(g.tag.id, g.tag.size_m, *hint)).collect();
     cfg
 }
 

@@ -45,6 +45,22 @@ pub struct GatePlan {
 }
 
 impl GatePlan {
+    /// A gate of the paper's kind: stop 1.2 m in front of the tag, centred, then climb
+    /// 0.6 m and fly 2.2 m through.
+    pub fn standard(tag_id: u32, tag_size_m: f64, search: SearchHint) -> GatePlan {
+        GatePlan {
+            tag_id,
+            tag_size_m,
+            z_star_m: 1.2,
+            a_star: None,
+            xg_star: 0.0,
+            yg_star: 0.0,
+            climb_m: 0.6,
+            pass_distance_m: 2.2,
+            search,
+        }
+    }
+
     pub fn desired(&self) -> DesiredFeatures {
         let square = DesiredFeatures::facing(self.tag_size_m, self.z_star_m);
         DesiredFeatures {
