@@ -7,18 +7,8 @@ use crate::ibvs::IbvsParams;
 use crate::mission::{GatePlan, MissionParams, Outcome, SearchHint, VehicleRequest};
 
 fn mission() -> Mission {
-    let gate = GatePlan {
-        tag_id: 0,
-        tag_size_m: 0.16,
-        z_star_m: 1.0,
-        a_star: None,
-        xg_star: 0.0,
-        yg_star: 0.0,
-        climb_m: 0.5,
-        pass_distance_m: 1.0,
-        search: SearchHint::Left,
-    };
-    let p = MissionParams { gates: vec![gate], ..MissionParams::default() };
+    // The gate's geometry does not matter to the supervisor's rules.
+    let p = MissionParams { gates: vec![GatePlan::standard(0, 0.16, SearchHint::Left)], ..MissionParams::default() };
     Mission::new(p, IbvsParams::default(), DecisionParams::default(), ManoeuvreParams::default(), true)
         .expect("mission")
 }
