@@ -355,6 +355,8 @@ impl Config {
         c.range(m.converge_hold_s, 0.0, 60.0, "mission.converge_hold_s", "s")?;
         c.positive(m.arming_timeout_s, 120.0, "mission.arming_timeout_s", "s")?;
         c.range(m.avoid_beyond_tag_m, 0.0, 50.0, "mission.avoid_beyond_tag_m", "m")?;
+        c.range(m.search_centre_xg, 0.0, 2.0, "mission.search_centre_xg", "(normalized)")?;
+        c.range(m.motion_in_view_rad, 0.0, std::f64::consts::FRAC_PI_2, "mission.motion_in_view_rad", "rad")?;
         c.that(!m.gates.is_empty(), "mission.gates", "is empty", "add at least one [[mission.gates]] table")?;
         let mut seen = std::collections::BTreeSet::new();
         for (i, g) in m.gates.iter().enumerate() {

@@ -27,6 +27,12 @@ impl Mission {
         input.tags.iter().find(|t| t.id == id)
     }
 
+    /// How far right of its goal position the tag's centroid is, normalized units.
+    fn off_centre(&self, gate: usize, tag: &TagObservation) -> Option<f64> {
+        let desired = self.params.gates[gate].desired();
+        crate::ibvs::features(&tag.corners, &desired).ok().map(|f| f.xg - desired.xg_star)
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub(super) fn search(
         &mut self,
@@ -38,9 +44,22 @@ impl Mission {
         since_s: f64,
         progress: f64,
     ) -> BodyVelocitySetpoint {
-        if self.visible(gate, input).is_some() {
-            self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
-            return self.track(now_s, input, gate, now_s);
+        if let Some(tag) = self.visible(gate, input) {
+            // Off-centre: keep turning toward it (the turn still counts toward the search).
+            match self.off_centre(gate, tag) {
+                Some(dx) if self.params.search_centre_xg > 0.0 && dx.abs() > self.params.search_centre_xg => {
+                    let rate = self.params.search_yaw_rate_rad_s;
+                    let sp = yaw((CENTRE_GAIN_RAD_S * dx).clamp(-rate, rate));
+                    self.last_xg = Some(dx);
+                    let progress = progress + sp.yaw_rate_rad_s.abs() * dt;
+                    self.state = MissionState::Search { gate, phase, since_s, progress };
+                    return sp;
+                }
+                _ => {
+                    self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
+                    return self.track(now_s, input, gate, now_s);
+                }
+            }
         }
         if now_s - since_s > self.params.search_timeout_s {
             let reason = format!(
@@ -129,7 +148,13 @@ impl Mission {
             );
             return self.pass(now_s, input.vehicle, gate, PassPhase::Climb, now_s, start_altitude_m);
         }
-        servo.twist.into()
+        let mut sp: BodyVelocitySetpoint = servo.twist.into();
+        if self.avoidance_enabled && far_enough {
+            // Keep the motion where the depth network looks.
+            let lateral = self.params.motion_in_view_rad.tan() * sp.forward_m_s.max(0.0);
+            sp.right_m_s = sp.right_m_s.clamp(-lateral, lateral);
+        }
+        sp
     }
 
     pub(super) fn avoid(&mut self, now_s: f64, gate: usize) -> BodyVelocitySetpoint {
@@ -200,6 +225,10 @@ impl Mission {
         }
     }
 }
+
+/// Yaw rate per normalized unit of centroid offset while a search centres a found tag,
+/// rad/s (an offset of 0.5, near the image edge, turns at the search rate or more).
+const CENTRE_GAIN_RAD_S: f64 = 1.5;
 
 fn yaw(rate: f64) -> BodyVelocitySetpoint {
     BodyVelocitySetpoint { yaw_rate_rad_s: rate, ..BodyVelocitySetpoint::HOLD }

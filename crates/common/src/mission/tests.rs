@@ -33,8 +33,10 @@ enum View {
     Nothing,
     /// Tag `id` exactly at its goal (converged).
     AtGoal(u32),
-    /// Tag `id` small and off to the left: far away, not converged.
+    /// Tag `id` small and a little left of centre: far away, not converged.
     FarLeft(u32),
+    /// Tag `id` small, at the image's left edge.
+    AtLeftEdge(u32),
 }
 
 impl View {
@@ -44,7 +46,11 @@ impl View {
             View::Nothing => vec![],
             View::AtGoal(id) => vec![TagObservation { id, corners: goal.corners() }],
             View::FarLeft(id) => {
-                let far = DesiredFeatures { a_star: goal.a_star / 9.0, xg_star: -0.2, ..goal };
+                let far = DesiredFeatures { a_star: goal.a_star / 9.0, xg_star: -0.1, ..goal };
+                vec![TagObservation { id, corners: far.corners() }]
+            }
+            View::AtLeftEdge(id) => {
+                let far = DesiredFeatures { a_star: goal.a_star / 9.0, xg_star: -0.5, ..goal };
                 vec![TagObservation { id, corners: far.corners() }]
             }
         }
@@ -392,4 +398,42 @@ fn arm_on_the_ground_then_start_and_kill_from_the_air() {
     let out = m.step(2.3, &StepInput { vehicle: VehicleState::default(), tags: &[], obstacle: None });
     assert!(out.setpoint.is_none() && out.requests.is_empty(), "a killed mission commands nothing");
     assert!(m.command(2.4, OperatorCommand::Kill).is_ok(), "kill is idempotent");
+}
+
+#[test]
+fn a_tag_found_at_the_edge_is_turned_to_before_servoing() {
+    let mut rows = to_search();
+    rows.extend([
+        (2.1, step(FLY, 1.0, View::AtLeftEdge(0)), "search"),
+        (2.2, step(FLY, 1.0, View::AtLeftEdge(0)), "search"),
+        (2.3, step(FLY, 1.0, View::FarLeft(0)), "track"),
+    ]);
+    let (_, outs) = run(mission_with(params(), true), &rows);
+    let turn = outs[4].setpoint.expect("setpoint");
+    assert!(turn.yaw_rate_rad_s < 0.0, "the tag is left: turn left, {turn:?}");
+    assert_eq!((turn.forward_m_s, turn.right_m_s, turn.down_m_s), (0.0, 0.0, 0.0), "turn in place");
+    assert!(turn.yaw_rate_rad_s.abs() <= MissionParams::default().search_yaw_rate_rad_s + 1e-12);
+
+    // With centring off, the first sight tracks.
+    let p = MissionParams { search_centre_xg: 0.0, ..params() };
+    let mut rows = to_search();
+    rows.push((2.1, step(FLY, 1.0, View::AtLeftEdge(0)), "track"));
+    run(mission_with(p, true), &rows);
+}
+
+#[test]
+fn with_avoidance_far_servoing_moves_where_the_camera_looks() {
+    let mut rows = to_search();
+    let view = View::AtLeftEdge(0);
+    rows.extend([(2.1, step(FLY, 1.0, view), "track"), (2.2, step(FLY, 1.0, view), "track")]);
+    let cone = MissionParams::default().motion_in_view_rad;
+    let p = MissionParams { search_centre_xg: 0.0, ..params() };
+    let (_, with) = run(mission_with(p.clone(), true), &rows);
+    let (_, without) = run(mission_with(p, false), &rows);
+    let (a, b) =
+        (with.last().and_then(|o| o.setpoint).expect("sp"), without.last().and_then(|o| o.setpoint).expect("sp"));
+    assert!(a.forward_m_s > 0.0, "{a:?}");
+    assert!(a.right_m_s.abs() <= cone.tan() * a.forward_m_s + 1e-12, "inside the view: {a:?}");
+    assert!(b.right_m_s.abs() > cone.tan() * b.forward_m_s, "IBVS alone slides freely: {b:?}");
+    assert_eq!((a.forward_m_s, a.yaw_rate_rad_s), (b.forward_m_s, b.yaw_rate_rad_s));
 }

@@ -111,6 +111,14 @@ pub struct MissionParams {
     /// Avoidance acts only while the tracked tag is farther than this, metres (nearer,
     /// the gate itself fills the view).
     pub avoid_beyond_tag_m: f64,
+    /// A search that finds the tag keeps turning toward it until its centroid is within
+    /// this of the image centre (normalized units; 0 tracks at first sight). Servoing on a
+    /// tag first seen at the image edge slides the vehicle sideways, out of its own view.
+    pub search_centre_xg: f64,
+    /// With avoidance on and the tag farther than `avoid_beyond_tag_m`, the commanded
+    /// horizontal motion stays within this angle of the camera's axis, radians, so that the
+    /// depth network sees where the vehicle goes (π/2 leaves the servo's motion alone).
+    pub motion_in_view_rad: f64,
     #[serde(default)]
     pub failsafe: FailsafeAction,
     /// The gates, in order.
@@ -132,6 +140,8 @@ impl Default for MissionParams {
             converge_hold_s: 1.0,
             arming_timeout_s: 10.0,
             avoid_beyond_tag_m: 1.6,
+            search_centre_xg: 0.15,
+            motion_in_view_rad: 0.35,
             failsafe: FailsafeAction::Land,
             gates: Vec::new(),
         }
@@ -268,6 +278,13 @@ pub enum MissionState {
 }
 
 impl MissionState {
+    /// Whether a step in this state reads the frame's tags: only searching and tracking do
+    /// (every other leg flies on time, altitude or the avoidance manoeuvre), so a simulator
+    /// may leave the other frames undrawn without changing the flight.
+    pub fn reads_tags(&self) -> bool {
+        matches!(self, MissionState::Search { .. } | MissionState::Track { .. })
+    }
+
     /// A short name for displays and logs.
     pub fn name(&self) -> &'static str {
         match self {
