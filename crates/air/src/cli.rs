@@ -93,6 +93,11 @@ pub struct EvalRunArgs {
     /// Where the run folders go (default: runs/ beside the results file).
     #[arg(long, value_name = "DIR")]
     pub runs: Option<PathBuf>,
+    /// Draw every camera frame. By default a frame is drawn only when something reads its
+    /// pixels (the search, the tracking, the depth network): the flights are the same,
+    /// about twice as fast, and the telemetry lacks the detections no decision used.
+    #[arg(long)]
+    pub every_frame: bool,
 }
 
 #[cfg(feature = "sim")]

@@ -111,17 +111,19 @@ pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: boo
     Ok(Supervisor::new(params, mission, now_s))
 }
 
-/// One control step on a frame captured at `now_s`.
+/// One control step on a frame captured at `now_s` (`gray` is `None` when the frame's
+/// pixels were not drawn because the mission does not read them in its state).
 pub fn step(
     supervisor: &mut Supervisor,
     perception: &mut Perception,
     now_s: f64,
-    gray: GrayView,
+    gray: Option<GrayView>,
     link: (VehicleState, Tilt),
     obstacle: Option<&ObstacleReport>,
 ) -> StepResult {
     let (vehicle, tilt) = link;
-    let (detections, tags) = perception.perceive(gray, tilt);
+    // No image: a frame whose pixels no decision reads (see `MissionState::reads_tags`).
+    let (detections, tags) = gray.map_or_else(Default::default, |g| perception.perceive(g, tilt));
     let input = StepInput { vehicle, tags: &tags, obstacle };
     let output = supervisor.step(now_s, &input, obstacle.is_some());
     StepResult { detections, output }

@@ -292,6 +292,7 @@ mod eval_wiring {
                     out: a.out.clone(),
                     jobs: a.jobs.max(1),
                     runs_dir: runs,
+                    every_frame: a.every_frame,
                 };
                 let started = std::time::Instant::now();
                 let (flown, ok) = run_batch(&batch)?;

@@ -142,3 +142,56 @@ fn a_bad_results_line_names_the_file_and_line() {
     assert_eq!(code, 1);
     assert!(err.contains("r.jsonl:1: not a results line"), "{err}");
 }
+
+/// Drawing only the frames a decision reads flies the same flights as drawing all of them:
+/// the same results and the same trajectory, step by step.
+#[test]
+fn drawing_every_frame_flies_the_same_flights() {
+    let b = batch();
+    let dir = TempDir::new("eval-every-frame");
+    let (code, o, e) = run(
+        AIR,
+        &[
+            "eval",
+            "run",
+            &b.dir.arg("cases"),
+            "--every-frame",
+            "--out",
+            &dir.arg("all.jsonl"),
+            "--runs",
+            &dir.arg("runs"),
+        ],
+    );
+    assert_eq!(code, 0, "{o}{e}");
+    let without_dirs = |text: &str| {
+        let lines: Vec<String> = text
+            .lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).expect("json line");
+                v["run_dir"] = serde_json::Value::Null;
+                v.to_string()
+            })
+            .collect();
+        sorted(&lines.join("\n"))
+    };
+    let every = std::fs::read_to_string(dir.join("all.jsonl")).expect("results");
+    assert_eq!(without_dirs(&every), without_dirs(&b.unsharded));
+    // The trajectory (time, state, commands, truth) row by row.
+    let trajectory = |path: std::path::PathBuf| -> Vec<String> {
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+        let keep: Vec<usize> = header
+            .iter()
+            .enumerate()
+            .filter(|(_, h)| *h == &"time_s" || *h == &"state" || h.starts_with("cmd_") || h.starts_with("truth_"))
+            .map(|(i, _)| i)
+            .collect();
+        assert!(keep.len() >= 9, "{header:?}");
+        lines.map(|l| keep.iter().map(|&i| l.split(',').nth(i).unwrap_or("")).collect::<Vec<_>>().join(",")).collect()
+    };
+    for seed in 7..10 {
+        let name = format!("arena-{seed}-avoidance/telemetry.csv");
+        assert_eq!(trajectory(dir.join(&name)), trajectory(b.dir.join(&format!("runs/{name}"))), "{name}");
+    }
+}

@@ -48,6 +48,16 @@ pub struct Frame {
     pub depth: DepthImage,
     /// Ground-truth camera pose at capture.
     pub pose: CameraPose,
+    /// The sensor's state at capture (noise seed, exposure, blur), so that a frame exposed
+    /// without its pixels can be developed later into exactly the image it would have had.
+    pub effects: Effects,
+}
+
+impl Frame {
+    /// Whether the frame's pixels have not been drawn (see [`SimCamera::expose_at`]).
+    pub fn is_latent(&self) -> bool {
+        self.gray.is_empty()
+    }
 }
 
 impl SimCamera {
@@ -79,6 +89,22 @@ impl SimCamera {
         time_s: f64,
         sequence: u64,
     ) -> Frame {
+        let mut frame = self.expose_at(position, rpy, rates, time_s, sequence);
+        self.develop(&mut frame);
+        frame
+    }
+
+    /// Takes the frame as [`SimCamera::capture_at`] does (the sensor's state moves on the
+    /// same way) but leaves its pixels undrawn: a latent frame, for a caller that knows no
+    /// one will look at it, or that will [`SimCamera::develop`] it when someone does.
+    pub fn expose_at(
+        &mut self,
+        position: Vector3<f64>,
+        rpy: [f64; 3],
+        rates: Vector3<f64>,
+        time_s: f64,
+        sequence: u64,
+    ) -> Frame {
         let pose = CameraPose::from_body(position, rpy[0], rpy[1], rpy[2], &self.mount);
         // Body rates seen in the camera frame, for motion blur.
         let w_cam = self.mount.r_body_cam().transpose() * rates;
@@ -92,8 +118,15 @@ impl SimCamera {
             exposure_time_s: self.exposure_time_s,
             seed: self.rng.next_u64(),
         };
-        let (rgb, depth, gray) = self.renderer.render_with_luma(&pose, &fx);
-        Frame { time_s, sequence, rgb, gray, depth, pose }
+        let (rgb, depth) = (RgbImage::new(0, 0), DepthImage { width: 0, height: 0, data: Vec::new() });
+        Frame { time_s, sequence, rgb, gray: Vec::new(), depth, pose, effects: fx }
+    }
+
+    /// Draws a latent frame's pixels (a frame already drawn is left as it is).
+    pub fn develop(&self, frame: &mut Frame) {
+        if frame.is_latent() {
+            (frame.rgb, frame.depth, frame.gray) = self.renderer.render_with_luma(&frame.pose, &frame.effects);
+        }
     }
 }
 

@@ -196,8 +196,16 @@ fn gate_of(events: &str) -> String {
         .map_or_else(|| "before the first gate".into(), |g| format!("gate {g}"))
 }
 
-/// Flies one case; `out_dir` gets its run folder.
-pub fn fly(case_dir: &Path, case: &Case, avoidance: bool, out_dir: &Path, threads: usize) -> Result<ResultLine> {
+/// Flies one case; `out_dir` gets its run folder. `every_frame` draws the frames no
+/// decision reads too (see [`SimOptions::lazy_frames`]; the flight is the same).
+pub fn fly(
+    case_dir: &Path,
+    case: &Case,
+    avoidance: bool,
+    out_dir: &Path,
+    threads: usize,
+    every_frame: bool,
+) -> Result<ResultLine> {
     let read = |name: &str| {
         let p = case_dir.join(name);
         std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display())).map(|t| (t, p))
@@ -218,6 +226,7 @@ pub fn fly(case_dir: &Path, case: &Case, avoidance: bool, out_dir: &Path, thread
     opts.gust_sigma_m_s = case.gust_sigma_m_s;
     opts.noise_sigma = case.noise_sigma;
     opts.threads = threads;
+    opts.lazy_frames = !every_frame;
     let s = run_lockstep(&opts, |_| {})?;
     let events = std::fs::read_to_string(run_dir.join("events.log")).unwrap_or_default();
     Ok(ResultLine {
@@ -256,6 +265,8 @@ pub struct Batch {
     pub jobs: usize,
     /// Where the run folders go.
     pub runs_dir: PathBuf,
+    /// Draw every frame, also those no decision reads.
+    pub every_frame: bool,
 }
 
 /// The (arena, variant) pairs already in a results file, so a rerun resumes.
@@ -297,7 +308,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
                     let Some((dir, case)) = mine.get(k) else { break };
-                    match fly(dir, case, b.avoidance, &b.runs_dir, threads) {
+                    match fly(dir, case, b.avoidance, &b.runs_dir, threads, b.every_frame) {
                         Ok(line) => {
                             if line.completed() {
                                 ok.fetch_add(1, Ordering::Relaxed);

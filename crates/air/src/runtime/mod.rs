@@ -279,7 +279,7 @@ fn frame_step(
     };
     let gray = frame.gray();
     let view = GrayView { data: &gray, width: frame.width, height: frame.height };
-    let step = control::step(sup, perception, frame.time_s, view, (vehicle, tilt), obstacle.as_ref());
+    let step = control::step(sup, perception, frame.time_s, Some(view), (vehicle, tilt), obstacle.as_ref());
     let events = {
         let mut l = lock(&th.link);
         control::apply(&mut l, clock.now_s(), &step.output);

@@ -61,6 +61,11 @@ pub struct SimOptions {
     pub noise_sigma: f64,
     /// Threads of the run's pool (0: one per core, at most four).
     pub threads: usize,
+    /// Draw a frame only when something reads its pixels: the mission's search and
+    /// tracking (the only states whose decisions read tags) and the depth network's
+    /// frames. The flight is the same as with every frame drawn (a test flies both); only
+    /// the telemetry's detections of frames no one looked at are missing. For batches.
+    pub lazy_frames: bool,
 }
 
 impl SimOptions {
@@ -81,6 +86,7 @@ impl SimOptions {
             gust_sigma_m_s: LockstepOptions::default().gust_sigma_m_s,
             noise_sigma: 2.0,
             threads: 0,
+            lazy_frames: false,
         }
     }
 }
@@ -173,8 +179,13 @@ impl CaptureJob {
         }
     }
 
-    fn capture(self, camera: &mut SimCamera) -> Frame {
-        camera.capture_at(self.position, self.rpy, self.rates, self.time_s, self.sequence)
+    /// The frame, drawn when `draw`, otherwise latent.
+    fn capture(self, camera: &mut SimCamera, draw: bool) -> Frame {
+        let mut frame = camera.expose_at(self.position, self.rpy, self.rates, self.time_s, self.sequence);
+        if draw {
+            camera.develop(&mut frame);
+        }
+        frame
     }
 }
 
@@ -204,7 +215,12 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let overlap = opts.processing_latency_s >= period - 1e-9;
     let pool = lockstep_pool(opts.threads)?;
     let mut st = LoopState::default();
-    let mut frame = pool.install(|| CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).capture(&mut camera));
+    // Whether frame k's pixels will be read, as far as is known before it is consumed.
+    let depth_every = world.depth_every;
+    let drawn = |k: u64, sup: &Supervisor| {
+        !opts.lazy_frames || k.is_multiple_of(depth_every) || sup.mission().state().reads_tags()
+    };
+    let mut frame = pool.install(|| CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).capture(&mut camera, drawn(0, &sup)));
     loop {
         let t = st.frames as f64 * period;
         let since_takeoff = sup.takeoff_s().map(|s| t - s);
@@ -215,9 +231,14 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             world.outbox.push_back((t + opts.processing_latency_s, o));
         }
         out.notes(sup.take_notes())?;
+        if frame.is_latent() && drawn(st.frames, &sup) {
+            // Drawn late: the mission entered a state that reads tags since the frame was taken.
+            pool.install(|| camera.develop(&mut frame));
+        }
         let delivered = deliver(&mut world, &mut frame, since_takeoff);
         // What the autopilot has reported by the time of this frame.
         let reported = (world.link.vehicle_state(), world.link.tilt());
+        let draw = drawn(st.frames + 1, &sup);
         let mut step = |world: &mut World, frame: &Frame| {
             let ctx = Step { t, reported, delivered, since_takeoff };
             perceive(world, &mut sup, &mut perception, &mut st, frame, &ctx)
@@ -225,7 +246,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         let (output, next_frame) = if overlap {
             fly_frame(&mut world, t, period, since_takeoff);
             let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
-            pool.join(|| step(&mut world, &frame), || job.capture(&mut camera))
+            pool.join(|| step(&mut world, &frame), || job.capture(&mut camera, draw))
         } else {
             let output = step(&mut world, &frame);
             if let Some((_, o)) = &output {
@@ -233,7 +254,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             }
             fly_frame(&mut world, t, period, since_takeoff);
             let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
-            (output, pool.install(|| job.capture(&mut camera)))
+            (output, pool.install(|| job.capture(&mut camera, draw)))
         };
         if let Some((mut row, o)) = output {
             if overlap {
@@ -294,7 +315,11 @@ fn perceive(
         r
     });
     let t0 = Instant::now();
-    let view = GrayView { data: &frame.gray, width: frame.rgb.width, height: frame.rgb.height };
+    let view = (!frame.is_latent()).then_some(GrayView {
+        data: &frame.gray,
+        width: frame.rgb.width,
+        height: frame.rgb.height,
+    });
     let step = control::step(sup, perception, t, view, ctx.reported, obstacle.as_ref());
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
