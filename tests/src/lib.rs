@@ -8,6 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+pub mod flight;
+
 /// A folder under the system's temporary folder, unique to this process and `name`,
 /// removed with everything in it when dropped (pass or fail).
 #[derive(Debug)]

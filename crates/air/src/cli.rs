@@ -98,6 +98,12 @@ pub struct EvalRunArgs {
     /// about twice as fast, and the telemetry lacks the detections no decision used.
     #[arg(long)]
     pub every_frame: bool,
+    /// The fault matrix: fly every arena once per fault of this TOML list
+    /// (`faults = ["px4-heartbeat@10+5", "gust=1@15+2"]`, each entry KIND@T[+D] as for
+    /// `air sim --fault`); each result line names its fault, and the report gets a section
+    /// of rates by fault kind and onset.
+    #[arg(long, value_name = "FILE")]
+    pub fault_matrix: Option<PathBuf>,
 }
 
 #[cfg(feature = "sim")]
@@ -204,9 +210,14 @@ pub struct SimArgs {
     pub max_time_s: f64,
     /// Inject a fault, KIND@T[+D]: at T seconds after takeoff, for D seconds (default: to
     /// the end). Repeatable. Kinds: px4-link, px4-heartbeat, camera-stall, frame-drop=P,
-    /// camera-black, depth-stall, pilot-takeover. Lockstep only.
+    /// camera-black, depth-stall, depth-garbage, tag-occlusion=ID, pilot-takeover, gust=N,
+    /// battery-low (the README's fault table). Lockstep only.
     #[arg(long, value_name = "KIND@T[+D]", requires = "lockstep")]
     pub fault: Vec<sim::faults::Fault>,
+    /// Faults from a TOML list, `faults = ["KIND@T[+D]", ...]`, all in this flight (with
+    /// any --fault). Lockstep only.
+    #[arg(long, value_name = "FILE", requires = "lockstep")]
+    pub faults: Option<PathBuf>,
     #[command(flatten)]
     pub ground: GroundArgs,
 }

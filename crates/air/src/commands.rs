@@ -183,7 +183,7 @@ pub fn depth(a: &DepthArgs) -> Result<String> {
     };
     let mask_params = MaskParams { threshold, ..MaskParams::default() };
     let detector = ObstacleDetector { mask: mask_params, decision: DecisionParams::default() };
-    let report = detector.report(&map, 0.0);
+    let report = detector.report(&map, 0.0).map_err(|e| anyhow::anyhow!("{}: {e}", a.image.display()))?;
     let (lo, hi) = aligned.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
     let span = (hi - lo).max(1e-6);
     let rgb: Vec<u8> = aligned.data.iter().flat_map(|v| colour((v - lo) / span)).collect();

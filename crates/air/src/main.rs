@@ -144,6 +144,13 @@ mod sim_wiring {
     use sim::faults::FaultPlan;
     use sim::lockstep::SimCamera;
 
+    /// A TOML fault list (`faults = [...]`); errors name the file and the entry.
+    pub fn read_fault_list(path: &Path) -> Result<FaultPlan> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read fault list {}", path.display()))?;
+        Ok(FaultPlan::from_toml_str(&text, &path.display().to_string())?)
+    }
+
     pub fn load_arena(path: Option<&Path>) -> Result<sim::arena::Arena> {
         match path {
             None => Ok(sim::arena::Arena::paper_default()),
@@ -208,6 +215,9 @@ mod sim_wiring {
             opts.max_time_s = a.max_time_s;
             opts.run_dir = Some(run_dir.clone());
             opts.faults = FaultPlan { faults: a.fault.clone() };
+            if let Some(file) = &a.faults {
+                opts.faults.faults.extend(read_fault_list(file)?.faults);
+            }
             let summary = run_lockstep(&opts, progress)?;
             return finish(&summary, &run_dir, a.summary_json.as_deref());
         }
@@ -293,6 +303,10 @@ mod eval_wiring {
                     jobs: a.jobs.max(1),
                     runs_dir: runs,
                     every_frame: a.every_frame,
+                    scenarios: match &a.fault_matrix {
+                        None => vec![None],
+                        Some(file) => crate::sim_wiring::read_fault_list(file)?.faults.into_iter().map(Some).collect(),
+                    },
                 };
                 let started = std::time::Instant::now();
                 let (flown, ok) = run_batch(&batch)?;

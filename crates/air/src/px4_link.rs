@@ -23,7 +23,7 @@ use common::mission::{VehicleRequest, VehicleState};
 
 pub use common::config::LinkSection as LinkParams;
 pub use groundlink::px4::COMPANION_COMPONENT;
-use groundlink::px4::{FORCE_DISARM, main_mode, main_of, sub_of, velocity_yaw_rate_mask};
+use groundlink::px4::{FORCE_DISARM, auto_mode, main_mode, main_of, sub_of, velocity_yaw_rate_mask};
 
 /// The companion computer's HEARTBEAT (ONBOARD_CONTROLLER, autopilot INVALID), on the PX4
 /// link and on the ground link alike.
@@ -91,6 +91,10 @@ pub struct Px4Link {
     events: Vec<LinkEvent>,
     heartbeat_lost: bool,
     was_offboard: bool,
+    /// A land was asked for and PX4 has neither acknowledged it nor been seen landing or
+    /// disarmed: when its heartbeat returns after a loss, the land is sent again (one asked
+    /// for during a link outage would otherwise time out and leave the vehicle hovering).
+    land_unconfirmed: bool,
     /// Setpoints sent (for rate checks and link statistics).
     pub setpoints_sent: u64,
 }
@@ -108,6 +112,7 @@ impl Px4Link {
             pending: Vec::new(),
             events: Vec::new(),
             heartbeat_lost: false,
+            land_unconfirmed: false,
             was_offboard: false,
             setpoints_sent: 0,
         }
@@ -153,6 +158,7 @@ impl Px4Link {
             VehicleRequest::StartOffboard => self.offboard_wanted = true,
             VehicleRequest::Land => {
                 self.offboard_wanted = false;
+                self.land_unconfirmed = true;
                 self.queue(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]);
             }
         }
@@ -195,9 +201,17 @@ impl Px4Link {
                     self.events.push(LinkEvent::LeftOffboard { main_mode: a.main_mode });
                 }
                 self.was_offboard = offboard;
+                let landing = a.main_mode == main_mode::AUTO && a.sub_mode == auto_mode::LAND;
+                let armed = a.armed;
+                if landing || !armed {
+                    self.land_unconfirmed = false;
+                }
                 if self.heartbeat_lost {
                     self.heartbeat_lost = false;
                     self.events.push(LinkEvent::HeartbeatRegained);
+                    if self.land_unconfirmed && !self.pending.iter().any(|p| p.command == MavCmd::MAV_CMD_NAV_LAND) {
+                        self.queue(MavCmd::MAV_CMD_NAV_LAND, [0.0; 7]);
+                    }
                 }
             }
             MavMessage::ATTITUDE(a) => {
@@ -218,6 +232,9 @@ impl Px4Link {
                 self.autopilot.battery_v = f64::from(s.voltage_battery) / 1000.0;
             }
             MavMessage::COMMAND_ACK(ack) => {
+                if ack.command == MavCmd::MAV_CMD_NAV_LAND && ack.result == MavResult::MAV_RESULT_ACCEPTED {
+                    self.land_unconfirmed = false;
+                }
                 if let Some(i) = self.pending.iter().position(|p| p.command == ack.command) {
                     let p = self.pending.remove(i);
                     if ack.result != MavResult::MAV_RESULT_ACCEPTED && ack.result != MavResult::MAV_RESULT_IN_PROGRESS {
@@ -463,6 +480,51 @@ mod tests {
         let ev = l.take_events();
         assert!(ev.iter().any(|e| matches!(e, LinkEvent::CommandTimedOut { .. })), "{ev:?}");
         assert!(ev.contains(&LinkEvent::HeartbeatLost), "{ev:?}");
+    }
+
+    #[test]
+    fn a_land_lost_in_a_link_outage_is_sent_again_when_the_link_returns() {
+        let mut l = Px4Link::new(LinkParams::default());
+        let armed_hold = |l: &Px4Link| match l.heartbeat_of_px4() {
+            MavMessage::HEARTBEAT(mut hb) => {
+                hb.base_mode = MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+                hb.custom_mode = (u32::from(auto_mode::LOITER) << 24) | (u32::from(main_mode::AUTO) << 16);
+                MavMessage::HEARTBEAT(hb)
+            }
+            m => m,
+        };
+        l.on_message(0.0, 1, &armed_hold(&l));
+        l.request(VehicleRequest::Land);
+        let lands = |msgs: Vec<MavMessage>| {
+            msgs.iter()
+                .filter(|m| matches!(m, MavMessage::COMMAND_LONG(c) if c.command == MavCmd::MAV_CMD_NAV_LAND))
+                .count()
+        };
+        // The link is down: three tries, then it times out.
+        let mut sent = 0;
+        for k in 0..500 {
+            sent += lands(l.poll(k as f64 * 0.01));
+        }
+        assert_eq!(sent, 3);
+        // PX4 is heard again, still armed and hovering: the land goes out again.
+        l.on_message(5.0, 1, &armed_hold(&l));
+        assert_eq!(lands(l.poll(5.0)), 1, "sent again once the heartbeat is back");
+        l.on_message(
+            5.1,
+            1,
+            &MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command: MavCmd::MAV_CMD_NAV_LAND,
+                result: MavResult::MAV_RESULT_ACCEPTED,
+            }),
+        );
+        // Accepted: a later outage does not send it again.
+        let mut later = 0;
+        for k in 0..500 {
+            later += lands(l.poll(5.2 + k as f64 * 0.01));
+        }
+        l.on_message(10.3, 1, &armed_hold(&l));
+        later += lands(l.poll(10.3));
+        assert_eq!(later, 0);
     }
 
     impl Px4Link {

@@ -41,6 +41,9 @@ pub struct Summary {
     /// The failsafes the supervisor raised, in order.
     #[serde(default)]
     pub failsafes: Vec<String>,
+    /// Depth maps refused whole for NaN or infinite values (no decision taken from them).
+    #[serde(default)]
+    pub depth_maps_rejected: u64,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub real_time_factor: f64,
@@ -60,6 +63,7 @@ pub struct LoopFigures<'a> {
     pub mode: &'a str,
     pub seed: u64,
     pub run_dir: Option<String>,
+    pub depth_maps_rejected: u64,
 }
 
 impl Summary {
@@ -82,6 +86,7 @@ impl Summary {
             depth_rate_hz: m.depth_results as f64 / f.run_time_s.max(1e-9),
             frames: m.frames,
             failsafes: m.failsafes.iter().map(|x| format!("{x:?}")).collect(),
+            depth_maps_rejected: f.depth_maps_rejected,
             sim_time_s: f.run_time_s,
             wall_time_s: f.wall_time_s,
             real_time_factor: f.run_time_s / f.wall_time_s.max(1e-9),

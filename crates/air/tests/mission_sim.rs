@@ -9,64 +9,34 @@
 
 use std::sync::OnceLock;
 
-use tests::{TempDir, run};
-
 const AIR: &str = env!("CARGO_BIN_EXE_air");
 
-/// One lockstep flight of seed 1 and what it left: the summary and the run folder.
-struct Flight {
-    summary: serde_json::Value,
-    dir: TempDir,
-}
+/// A lockstep flight of seed 1 in the default arena.
+struct Flight;
 
 impl Flight {
-    fn fly(name: &str, extra: &[&str]) -> Flight {
-        let dir = TempDir::new(&format!("mission-{name}"));
-        let (run_dir, json) = (dir.arg("run"), dir.arg("summary.json"));
-        let mut args = vec!["sim", "--lockstep", "--headless", "--seed", "1", "--run-dir", &run_dir];
-        args.extend(["--summary-json", &json]);
-        args.extend(extra);
-        let (code, out, err) = run(AIR, &args);
-        assert_eq!(code, 0, "{out}\n{err}");
-        let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary written");
-        Flight { summary: serde_json::from_str(&text).expect("summary JSON"), dir }
-    }
-
-    fn file(&self, name: &str) -> String {
-        std::fs::read_to_string(self.dir.join("run").join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
-    }
-
-    fn collisions(&self) -> usize {
-        self.summary["collisions"].as_array().map_or(usize::MAX, Vec::len)
-    }
-
-    /// The `offboard` column of telemetry.csv, row by row.
-    fn offboard(&self) -> Vec<bool> {
-        let csv = self.file("telemetry.csv");
-        let mut lines = csv.lines();
-        let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-        let col = header.iter().position(|h| *h == "offboard").expect("offboard column");
-        lines.map(|l| l.split(',').nth(col) == Some("1")).collect()
+    fn fly(name: &str, extra: &[&str]) -> tests::flight::Flight {
+        tests::flight::Flight::fly(AIR, name, extra)
     }
 }
 
-fn with_avoidance() -> &'static Flight {
-    static F: OnceLock<Flight> = OnceLock::new();
+fn with_avoidance() -> &'static tests::flight::Flight {
+    static F: OnceLock<tests::flight::Flight> = OnceLock::new();
     F.get_or_init(|| Flight::fly("avoid", &[]))
 }
 
-fn ibvs_alone() -> &'static Flight {
-    static F: OnceLock<Flight> = OnceLock::new();
+fn ibvs_alone() -> &'static tests::flight::Flight {
+    static F: OnceLock<tests::flight::Flight> = OnceLock::new();
     F.get_or_init(|| Flight::fly("no-avoid", &["--no-avoidance"]))
 }
 
-fn heartbeat_lost() -> &'static Flight {
-    static F: OnceLock<Flight> = OnceLock::new();
+fn heartbeat_lost() -> &'static tests::flight::Flight {
+    static F: OnceLock<tests::flight::Flight> = OnceLock::new();
     F.get_or_init(|| Flight::fly("heartbeat", &["--fault", "px4-heartbeat@1+5"]))
 }
 
-fn camera_stalled() -> &'static Flight {
-    static F: OnceLock<Flight> = OnceLock::new();
+fn camera_stalled() -> &'static tests::flight::Flight {
+    static F: OnceLock<tests::flight::Flight> = OnceLock::new();
     F.get_or_init(|| Flight::fly("camera", &["--fault", "camera-stall@4+2"]))
 }
 

@@ -32,7 +32,7 @@ fn decision(offset_right_m: Option<f64>, seed: u64) -> ObstacleSide {
     let mut midas = MidasLike::new(MidasLikeParams::default(), seed);
     let map = midas.map(&depth);
     let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
-    let r = det.report(&map, 0.0);
+    let r = det.report(&map, 0.0).expect("a simulated map is all numbers");
     eprintln!(
         "offset {offset_right_m:?}: {} white {:.3} centroid {:?}",
         r.side, r.analysis.white_fraction, r.analysis.centroid_px

@@ -152,6 +152,9 @@ pub struct RuntimeSection {
     /// No depth result for this long while a gate is being flown raises the failsafe
     /// ("depth stalled"), s, (0, 60].
     pub depth_stall_s: f64,
+    /// No depth result for this long while tracking a tag: hold still until depth returns
+    /// (servoing would fly toward what the camera can no longer judge), s, (0, depth_stall_s].
+    pub depth_hold_s: f64,
     /// The autopilot's HEARTBEAT missing this long raises the failsafe, s, (0, 30].
     pub heartbeat_timeout_s: f64,
     /// With autostart, the mission starts this long after the runtime started (and not
@@ -170,6 +173,7 @@ impl Default for RuntimeSection {
             camera_rate_hz: 30.0,
             camera_stall_s: 0.5,
             depth_stall_s: 3.0,
+            depth_hold_s: 1.0,
             heartbeat_timeout_s: 3.0,
             autostart_after_s: 3.0,
             end_after_crash_s: 1.0,
@@ -437,6 +441,7 @@ impl Config {
         c.positive(r.camera_rate_hz, 240.0, "runtime.camera_rate_hz", "Hz")?;
         c.positive(r.camera_stall_s, 10.0, "runtime.camera_stall_s", "s")?;
         c.positive(r.depth_stall_s, 60.0, "runtime.depth_stall_s", "s")?;
+        c.positive(r.depth_hold_s, r.depth_stall_s, "runtime.depth_hold_s", "s (at most depth_stall_s)")?;
         c.positive(r.heartbeat_timeout_s, 30.0, "runtime.heartbeat_timeout_s", "s")?;
         c.range(r.autostart_after_s, 0.0, 600.0, "runtime.autostart_after_s", "s")?;
         c.range(r.end_after_crash_s, 0.0, 30.0, "runtime.end_after_crash_s", "s")?;

@@ -150,6 +150,11 @@ impl Mission {
                 let outcome = if cmd == OperatorCommand::Abort { Outcome::Aborted } else { Outcome::LandedOnRequest };
                 match self.state {
                     MissionState::Land { .. } => Ok(()),
+                    // The pilot (or PX4's own failsafe) has the vehicle: nothing is sent.
+                    MissionState::Stopped { .. } => {
+                        self.transition(now_s, MissionState::Done { outcome });
+                        Ok(())
+                    }
                     MissionState::Idle | MissionState::Done { .. } if cmd == OperatorCommand::Abort => Ok(()),
                     MissionState::Idle | MissionState::Done { .. } => Err(Refused("not flying".into())),
                     MissionState::Arming { .. } => {

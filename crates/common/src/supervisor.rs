@@ -9,10 +9,12 @@
 //! | heartbeat failsafe | the autopilot's HEARTBEAT missing for `runtime.heartbeat_timeout_s` | mission failsafe (land or hold) |
 //! | camera failsafe | no new frame for `runtime.camera_stall_s` | mission failsafe; blind steps until frames return |
 //! | depth failsafe | depth expected, a gate being flown, no result for `runtime.depth_stall_s` | mission failsafe |
+//! | depth hold | depth expected, tracking a tag, no result for `runtime.depth_hold_s` | hold still (zero setpoint) until a result comes |
 //! | time limit | `max_time_s` after the start | abort (land); the run ends `runtime.land_grace_s` later at the latest |
 //! | crash | the simulator reports a collision | the run ends `runtime.end_after_crash_s` later |
 //! | interrupt | Ctrl-C | abort (land); ends at once when nothing flies |
 //! | end | the mission has an outcome | ends at once, or, with a ground station watching, after the vehicle has disarmed for 2 s (at most 15 s) |
+//! | stopped | PX4 left OFFBOARD (a pilot, or PX4's own failsafe) and no ground station watches | the run ends 5 s later, or once disarmed; nothing is sent to take control back |
 //! | takeoff and landing | the autopilot reports armed and in the air, then landed | the flight time between them |
 //!
 //! A failsafe, once raised, stays raised: the mission's own rule ignores every later
@@ -26,6 +28,9 @@ use crate::mission::{Mission, MissionOutput, MissionState, OperatorCommand, Refu
 const WATCHED_LINGER_MAX_S: f64 = 15.0;
 /// How long after disarming a watched mission keeps the links up, s.
 const WATCHED_AFTER_DISARM_S: f64 = 2.0;
+/// How long a stopped mission with no one watching keeps running (the pilot or PX4 has
+/// the vehicle; nothing is left for the companion to do), s.
+const STOPPED_LINGER_S: f64 = 5.0;
 
 /// What the supervisor is asked to do, besides the `[runtime]` limits.
 #[derive(Debug, Clone, PartialEq)]
@@ -142,6 +147,10 @@ pub struct Supervisor {
     disarmed_s: Option<f64>,
     raised: Vec<Failsafe>,
     camera_stalled: bool,
+    /// When the newest depth result arrived, as the last tick saw it.
+    last_depth_s: Option<f64>,
+    depth_holding: bool,
+    stopped_s: Option<f64>,
     frames: u64,
     depth_results: u64,
     notes: Vec<Note>,
@@ -166,6 +175,9 @@ impl Supervisor {
             disarmed_s: None,
             raised: Vec::new(),
             camera_stalled: false,
+            last_depth_s: None,
+            depth_holding: false,
+            stopped_s: None,
             frames: 0,
             depth_results: 0,
             notes: Vec::new(),
@@ -232,6 +244,7 @@ impl Supervisor {
     /// the camera is stalled (the mission steps blind, so it can still land and end).
     pub fn tick(&mut self, now_s: f64, seen: &Observed) -> Option<MissionOutput> {
         self.track_autopilot(now_s, seen);
+        self.last_depth_s = seen.last_depth_s;
         self.autostart(now_s);
         self.limits(now_s, seen);
         let raised = self.failsafe_rules(now_s, seen);
@@ -251,12 +264,35 @@ impl Supervisor {
     pub fn step(&mut self, now_s: f64, input: &StepInput, depth_result: bool) -> MissionOutput {
         self.frames += 1;
         self.depth_results += u64::from(depth_result);
-        let out = self.mission.step(now_s, input);
+        let mut out = self.mission.step(now_s, input);
         self.fan_out(&out);
+        self.depth_hold(now_s, depth_result, &mut out);
+        if matches!(self.mission.state(), MissionState::Stopped { .. }) {
+            self.stopped_s.get_or_insert(now_s);
+        } else {
+            self.stopped_s = None;
+        }
         if self.mission.outcome().is_some() && self.ended_s.is_none() {
             self.ended_s = Some(now_s);
         }
         out
+    }
+
+    /// While tracking with depth expected and none for `depth_hold_s`, the setpoint is
+    /// zero: the servo would fly toward what the depth network can no longer judge.
+    fn depth_hold(&mut self, now_s: f64, depth_result: bool, out: &mut MissionOutput) {
+        let late = !depth_result
+            && self.params.depth_expected
+            && matches!(self.mission.state(), MissionState::Track { .. })
+            && now_s - self.last_depth_s.unwrap_or(self.start_s) > self.params.runtime.depth_hold_s;
+        if late != self.depth_holding {
+            self.depth_holding = late;
+            let text = if late { "depth late: holding still while tracking" } else { "depth back: tracking resumes" };
+            self.note(now_s, NoteSource::Supervisor, text);
+        }
+        if late && out.setpoint.is_some() {
+            out.setpoint = Some(crate::frames::BodyVelocitySetpoint::HOLD);
+        }
     }
 
     fn fan_out(&mut self, out: &MissionOutput) {
@@ -385,6 +421,11 @@ impl Supervisor {
             return true;
         }
         if self.timed_out && now_s - self.start_s > self.params.max_time_s + r.land_grace_s {
+            return true;
+        }
+        let stopped_done = self.disarmed_s.is_some() || self.stopped_s.is_some_and(|t| now_s - t >= STOPPED_LINGER_S);
+        // (A crash has its own rule above: PX4 disarms on impact, which also stops the mission.)
+        if self.stopped_s.is_some() && !seen.watched && stopped_done && self.crash_s.is_none() {
             return true;
         }
         self.ended_s.is_some_and(|e| {

@@ -9,7 +9,15 @@
 //! | `frame-drop=P` | each frame is dropped with probability P in [0, 1] |
 //! | `camera-black` | frames arrive, all dark (the detector sees nothing, depth sees nothing near) |
 //! | `depth-stall` | no depth results reach the control loop |
+//! | `depth-garbage` | depth maps arrive with NaN and infinite values in them |
+//! | `tag-occlusion=ID` | tag ID is not rendered (its panel shows blank) |
 //! | `pilot-takeover` | the autopilot switches to POSCTL, as a pilot's mode switch would (at T; D is ignored) |
+//! | `gust=N` | a wind gust of N m/s (0..=5), across the vehicle's heading at its onset, from its left |
+//! | `battery-low` | the autopilot's battery drops to its critical level and PX4's failsafe lands (at T) |
+//! | `ground-link` | the ground station goes silent (nothing from it reaches `air`) |
+//!
+//! A batch takes its faults from a TOML list (see [`FaultPlan::from_toml_str`]):
+//! `faults = ["px4-heartbeat@20+5", "gust=1.5@12+3"]`.
 
 use std::fmt;
 use std::str::FromStr;
@@ -23,7 +31,12 @@ pub enum FaultKind {
     FrameDrop { probability: f64 },
     CameraBlack,
     DepthStall,
+    DepthGarbage,
+    TagOcclusion { id: u32 },
     PilotTakeover,
+    Gust { speed_m_s: f64 },
+    BatteryLow,
+    GroundLink,
 }
 
 /// One fault with its window, seconds after takeoff.
@@ -42,7 +55,8 @@ pub struct FaultParseError {
     pub reason: String,
 }
 
-const KINDS: &str = "px4-link, px4-heartbeat, camera-stall, frame-drop=P, camera-black, depth-stall, pilot-takeover";
+const KINDS: &str = "px4-link, px4-heartbeat, camera-stall, frame-drop=P, camera-black, depth-stall, \
+     depth-garbage, tag-occlusion=ID, pilot-takeover, gust=N, battery-low, ground-link";
 
 impl FromStr for Fault {
     type Err = FaultParseError;
@@ -54,13 +68,15 @@ impl FromStr for Fault {
             Some((a, d)) => (a, Some(d)),
             None => (when, None),
         };
-        let seconds = |s: &str, what: &str| -> Result<f64, FaultParseError> {
+        // A number in [lo, hi] (`what` names it in the error, `is` says what it must be).
+        let number = |s: &str, what: &str, lo: f64, hi: f64, is: &str| -> Result<f64, FaultParseError> {
             s.trim()
                 .parse::<f64>()
                 .ok()
-                .filter(|v| v.is_finite() && *v >= 0.0)
-                .ok_or_else(|| bad(&format!("{what} `{s}` is not a number of seconds >= 0")))
+                .filter(|v| v.is_finite() && (lo..=hi).contains(v))
+                .ok_or_else(|| bad(&format!("{what} `{s}` is not {is}")))
         };
+        let seconds = |s: &str, what: &str| number(s, what, 0.0, f64::MAX, "a number of seconds >= 0");
         let at_s = seconds(at, "T")?;
         let duration_s = duration.map(|d| seconds(d, "D")).transpose()?;
         let (name, value) = match kind.split_once('=') {
@@ -72,18 +88,25 @@ impl FromStr for Fault {
             ("px4-heartbeat", None) => FaultKind::Px4Heartbeat,
             ("camera-stall", None) => FaultKind::CameraStall,
             ("frame-drop", Some(p)) => {
-                let probability = p
-                    .trim()
-                    .parse::<f64>()
-                    .ok()
-                    .filter(|p| (0.0..=1.0).contains(p))
-                    .ok_or_else(|| bad(&format!("P `{p}` is not a probability in [0, 1]")))?;
-                FaultKind::FrameDrop { probability }
+                FaultKind::FrameDrop { probability: number(p, "P", 0.0, 1.0, "a probability in [0, 1]")? }
             }
             ("frame-drop", None) => return Err(bad("frame-drop needs =P")),
             ("camera-black", None) => FaultKind::CameraBlack,
             ("depth-stall", None) => FaultKind::DepthStall,
+            ("depth-garbage", None) => FaultKind::DepthGarbage,
+            ("tag-occlusion", Some(id)) => {
+                let n = number(id, "ID", 0.0, 586.0, "a tag36h11 id (0..=586)")?;
+                if n.fract() != 0.0 {
+                    return Err(bad(&format!("ID `{id}` is not a tag36h11 id (0..=586)")));
+                }
+                FaultKind::TagOcclusion { id: n as u32 }
+            }
+            ("tag-occlusion", None) => return Err(bad("tag-occlusion needs =ID, the tag's id")),
             ("pilot-takeover", None) => FaultKind::PilotTakeover,
+            ("gust", Some(n)) => FaultKind::Gust { speed_m_s: number(n, "N", 0.0, 5.0, "a wind speed in [0, 5] m/s")? },
+            ("gust", None) => return Err(bad("gust needs =N, its speed in m/s")),
+            ("battery-low", None) => FaultKind::BatteryLow,
+            ("ground-link", None) => FaultKind::GroundLink,
             (other, Some(_)) if KINDS.contains(other) => return Err(bad(&format!("{other} takes no value"))),
             (other, _) => return Err(bad(&format!("unknown kind `{other}`"))),
         };
@@ -100,7 +123,12 @@ impl fmt::Display for Fault {
             FaultKind::FrameDrop { probability } => write!(f, "frame-drop={probability}")?,
             FaultKind::CameraBlack => write!(f, "camera-black")?,
             FaultKind::DepthStall => write!(f, "depth-stall")?,
+            FaultKind::DepthGarbage => write!(f, "depth-garbage")?,
+            FaultKind::TagOcclusion { id } => write!(f, "tag-occlusion={id}")?,
             FaultKind::PilotTakeover => write!(f, "pilot-takeover")?,
+            FaultKind::Gust { speed_m_s } => write!(f, "gust={speed_m_s}")?,
+            FaultKind::BatteryLow => write!(f, "battery-low")?,
+            FaultKind::GroundLink => write!(f, "ground-link")?,
         }
         write!(f, "@{}", self.at_s)?;
         if let Some(d) = self.duration_s {
@@ -137,6 +165,36 @@ impl FaultPlan {
     pub fn is_empty(&self) -> bool {
         self.faults.is_empty()
     }
+
+    /// A list of faults from TOML, `faults = ["KIND@T[+D]", ...]`; `origin` names the file
+    /// in errors.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<FaultPlan, FaultListError> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct List {
+            faults: Vec<String>,
+        }
+        let list: List = toml::from_str(text)
+            .map_err(|e| FaultListError { origin: origin.into(), reason: e.message().to_string() })?;
+        let faults = list
+            .faults
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                f.parse::<Fault>()
+                    .map_err(|e| FaultListError { origin: origin.into(), reason: format!("faults[{i}]: {e}") })
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(FaultPlan { faults })
+    }
+}
+
+/// A fault list that does not parse.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{origin}: {reason}")]
+pub struct FaultListError {
+    pub origin: String,
+    pub reason: String,
 }
 
 #[cfg(test)]
@@ -177,6 +235,45 @@ mod tests {
         let f: Fault = "camera-stall@10+2".parse().expect("parses");
         let at = |t| f.active(Some(t));
         assert_eq!([at(9.9), at(10.0), at(11.9), at(12.0)], [false, true, true, false]);
+    }
+
+    #[test]
+    fn every_kind_round_trips_through_its_text() {
+        for text in [
+            "px4-link@1+2",
+            "px4-heartbeat@1",
+            "camera-stall@1+0.5",
+            "frame-drop=0.25@1",
+            "camera-black@1+1",
+            "depth-stall@1",
+            "depth-garbage@2+3",
+            "tag-occlusion=17@2+3",
+            "pilot-takeover@5",
+            "gust=1.5@4+2",
+            "battery-low@6",
+            "ground-link@3+10",
+        ] {
+            let f: Fault = text.parse().unwrap_or_else(|e| panic!("{text}: {e}"));
+            assert_eq!(f.to_string(), text);
+        }
+    }
+
+    #[test]
+    fn values_out_of_range_are_refused_with_the_range() {
+        for (text, says) in [("tag-occlusion=600@1", "0..=586"), ("gust=9@1", "[0, 5]"), ("gust@1", "needs =N")] {
+            let e = text.parse::<Fault>().expect_err(text).to_string();
+            assert!(e.contains(says), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_toml_list_parses_and_a_bad_entry_is_named() {
+        let plan = FaultPlan::from_toml_str("faults = [\"gust=1@3+2\", \"battery-low@9\"]", "f.toml").expect("list");
+        assert_eq!(plan.faults.len(), 2);
+        let e = FaultPlan::from_toml_str("faults = [\"gust=1@3\", \"nope@1\"]", "f.toml").expect_err("bad");
+        assert!(e.to_string().starts_with("f.toml: faults[1]: --fault `nope@1`"), "{e}");
+        let e = FaultPlan::from_toml_str("fault = []", "f.toml").expect_err("unknown field");
+        assert!(e.to_string().contains("f.toml"), "{e}");
     }
 
     #[test]

@@ -216,6 +216,19 @@ impl Px4Sim {
         }
     }
 
+    /// The battery at PX4's critical level (BAT_CRIT_THR, 7 %) and its failsafe with
+    /// COM_LOW_BAT_ACT = Land: a warning, then AUTO.LAND where the vehicle is. Flying only;
+    /// once.
+    pub fn battery_critical(&mut self) {
+        if self.used_mah < 0.93 * BATTERY_MAH {
+            self.used_mah = 0.93 * BATTERY_MAH;
+            if self.armed && !self.vehicle.landed {
+                self.status_text(MavSeverity::MAV_SEVERITY_CRITICAL, "Critical battery level! Landing");
+                self.enter_mode(FlightMode::Land);
+            }
+        }
+    }
+
     fn stream_alive(&self) -> bool {
         self.last_setpoint_s.is_some_and(|t| self.now_s - t <= self.params.stream_gap_s)
     }
@@ -498,6 +511,9 @@ impl Px4Sim {
         std::mem::take(&mut self.outbox)
     }
 }
+
+/// The simulated battery's capacity, mAh.
+pub(crate) const BATTERY_MAH: f64 = 5000.0;
 
 mod telemetry;
 

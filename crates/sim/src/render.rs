@@ -161,6 +161,12 @@ impl Renderer {
         &self.intrinsics
     }
 
+    /// Shows or hides tag `id` in the frames drawn from now on (a hidden tag's panel is
+    /// blank, as if something covered the print).
+    pub fn show_tag(&mut self, id: u32, shown: bool) {
+        self.scene.show_tag(id, shown);
+    }
+
     /// For each shape, the rectangle (x0, x1, y0, y1) in undistorted normalized image
     /// coordinates that contains its image, or `None` when it is wholly behind the camera;
     /// and the same for the tag printed on it, if any. Exact for boxes and tags (the image
@@ -344,6 +350,30 @@ mod tests {
             assert_eq!(luma, common::camera::rgb_to_luma(&rgb.data), "rates {w:?}");
             assert_eq!((rgb, depth), r.render(&pose, &fx), "rates {w:?}");
         }
+    }
+
+    /// A hidden tag is not drawn (its panel is blank) and comes back when shown.
+    #[test]
+    fn a_hidden_tag_is_not_drawn() {
+        let arena = Arena::paper_default();
+        let mut r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
+        let g = &arena.gates[0];
+        let pose = CameraPose::from_body(
+            Vector3::new(g.position_m[0] - 1.5, g.position_m[1], -g.tag.centre_height_m),
+            0.0,
+            0.0,
+            g.yaw_rad,
+            &CameraMount::default(),
+        );
+        let dark = |r: &Renderer| r.render(&pose, &Effects::default()).0.to_gray().iter().filter(|&&v| v < 60).count();
+        let shown = dark(&r);
+        r.show_tag(g.tag.id, false);
+        let hidden = dark(&r);
+        r.show_tag(g.tag.id, true);
+        // The tag's black cells (about 3,000 pixels from here) are gone; the frame's dark
+        // posts and shadows stay.
+        assert!(shown - hidden > 2000, "dark pixels: {shown} shown, {hidden} hidden");
+        assert_eq!(dark(&r), shown);
     }
 
     /// The one-corner test of `hull_overlaps` decides as testing all four corners of the

@@ -12,9 +12,46 @@ pub struct ObstacleDetector {
     pub decision: DecisionParams,
 }
 
+/// A depth map with values that are not numbers: no decision is taken from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("depth map rejected: {non_finite} of {total} values are NaN or infinite")]
+pub struct RejectedMap {
+    pub non_finite: usize,
+    pub total: usize,
+}
+
 impl ObstacleDetector {
-    pub fn report(&self, map: &DepthMap, frame_time_s: f64) -> ObstacleReport {
+    /// The report of one map, or why it was rejected: a map with any NaN or infinite
+    /// value comes from a broken network or input (an infinite inverse depth would read
+    /// as a wall at the lens), so it is refused whole rather than thresholded.
+    pub fn report(&self, map: &DepthMap, frame_time_s: f64) -> Result<ObstacleReport, RejectedMap> {
+        let non_finite = map.data.iter().filter(|v| !v.is_finite()).count();
+        if non_finite > 0 {
+            return Err(RejectedMap { non_finite, total: map.data.len() });
+        }
         let analysis = analyze(&map.data, map.width, map.height, &self.mask);
-        ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis }
+        Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::avoidance::ObstacleSide;
+
+    fn detector() -> ObstacleDetector {
+        ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() }
+    }
+
+    #[test]
+    fn a_map_with_nan_or_infinity_is_rejected_and_says_how_much() {
+        let mut map = DepthMap { width: 4, height: 4, data: vec![100.0; 16] };
+        assert_eq!(detector().report(&map, 1.0).expect("clean").side, ObstacleSide::Clear);
+        map.data[3] = f32::NAN;
+        map.data[5] = f32::INFINITY;
+        map.data[6] = f32::NEG_INFINITY;
+        let e = detector().report(&map, 1.0).expect_err("garbage");
+        assert_eq!(e, RejectedMap { non_finite: 3, total: 16 });
+        assert!(e.to_string().contains("3 of 16"), "{e}");
     }
 }

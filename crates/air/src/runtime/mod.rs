@@ -184,6 +184,7 @@ struct LoopState {
     latencies_ms: Vec<f64>,
     rates: Rates,
     next_rejection_note_s: f64,
+    depth_rejected: u64,
 }
 
 /// Flies in real time until the supervisor ends the run (the mission's end, a crash, the
@@ -292,7 +293,10 @@ fn frame_step(
     publish_snapshot(sup, th, st, out, &step.output, clock);
     out.row(&step.row(t, sup.mission(), obstacle.as_ref(), vehicle), sup.mission(), &step.output)?;
     for e in lock(&th.depth_errors).drain(..) {
-        out.say(&e);
+        if e.contains("depth map rejected") {
+            st.depth_rejected += 1;
+        }
+        out.event(t, &e)?;
     }
     Ok(())
 }
@@ -413,6 +417,7 @@ fn finish(
         mode: rt.mode,
         seed: rt.seed,
         run_dir: Some(rt.run_dir.display().to_string()),
+        depth_maps_rejected: st.depth_rejected,
     };
     let summary = Summary::new(&sup.measured(end_s), &figures, truth.as_ref());
     out.summary(&serde_json::to_string_pretty(&summary)?)?;

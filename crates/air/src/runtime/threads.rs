@@ -91,16 +91,23 @@ pub fn spawn_depth(
         while !input.is_closed() {
             let Some((v, frame)) = input.wait_newer(seen, Duration::from_millis(200)) else { continue };
             seen = v;
-            match engine.infer(&frame) {
-                Ok(Some(map)) => output.publish(obstacles.report(&map, frame.time_s)),
-                Ok(None) => {}
-                Err(e) => {
-                    let mut q = lock(&errors);
-                    if q.len() >= 16 {
-                        q.remove(0);
+            let failed = match engine.infer(&frame) {
+                Ok(Some(map)) => match obstacles.report(&map, frame.time_s) {
+                    Ok(report) => {
+                        output.publish(report);
+                        None
                     }
-                    q.push(format!("depth: {e:#}"));
+                    Err(rejected) => Some(format!("depth: {rejected}")),
+                },
+                Ok(None) => None,
+                Err(e) => Some(format!("depth: {e:#}")),
+            };
+            if let Some(e) = failed {
+                let mut q = lock(&errors);
+                if q.len() >= 16 {
+                    q.remove(0);
                 }
+                q.push(e);
             }
         }
     })

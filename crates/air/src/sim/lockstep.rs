@@ -66,6 +66,8 @@ pub struct SimOptions {
     /// frames. The flight is the same as with every frame drawn (a test flies both); only
     /// the telemetry's detections of frames no one looked at are missing. For batches.
     pub lazy_frames: bool,
+    /// Replace an older run in `run_dir` (an evaluation case's folder) instead of refusing.
+    pub replace_run_dir: bool,
 }
 
 impl SimOptions {
@@ -87,6 +89,7 @@ impl SimOptions {
             noise_sigma: 2.0,
             threads: 0,
             lazy_frames: false,
+            replace_run_dir: false,
         }
     }
 }
@@ -107,6 +110,60 @@ struct World {
     fault_rng: SplitMix64,
     depth_every: u64,
     depth_latency_s: f64,
+    /// Depth maps refused for NaN or infinite values.
+    depth_rejected: u64,
+    /// Events of the control step, for the run folder once the step is done.
+    events: Vec<(f64, String)>,
+    /// The mean wind without any gust fault, and the gust's direction once it began.
+    wind_mean_m_s: nalgebra::Vector3<f64>,
+    gust_direction: Option<nalgebra::Vector3<f64>>,
+    /// Which faults of the plan are active.
+    faults_on: Vec<bool>,
+}
+
+impl World {
+    /// The faults that act on the world rather than on the companion's inputs: PX4's
+    /// battery failsafe, a gust, tags that are covered.
+    fn inject(&mut self, camera: &mut SimCamera, t: f64, since_takeoff: Option<f64>) {
+        // The run folder says when each fault began and ended.
+        for (k, fault) in self.faults.faults.iter().enumerate() {
+            let on = fault.active(since_takeoff);
+            if on != self.faults_on.get(k).copied().unwrap_or(false) {
+                self.faults_on.resize(self.faults.faults.len(), false);
+                self.faults_on[k] = on;
+                let what = if on { "begins" } else { "ends" };
+                let note = match fault.kind {
+                    FaultKind::GroundLink => " (lockstep flies without a ground station: the mission goes on)",
+                    _ => "",
+                };
+                self.events.push((t, format!("fault {what}: {fault}{note}")));
+            }
+        }
+        let f = &self.faults;
+        if f.is(since_takeoff, FaultKind::BatteryLow) {
+            self.ls.px4.battery_critical();
+        }
+        let gust = f.active(since_takeoff, |k| matches!(k, FaultKind::Gust { .. }));
+        let vehicle = &mut self.ls.px4.vehicle;
+        vehicle.wind.mean_m_s = match gust {
+            Some(FaultKind::Gust { speed_m_s }) => {
+                // Across the heading at the gust's onset, from the left.
+                let yaw = vehicle.euler().2;
+                let dir = *self.gust_direction.get_or_insert(nalgebra::Vector3::new(-yaw.sin(), yaw.cos(), 0.0));
+                self.wind_mean_m_s + dir * speed_m_s
+            }
+            _ => {
+                self.gust_direction = None;
+                self.wind_mean_m_s
+            }
+        };
+        for fault in &f.faults {
+            if let FaultKind::TagOcclusion { id } = fault.kind {
+                let covered = f.faults.iter().any(|g| g.kind == fault.kind && g.active(since_takeoff));
+                camera.renderer.show_tag(id, !covered);
+            }
+        }
+    }
 }
 
 impl World {
@@ -131,6 +188,11 @@ impl World {
             fault_rng: SplitMix64::new(Stream::Faults.seed(opts.seed)),
             depth_every: (cfg.runtime.camera_rate_hz / opts.depth_rate_hz).round().max(1.0) as u64,
             depth_latency_s: opts.depth_latency_s,
+            depth_rejected: 0,
+            events: Vec::new(),
+            wind_mean_m_s: nalgebra::Vector3::new(opts.wind_mean_m_s[0], opts.wind_mean_m_s[1], 0.0),
+            gust_direction: None,
+            faults_on: Vec::new(),
         }
     }
 }
@@ -206,10 +268,11 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         depth_expected: opts.avoidance,
     };
     let mut sup = control::supervised_mission(cfg, params, opts.avoidance, 0.0)?;
-    let log = opts.run_dir.as_ref().map(|d| RunLog::create(d, &cfg.to_toml())).transpose()?;
+    let open = if opts.replace_run_dir { RunLog::replace } else { RunLog::create };
+    let log = opts.run_dir.as_ref().map(|d| open(d, &cfg.to_toml())).transpose()?;
     let mut out = Outputs::new(progress, log, None);
     for f in &opts.faults.faults {
-        out.say(&format!("fault planned: {f} (seconds after takeoff)"));
+        out.event(0.0, &format!("fault planned: {f} (seconds after takeoff)"))?;
     }
     // When the setpoint of frame k leaves after frame k + 1 is taken, the two run at once.
     let overlap = opts.processing_latency_s >= period - 1e-9;
@@ -227,6 +290,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         if world.faults.is(since_takeoff, FaultKind::PilotTakeover) {
             world.ls.px4.pilot_takeover();
         }
+        world.inject(&mut camera, t, since_takeoff);
         if let Some(o) = sup.tick(t, &observe(&world, &st)) {
             world.outbox.push_back((t + opts.processing_latency_s, o));
         }
@@ -268,6 +332,9 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             out.row(&row, sup.mission(), &o)?;
         }
         frame = next_frame;
+        for (at, text) in std::mem::take(&mut world.events) {
+            out.event(at, &text)?;
+        }
         out.link_events(t, world.link.take_events())?;
         st.frames += 1;
         let over = sup.is_over(t, &observe(&world, &st));
@@ -304,8 +371,19 @@ fn perceive(
     st.last_frame_s = Some(t);
     let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
     if st.frames.is_multiple_of(world.depth_every) && !depth_stalled {
-        let map = world.midas.map(&frame.depth);
-        world.pending_depth.push((t + world.depth_latency_s, world.obstacles.report(&map, t)));
+        let mut map = world.midas.map(&frame.depth);
+        if world.faults.is(ctx.since_takeoff, FaultKind::DepthGarbage) {
+            spoil(&mut map.data);
+        }
+        match world.obstacles.report(&map, t) {
+            Ok(report) => world.pending_depth.push((t + world.depth_latency_s, report)),
+            Err(rejected) => {
+                world.depth_rejected += 1;
+                if world.depth_rejected == 1 || world.depth_rejected.is_multiple_of(50) {
+                    world.events.push((t, format!("{rejected} ({} so far)", world.depth_rejected)));
+                }
+            }
+        }
     }
     let ready = world.pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
     let obstacle = ready.map(|i| {
@@ -324,6 +402,18 @@ fn perceive(
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
     Some((row, step.output))
+}
+
+/// What a broken network gives: NaN, +inf and -inf scattered through the map.
+fn spoil(map: &mut [f32]) {
+    for (i, v) in map.iter_mut().enumerate() {
+        match i % 97 {
+            0 => *v = f32::NAN,
+            31 => *v = f32::INFINITY,
+            62 => *v = f32::NEG_INFINITY,
+            _ => {}
+        }
+    }
 }
 
 /// What the supervisor is told at a frame.
@@ -406,6 +496,7 @@ fn summarize(
         mode: "lockstep",
         seed: opts.seed,
         run_dir: opts.run_dir.as_ref().map(|d| d.display().to_string()),
+        depth_maps_rejected: world.depth_rejected,
     };
     let summary = Summary::new(&sup.measured(sim_time_s), &figures, Some(&truth));
     out.summary(&serde_json::to_string_pretty(&summary)?)?;

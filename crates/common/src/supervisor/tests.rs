@@ -269,3 +269,53 @@ fn a_failed_worker_on_the_ground_is_only_noted() {
     let mut s = supervisor(false);
     assert_eq!(s.worker_failed(2.0, "thread camera panicked", ON_GROUND), None);
 }
+
+/// A supervisor tracking its tag at t = 1 (the tag seen squarely, far away).
+fn tracking() -> Supervisor {
+    let mut s = searching();
+    let far = crate::ibvs::DesiredFeatures { a_star: 0.0016, ..crate::ibvs::DesiredFeatures::facing(0.16, 1.2) };
+    let tags = [crate::mission::TagObservation { id: 0, corners: far.corners() }];
+    s.tick(1.0, &healthy(1.0, FLYING));
+    s.step(1.0, &StepInput { vehicle: FLYING, tags: &tags, obstacle: None }, false);
+    assert_eq!(s.mission().state().name(), "track");
+    s
+}
+
+fn track_step(s: &mut Supervisor, t: f64, last_depth_s: f64) -> crate::frames::BodyVelocitySetpoint {
+    let far = crate::ibvs::DesiredFeatures { a_star: 0.0016, ..crate::ibvs::DesiredFeatures::facing(0.16, 1.2) };
+    let tags = [crate::mission::TagObservation { id: 0, corners: far.corners() }];
+    s.tick(t, &Observed { last_depth_s: Some(last_depth_s), ..healthy(t, FLYING) });
+    let out = s.step(t, &StepInput { vehicle: FLYING, tags: &tags, obstacle: None }, false);
+    out.setpoint.expect("a setpoint while tracking")
+}
+
+#[test]
+fn late_depth_while_tracking_holds_still_until_depth_returns() {
+    let mut s = tracking();
+    let hold = RuntimeSection::default().depth_hold_s;
+    assert!(track_step(&mut s, 1.1, 1.0).forward_m_s > 0.0, "fresh depth: the servo flies");
+    let held = track_step(&mut s, 1.0 + hold + 0.1, 1.0);
+    assert_eq!(held, crate::frames::BodyVelocitySetpoint::HOLD, "depth {hold} s late");
+    assert_eq!(s.mission().state().name(), "track", "still tracking, not a failsafe");
+    assert!(track_step(&mut s, 2.5, 2.45).forward_m_s > 0.0, "depth back: the servo flies again");
+    let notes = notes_text(&mut s);
+    assert!(notes.iter().any(|n| n.contains("depth late: holding still")), "{notes:?}");
+    assert!(notes.iter().any(|n| n.contains("depth back")), "{notes:?}");
+}
+
+#[test]
+fn a_stopped_mission_with_no_one_watching_ends_without_taking_control_back() {
+    let mut s = tracking();
+    let posctl = VehicleState { offboard: false, ..FLYING };
+    s.tick(2.0, &healthy(2.0, posctl));
+    s.step(2.0, &StepInput { vehicle: posctl, tags: &[], obstacle: None }, false);
+    assert_eq!(s.mission().state().name(), "stopped");
+    assert!(!s.is_over(4.0, &healthy(4.0, posctl)), "the pilot flies; the run lingers");
+    let watched = Observed { watched: true, ..healthy(7.5, posctl) };
+    assert!(!s.is_over(7.5, &watched), "a ground station may start again");
+    assert!(s.is_over(7.5, &healthy(7.5, posctl)), "5 s after stopping, with no one watching");
+    // The time limit in this state sends nothing: no land request, no setpoint.
+    let out = s.tick(101.0, &healthy(101.0, posctl));
+    assert!(out.as_ref().is_none_or(|o| o.requests.is_empty() && o.setpoint.is_none()), "{out:?}");
+    assert_eq!(s.mission().state().name(), "done");
+}

@@ -128,11 +128,11 @@ impl Px4Sim {
     }
 
     fn battery_remaining_pct(&self) -> i8 {
-        (100.0 * (1.0 - self.used_mah / 5000.0)).clamp(0.0, 100.0) as i8
+        (100.0 * (1.0 - self.used_mah / super::BATTERY_MAH)).clamp(0.0, 100.0) as i8
     }
 
     fn battery_voltage(&self) -> f64 {
-        16.8 - 2.4 * (self.used_mah / 5000.0).min(1.0)
+        16.8 - 2.4 * (self.used_mah / super::BATTERY_MAH).min(1.0)
     }
 
     /// The autopilot's HEARTBEAT.

@@ -24,6 +24,8 @@ pub(crate) struct Material {
 /// A tag printed on the `-n` face of a box.
 #[derive(Debug, Clone)]
 pub(crate) struct Decal {
+    /// The tag's id (tag36h11).
+    pub(crate) id: u32,
     pub(crate) pattern: TagPattern,
     /// Centre on the face, in the box's local (u, up) coordinates, metres.
     pub(crate) centre_u: f64,
@@ -101,6 +103,8 @@ pub struct Scene {
     pub(crate) ambient: f64,
     pub(crate) brightness: f64,
     pub(crate) noise: NoiseTable,
+    /// Decals taken off their panels (an occluded tag), with the shape they belong to.
+    pub(crate) hidden: Vec<(usize, Decal)>,
 }
 
 /// Value noise baked into a tileable table (64 lattice cells at 4 samples per cell),
@@ -159,6 +163,27 @@ pub(crate) const FRAME: Material = Material { colour: [0.15, 0.15, 0.17], textur
 pub(crate) const PANEL: Material = Material { colour: [0.82, 0.82, 0.80], texture: Texture::Plain };
 
 impl Scene {
+    /// Shows or hides the tag `id` (its panel stays, blank); an unknown id changes nothing.
+    pub(crate) fn show_tag(&mut self, id: u32, shown: bool) {
+        if shown {
+            while let Some(k) = self.hidden.iter().position(|(_, d)| d.id == id) {
+                let (shape, decal) = self.hidden.swap_remove(k);
+                if let Some(Shape::Box(b)) = self.shapes.get_mut(shape) {
+                    b.decal = Some(decal);
+                }
+            }
+            return;
+        }
+        for (k, shape) in self.shapes.iter_mut().enumerate() {
+            if let Shape::Box(b) = shape
+                && b.decal.as_ref().is_some_and(|d| d.id == id)
+                && let Some(decal) = b.decal.take()
+            {
+                self.hidden.push((k, decal));
+            }
+        }
+    }
+
     pub fn new(arena: &Arena) -> Scene {
         let r = &arena.room;
         let mut shapes = Vec::new();
@@ -185,6 +210,7 @@ impl Scene {
             ambient: arena.light.ambient,
             brightness: arena.light.brightness,
             noise: NoiseTable::new(),
+            hidden: Vec::new(),
         }
     }
 
@@ -356,6 +382,7 @@ pub(crate) fn gate_boxes(g: &Gate) -> Vec<YawBox> {
     let post_half_up = (top + t) / 2.0;
     let panel_top = g.opening_bottom_m - t;
     let decal = TagPattern::tag36h11(g.tag.id).map(|pattern| Decal {
+        id: g.tag.id,
         printed_m: g.tag.size_m * pattern.cells as f64 / pattern.black_cells as f64,
         pattern,
         centre_u: g.tag.offset_m,

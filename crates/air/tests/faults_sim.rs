@@ -1,0 +1,109 @@
+//! The README's fault table, row by row: each fault is injected into the default mission
+//! (seed 1, lockstep) at the time the row gives, seconds after takeoff, and the flight must
+//! end as the row says, touch nothing, and leave the row's event in the run folder.
+//! (`mission_sim.rs` has the rows for px4-heartbeat and camera-stall.)
+
+use tests::flight::Flight;
+
+const AIR: &str = env!("CARGO_BIN_EXE_air");
+
+fn fly(fault: &str) -> Flight {
+    let name = fault.replace(['@', '+', '='], "-");
+    let f = Flight::fly(AIR, &format!("fault-{name}"), &["--fault", fault]);
+    assert_eq!(f.collisions(), 0, "{fault}: {}", f.summary);
+    f
+}
+
+fn assert_outcome(f: &Flight, outcome: &str) {
+    assert_eq!(f.summary["outcome"], outcome, "{}", f.summary);
+}
+
+fn assert_event(f: &Flight, text: &str) {
+    let events = f.file("events.log");
+    assert!(events.contains(text), "no `{text}` in events.log:\n{events}");
+}
+
+#[test]
+fn px4_link_lost_lands_by_the_failsafe_and_resends_the_land() {
+    let f = fly("px4-link@6+5");
+    assert_outcome(&f, "failsafe");
+    assert_event(&f, "failsafe: autopilot heartbeat lost");
+    assert_event(&f, "HeartbeatRegained");
+    assert_eq!(f.offboard_entries(), 1, "OFFBOARD is never entered again");
+    let landed = f.summary["flight_time_s"].as_f64().expect("flight time");
+    assert!(landed < 30.0, "landed soon after the link came back, not at the time limit: {}", f.summary);
+}
+
+#[test]
+fn frames_dropped_at_random_do_not_stop_the_mission() {
+    let f = fly("frame-drop=0.3@2+10");
+    assert_outcome(&f, "completed");
+    assert_event(&f, "fault planned: frame-drop=0.3@2+10");
+}
+
+#[test]
+fn dark_frames_lose_the_tag_and_the_search_finds_it_again() {
+    let f = fly("camera-black@4+2");
+    assert_outcome(&f, "completed");
+    assert_event(&f, "lost tag 0");
+}
+
+#[test]
+fn a_stalled_depth_network_holds_then_lands() {
+    let f = fly("depth-stall@16+5");
+    assert_outcome(&f, "failsafe");
+    assert_eq!(f.summary["failsafes"], serde_json::json!(["DepthStalled"]), "{}", f.summary);
+    assert_event(&f, "depth late: holding still while tracking");
+    assert_eq!(f.offboard_entries(), 1);
+}
+
+#[test]
+fn garbage_depth_is_rejected_counted_and_never_steers() {
+    let f = fly("depth-garbage@16+2");
+    assert_outcome(&f, "completed");
+    let rejected = f.summary["depth_maps_rejected"].as_u64().expect("count");
+    assert!((15..=25).contains(&rejected), "2 s at 10 Hz: {rejected}");
+    assert_event(&f, "depth map rejected");
+    assert_event(&f, "depth late: holding still while tracking");
+    // No manoeuvre was decided while the maps were garbage (takeoff at 5 s: 21-23 s).
+    let events = f.file("events.log");
+    let decided_in_window = events.lines().filter(|l| l.contains("LOCKED")).any(|l| {
+        let t: f64 = l.split_whitespace().next().and_then(|t| t.parse().ok()).unwrap_or(0.0);
+        (21.0..23.0).contains(&t)
+    });
+    assert!(!decided_in_window, "{events}");
+}
+
+#[test]
+fn a_covered_tag_is_searched_for_and_found_again() {
+    let f = fly("tag-occlusion=0@4+1.5");
+    assert_outcome(&f, "completed");
+    assert_event(&f, "lost tag 0");
+}
+
+#[test]
+fn a_pilot_takeover_stops_the_mission_for_good() {
+    let f = fly("pilot-takeover@10");
+    assert_outcome(&f, "stopped");
+    assert_event(&f, "Pilot took over: POSCTL");
+    assert_event(&f, "stopped: PX4 left OFFBOARD");
+    assert_eq!(f.offboard_entries(), 1, "the companion never takes control back");
+    let sim = f.summary["sim_time_s"].as_f64().expect("sim time");
+    assert!(sim < 40.0, "the run ends once the pilot has the vehicle: {}", f.summary);
+}
+
+#[test]
+fn a_gust_is_ridden_out() {
+    let f = fly("gust=1@17+2");
+    assert_outcome(&f, "completed");
+    assert_event(&f, "fault planned: gust=1@17+2");
+}
+
+#[test]
+fn a_critical_battery_lets_px4_land_and_the_companion_stand_by() {
+    let f = fly("battery-low@10");
+    assert_outcome(&f, "stopped");
+    assert_event(&f, "Critical battery level! Landing");
+    assert_event(&f, "Landing detected, disarmed");
+    assert_eq!(f.offboard_entries(), 1);
+}
