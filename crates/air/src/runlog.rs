@@ -34,6 +34,9 @@ pub struct Row {
     pub truth: Option<[f64; 4]>,
 }
 
+/// Rows are written to disk at least this often (simulated or wall seconds of the run).
+const FLUSH_EVERY_S: f64 = 0.5;
+
 pub const HEADER: &str = "time_s,state,gate,target_id,tags_seen,xn,yn,an,yaw,e_xn,e_yn,e_an,e_yaw,error_norm,cmd_forward_m_s,cmd_right_m_s,cmd_down_m_s,cmd_yaw_rate_rad_s,decision,lock,white_fraction,centroid_u,centroid_v,armed,offboard,altitude_m,truth_x_m,truth_y_m,truth_z_m,truth_yaw_rad";
 
 fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
@@ -108,13 +111,36 @@ pub struct RunLog {
 
 impl RunLog {
     /// Creates the folder and writes the resolved config.
+    /// The run folder of a flight named by what it flies (an evaluation case): an older
+    /// flight of the same name is replaced.
+    pub fn replace(dir: &Path, config_toml: &str) -> Result<RunLog> {
+        for name in ["telemetry.csv", "events.log", "summary.json", "config.toml"] {
+            let p = dir.join(name);
+            if p.exists() {
+                std::fs::remove_file(&p).with_context(|| format!("cannot replace {}", p.display()))?;
+            }
+        }
+        RunLog::create(dir, config_toml)
+    }
+
+    /// A new run folder; one that already holds a run is refused, never overwritten.
     pub fn create(dir: &Path, config_toml: &str) -> Result<RunLog> {
+        if dir.join("telemetry.csv").exists() {
+            anyhow::bail!(
+                "the run folder {} already holds a run; runs are never overwritten: give another --run-dir, \
+                 or none for a new folder under runs/",
+                dir.display()
+            );
+        }
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create the run folder {}", dir.display()))?;
         std::fs::write(dir.join("config.toml"), config_toml)
             .with_context(|| format!("writing {}/config.toml", dir.display()))?;
+        // Buffers far larger than what is written between flushes, so that the files only
+        // ever grow by whole lines (a `kill -9` leaves both parseable).
         let open = |name: &str| -> Result<BufWriter<File>> {
             let p = dir.join(name);
-            Ok(BufWriter::new(File::create(&p).with_context(|| format!("cannot create {}", p.display()))?))
+            let file = File::create(&p).with_context(|| format!("cannot create {}", p.display()))?;
+            Ok(BufWriter::with_capacity(1 << 20, file))
         };
         let mut telemetry = open("telemetry.csv")?;
         writeln!(telemetry, "{HEADER}")?;
@@ -123,15 +149,17 @@ impl RunLog {
 
     pub fn row(&mut self, row: &Row) -> Result<()> {
         writeln!(self.telemetry, "{}", row.csv())?;
-        if row.time_s - self.last_flush_s >= 1.0 {
+        if row.time_s - self.last_flush_s >= FLUSH_EVERY_S {
             self.flush()?;
             self.last_flush_s = row.time_s;
         }
         Ok(())
     }
 
+    /// An event line, on disk at once (events are rare and the last ones matter most).
     pub fn event(&mut self, time_s: f64, text: &str) -> Result<()> {
         writeln!(self.events, "{time_s:9.3}  {text}")?;
+        self.events.flush()?;
         Ok(())
     }
 

@@ -192,6 +192,53 @@ fn drawing_every_frame_flies_the_same_flights() {
     };
     for seed in 7..10 {
         let name = format!("arena-{seed}-avoidance/telemetry.csv");
-        assert_eq!(trajectory(dir.join(&name)), trajectory(b.dir.join(&format!("runs/{name}"))), "{name}");
+        assert_eq!(
+            trajectory(dir.join(&format!("runs/{name}"))),
+            trajectory(b.dir.join(&format!("runs/{name}"))),
+            "{name}"
+        );
     }
+}
+
+/// The fault matrix: every arena once per fault of the list, each line naming its fault,
+/// and the report's fault section with rates by kind.
+#[test]
+fn a_fault_matrix_flies_each_fault_on_each_arena_and_reports_them() {
+    let b = batch();
+    let dir = TempDir::new("eval-faults");
+    std::fs::write(dir.join("faults.toml"), "faults = [\"px4-heartbeat@2+5\", \"gust=0.5@2+2\"]\n").expect("list");
+    let (code, o, e) = run(
+        AIR,
+        &[
+            "eval",
+            "run",
+            &b.dir.arg("cases"),
+            "--fault-matrix",
+            &dir.arg("faults.toml"),
+            "--out",
+            &dir.arg("faults.jsonl"),
+            "--runs",
+            &dir.arg("runs"),
+        ],
+    );
+    assert_eq!(code, 0, "{o}{e}");
+    let text = std::fs::read_to_string(dir.join("faults.jsonl")).expect("results");
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("json")).collect();
+    assert_eq!(lines.len(), 6, "3 arenas x 2 faults: {text}");
+    let heartbeat: Vec<&serde_json::Value> = lines.iter().filter(|l| l["fault"] == "px4-heartbeat@2+5").collect();
+    assert_eq!(heartbeat.len(), 3);
+    assert!(heartbeat.iter().all(|l| l["outcome"] == "failsafe"), "{text}");
+    // Mixed with the fault-free results, the report keeps them apart.
+    std::fs::write(dir.join("all.jsonl"), format!("{}{text}", b.unsharded)).expect("merge");
+    let (code, md, e) = run(AIR, &["eval", "report", &dir.arg("all.jsonl")]);
+    assert_eq!(code, 0, "{e}");
+    assert!(md.contains("## Faults"), "{md}");
+    assert!(md.contains("| `px4-heartbeat@2+5`, avoidance | 3 | 0 |"), "{md}");
+    assert!(md.contains("| gust |"), "{md}");
+    let (code, _, e) = run(
+        AIR,
+        &["eval", "run", &b.dir.arg("cases"), "--fault-matrix", &dir.arg("nope.toml"), "--out", &dir.arg("x.jsonl")],
+    );
+    assert_eq!(code, 1);
+    assert!(e.contains("nope.toml"), "{e}");
 }

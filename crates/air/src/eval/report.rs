@@ -104,8 +104,41 @@ fn table_by(results: &[&ResultLine], title: &str, key: impl Fn(&ResultLine) -> S
     s
 }
 
+/// The fault matrix: flights with a fault, by fault kind and onset, and by variant.
+fn fault_section(faulted: &[&ResultLine]) -> String {
+    let mut md = String::from("\n## Faults\n\n");
+    md.push_str("Each arena flown once per fault of the matrix (`air eval run --fault-matrix FILE`); ");
+    md.push_str("onset in seconds after takeoff.\n\n");
+    md.push_str(&table_by(faulted, "fault, variant |", |r| format!("`{}`, {}", r.fault, r.variant)));
+    md.push('\n');
+    md.push_str(&table_by(faulted, "fault kind |", |r| r.fault.split(['@', '=']).next().unwrap_or("").to_string()));
+    md.push_str("\n| fault | outcome | flights |\n|---|---|---|\n");
+    let mut outcomes: BTreeMap<(String, String), usize> = BTreeMap::new();
+    for r in faulted {
+        let what = if r.failsafes.is_empty() {
+            r.outcome.clone()
+        } else {
+            format!("{} ({})", r.outcome, r.failsafes.join(", "))
+        };
+        *outcomes.entry((r.fault.clone(), what)).or_default() += 1;
+    }
+    for ((f, o), n) in &outcomes {
+        let _ = writeln!(md, "| `{f}` | {o} | {n} |");
+    }
+    md
+}
+
 /// The report's Markdown; the plots are written into `out` when given.
-pub fn report(results: &[ResultLine], out: Option<&Path>) -> Result<String> {
+pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> {
+    let faulted: Vec<&ResultLine> = all_results.iter().filter(|r| !r.fault.is_empty()).collect();
+    let clean: Vec<ResultLine> = all_results.iter().filter(|r| r.fault.is_empty()).cloned().collect();
+    if clean.is_empty() {
+        let mut md = String::from("# Evaluation under faults\n\n");
+        let _ = writeln!(md, "{} flights, each with one fault.", faulted.len());
+        md.push_str(&fault_section(&faulted));
+        return Ok(md);
+    }
+    let results = &clean[..];
     let mut md = String::from("# Evaluation\n\n");
     let variants: Vec<String> = {
         let mut v: Vec<String> = results.iter().map(|r| r.variant.clone()).collect();
@@ -157,6 +190,9 @@ pub fn report(results: &[ResultLine], out: Option<&Path>) -> Result<String> {
             "| {} | {} | {} | {} | {} | `{}` |",
             r.arena, r.variant, r.within_assumptions, r.outcome, r.failure_cause, r.run_dir
         );
+    }
+    if !faulted.is_empty() {
+        md.push_str(&fault_section(&faulted));
     }
     if let Some(dir) = out {
         md.push_str(&plots(results, &variants, dir)?);

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use common::config::Config;
 use sim::arena::Arena;
+use sim::faults::{Fault, FaultPlan};
 
 use crate::eval::arenas::Case;
 use crate::sim::lockstep::{SimOptions, run_lockstep};
@@ -108,6 +109,9 @@ pub struct ResultLine {
     pub frames: u64,
     pub failsafes: Vec<String>,
     pub run_dir: String,
+    /// The fault injected (`KIND@T[+D]`, from `--fault-matrix`); absent without one.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub fault: String,
 }
 
 impl ResultLine {
@@ -196,16 +200,22 @@ fn gate_of(events: &str) -> String {
         .map_or_else(|| "before the first gate".into(), |g| format!("gate {g}"))
 }
 
-/// Flies one case; `out_dir` gets its run folder. `every_frame` draws the frames no
-/// decision reads too (see [`SimOptions::lazy_frames`]; the flight is the same).
-pub fn fly(
-    case_dir: &Path,
-    case: &Case,
-    avoidance: bool,
-    out_dir: &Path,
-    threads: usize,
-    every_frame: bool,
-) -> Result<ResultLine> {
+/// How [`fly`] flies a case.
+#[derive(Debug, Clone, Copy)]
+pub struct FlyOptions<'a> {
+    pub avoidance: bool,
+    /// Threads of the flight's pool.
+    pub threads: usize,
+    /// Draw the frames no decision reads too (see [`SimOptions::lazy_frames`]; the flight
+    /// is the same).
+    pub every_frame: bool,
+    /// A fault to inject.
+    pub fault: Option<&'a Fault>,
+}
+
+/// Flies one case; `out_dir` gets its run folder.
+pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Result<ResultLine> {
+    let avoidance = how.avoidance;
     let read = |name: &str| {
         let p = case_dir.join(name);
         std::fs::read_to_string(&p).with_context(|| format!("cannot read {}", p.display())).map(|t| (t, p))
@@ -215,7 +225,13 @@ pub fn fly(
     let (mission_text, mission_path) = read("mission.toml")?;
     let config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
     let variant = if avoidance { "avoidance" } else { "ibvs-only" };
-    let run_dir = out_dir.join(format!("{}-{variant}", case.name));
+    let fault = how.fault.map(|f| f.to_string()).unwrap_or_default();
+    let slug: String = fault.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '-' }).collect();
+    let run_dir = out_dir.join(if slug.is_empty() {
+        format!("{}-{variant}", case.name)
+    } else {
+        format!("{}-{variant}-{slug}", case.name)
+    });
     let mut opts = SimOptions::new(arena, config, case.seed);
     opts.avoidance = avoidance;
     opts.max_time_s = 60.0 + 45.0 * case.gates as f64;
@@ -225,8 +241,10 @@ pub fn fly(
     opts.wind_mean_m_s = case.wind_m_s;
     opts.gust_sigma_m_s = case.gust_sigma_m_s;
     opts.noise_sigma = case.noise_sigma;
-    opts.threads = threads;
-    opts.lazy_frames = !every_frame;
+    opts.threads = how.threads;
+    opts.lazy_frames = !how.every_frame;
+    opts.replace_run_dir = true;
+    opts.faults = FaultPlan { faults: how.fault.into_iter().copied().collect() };
     let s = run_lockstep(&opts, |_| {})?;
     let events = std::fs::read_to_string(run_dir.join("events.log")).unwrap_or_default();
     Ok(ResultLine {
@@ -251,6 +269,7 @@ pub fn fly(
         frames: s.frames,
         failsafes: s.failsafes,
         run_dir: run_dir.display().to_string(),
+        fault,
     })
 }
 
@@ -267,12 +286,18 @@ pub struct Batch {
     pub runs_dir: PathBuf,
     /// Draw every frame, also those no decision reads.
     pub every_frame: bool,
+    /// Each case is flown once per entry: `None` without a fault (the default, `[None]`),
+    /// or with that fault (the fault matrix).
+    pub scenarios: Vec<Option<Fault>>,
 }
 
-/// The (arena, variant) pairs already in a results file, so a rerun resumes.
-fn done_in(out: &Path) -> Vec<(String, String)> {
+/// The (arena, variant, fault) flights already in a results file, so a rerun resumes.
+fn done_in(out: &Path) -> Vec<(String, String, String)> {
     let text = std::fs::read_to_string(out).unwrap_or_default();
-    text.lines().filter_map(|l| serde_json::from_str::<ResultLine>(l).ok()).map(|r| (r.arena, r.variant)).collect()
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<ResultLine>(l).ok())
+        .map(|r| (r.arena, r.variant, r.fault))
+        .collect()
 }
 
 /// Flies the shard; returns (flown, completed). Progress on a terminal only.
@@ -280,11 +305,15 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let all = cases(&b.dir)?;
     let variant = if b.avoidance { "avoidance" } else { "ibvs-only" };
     let done = done_in(&b.out);
-    let mine: Vec<&(PathBuf, Case)> = all
+    let key = |c: &Case, f: &Option<Fault>| {
+        (c.name.clone(), variant.to_string(), f.map(|f| f.to_string()).unwrap_or_default())
+    };
+    let mine: Vec<(&(PathBuf, Case), Option<Fault>)> = all
         .iter()
         .enumerate()
-        .filter(|(k, (_, c))| k % b.shard.count == b.shard.index && !done.contains(&(c.name.clone(), variant.into())))
-        .map(|(_, c)| c)
+        .filter(|(k, _)| k % b.shard.count == b.shard.index)
+        .flat_map(|(_, c)| b.scenarios.iter().map(move |f| (c, *f)))
+        .filter(|(c, f)| !done.contains(&key(&c.1, f)))
         .collect();
     if let Some(parent) = b.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
@@ -307,8 +336,14 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
             let spawned = std::thread::Builder::new().name(format!("eval-{j}")).spawn_scoped(scope, move || {
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((dir, case)) = mine.get(k) else { break };
-                    match fly(dir, case, b.avoidance, &b.runs_dir, threads, b.every_frame) {
+                    let Some(((dir, case), fault)) = mine.get(k) else { break };
+                    let how = FlyOptions {
+                        avoidance: b.avoidance,
+                        threads,
+                        every_frame: b.every_frame,
+                        fault: fault.as_ref(),
+                    };
+                    match fly(dir, case, how, &b.runs_dir) {
                         Ok(line) => {
                             if line.completed() {
                                 ok.fetch_add(1, Ordering::Relaxed);
