@@ -19,6 +19,8 @@ pub struct Truth {
     pub crossings: Vec<GateCrossing>,
     pub collisions: Vec<Collision>,
     pub min_obstacle_clearance_m: f64,
+    /// Gaps between the setpoints the simulated PX4 received in OFFBOARD, s.
+    pub setpoint_gaps_s: Vec<f64>,
 }
 
 /// How a flight ended.
@@ -44,6 +46,12 @@ pub struct Summary {
     /// Depth maps refused whole for NaN or infinite values (no decision taken from them).
     #[serde(default)]
     pub depth_maps_rejected: u64,
+    /// The setpoint stream as the simulated PX4 received it in OFFBOARD: gap p99 and
+    /// largest gap, ms (simulation only).
+    #[serde(default)]
+    pub px4_setpoint_gap_ms_p99: Option<f64>,
+    #[serde(default)]
+    pub px4_setpoint_gap_ms_max: Option<f64>,
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub real_time_factor: f64,
@@ -87,6 +95,12 @@ impl Summary {
             frames: m.frames,
             failsafes: m.failsafes.iter().map(|x| format!("{x:?}")).collect(),
             depth_maps_rejected: f.depth_maps_rejected,
+            px4_setpoint_gap_ms_p99: truth
+                .filter(|t| !t.setpoint_gaps_s.is_empty())
+                .map(|t| percentile(&t.setpoint_gaps_s.iter().map(|g| g * 1000.0).collect::<Vec<_>>(), 99.0)),
+            px4_setpoint_gap_ms_max: truth
+                .and_then(|t| t.setpoint_gaps_s.iter().copied().reduce(f64::max))
+                .map(|g| g * 1000.0),
             sim_time_s: f.run_time_s,
             wall_time_s: f.wall_time_s,
             real_time_factor: f.run_time_s / f.wall_time_s.max(1e-9),

@@ -7,43 +7,11 @@ use std::net::SocketAddr;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use gcs_tui::app::{App, Key};
-use gcs_tui::net::Link;
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
 use tests::{Killed, TempDir, free_udp_port};
 
-struct Client {
-    app: App,
-    link: Link,
-}
-
-impl Client {
-    fn new(addr: SocketAddr, key: [u8; 32]) -> Client {
-        Client { app: App::new(&format!("udp:{addr}"), true), link: Link::open(addr, Some(key)).expect("socket") }
-    }
-
-    fn pump(&mut self, now: f64) {
-        self.link.poll(now, &mut self.app);
-        for (c, attempt) in self.app.due_retries(now) {
-            self.link.send_command(c, attempt);
-        }
-        self.app.tick(now);
-    }
-
-    fn key(&mut self, k: char, now: f64) {
-        if let Some(c) = self.app.on_key(Key::Char(k), now) {
-            self.link.send_command(c, 0);
-        }
-    }
-
-    fn saw(&self, text: &str) -> bool {
-        self.app.events.iter().any(|e| e.text.contains(text))
-    }
-
-    fn state(&self) -> Option<IbvsMissionState> {
-        self.app.status.as_ref().map(|(_, s)| s.state)
-    }
-}
+mod support;
+use support::Client;
 
 #[test]
 fn a_ground_station_arms_starts_watches_and_aborts_a_live_air_sim() {

@@ -145,6 +145,9 @@ pub struct Px4Sim {
     hold_yaw: f64,
     setpoint: Option<OffboardSetpoint>,
     last_setpoint_s: Option<f64>,
+    /// Time between consecutive setpoints received in OFFBOARD, s (how steady the
+    /// companion's stream is, as PX4 sees it).
+    pub setpoint_gaps_s: Vec<f64>,
     stream_since_s: Option<f64>,
     armed_at_s: f64,
     landed_since_s: Option<f64>,
@@ -174,6 +177,7 @@ impl Px4Sim {
             hold_yaw,
             setpoint: None,
             last_setpoint_s: None,
+            setpoint_gaps_s: Vec::new(),
             stream_since_s: None,
             armed_at_s: 0.0,
             landed_since_s: None,
@@ -294,6 +298,11 @@ impl Px4Sim {
                 self.setpoint = Some(OffboardSetpoint { position, velocity, yaw });
                 if !self.stream_alive() {
                     self.stream_since_s = Some(self.now_s);
+                }
+                if self.mode == FlightMode::Offboard
+                    && let Some(t) = self.last_setpoint_s
+                {
+                    self.setpoint_gaps_s.push(self.now_s - t);
                 }
                 self.last_setpoint_s = Some(self.now_s);
             }

@@ -487,6 +487,7 @@ fn summarize(
         crossings: v.crossings.clone(),
         collisions: v.collisions.clone(),
         min_obstacle_clearance_m: v.min_obstacle_clearance_m,
+        setpoint_gaps_s: world.ls.px4.setpoint_gaps_s.clone(),
     };
     let figures = LoopFigures {
         gates_total: opts.config.mission.gates.len(),

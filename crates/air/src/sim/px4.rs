@@ -69,6 +69,7 @@ impl SimPx4 {
                 crossings: v.crossings.clone(),
                 collisions: v.collisions.clone(),
                 min_obstacle_clearance_m: v.min_obstacle_clearance_m,
+                setpoint_gaps_s: px4.setpoint_gaps_s.clone(),
             });
         })?;
         Ok(Arc::new(SimPx4 { port, stop, shared, worker: Mutex::new(Some(worker)) }))
