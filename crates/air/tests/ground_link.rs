@@ -3,42 +3,19 @@
 //! out): connect, arm, start, watch the target id and the IBVS error change, abort, see the
 //! vehicle land. A second client with the wrong key is refused, and air counts it.
 
-use std::net::SocketAddr;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
-use tests::{Killed, TempDir, free_udp_port};
+use tests::TempDir;
 
 mod support;
-use support::Client;
+use support::{Client, LiveAir};
 
 #[test]
 fn a_ground_station_arms_starts_watches_and_aborts_a_live_air_sim() {
     let tmp = TempDir::new("ground-link");
     let dir = tmp.path();
-    let (key_path, wrong_path) = (dir.join("ground.key"), dir.join("wrong.key"));
-    groundlink::key::write_key(&key_path, true).expect("key");
-    groundlink::key::write_key(&wrong_path, true).expect("key");
-    let key = groundlink::key::read_key(&key_path).expect("key");
-    let wrong = groundlink::key::read_key(&wrong_path).expect("key");
-    let port = free_udp_port();
-    let addr: SocketAddr = format!("127.0.0.1:{port}").parse().expect("addr");
-    let log = std::fs::File::create(dir.join("air.log")).expect("log");
-    let json = dir.join("summary.json");
-    let child = Command::new(env!("CARGO_BIN_EXE_air"))
-        .args(["sim", "--wait-for-gcs", "--headless", "--max-time-s", "120", "--ground", &addr.to_string()])
-        .arg("--key")
-        .arg(&key_path)
-        .arg("--run-dir")
-        .arg(dir.join("run"))
-        .arg("--summary-json")
-        .arg(&json)
-        .stdout(log.try_clone().expect("log"))
-        .stderr(log)
-        .spawn()
-        .expect("air sim");
-    let mut air = Killed(child);
+    let LiveAir { mut air, addr, key, wrong, json } = LiveAir::spawn(dir, 120);
     let air_log = || std::fs::read_to_string(dir.join("air.log")).unwrap_or_default();
 
     let mut gcs = Client::new(addr, key);

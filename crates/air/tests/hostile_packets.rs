@@ -5,18 +5,17 @@
 //! the setpoint stream the simulated PX4 receives keeps its rate (gap p99 under 100 ms).
 //! The attacker is this test's own UDP socket, the other end of the link.
 
-use std::net::{SocketAddr, UdpSocket};
-use std::process::Command;
+use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use groundlink::codec::Codec;
 use groundlink::command::GroundCommand;
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
 use mavlink_core::{MAVLinkMessageRaw, MavlinkReader};
-use tests::{Killed, TempDir, free_udp_port};
+use tests::TempDir;
 
 mod support;
-use support::Client;
+use support::{Client, LiveAir};
 
 /// `command` as the ground station encodes it, signed by `codec` (or unsigned).
 fn command_bytes(codec: &mut Codec, command: GroundCommand) -> Vec<u8> {
@@ -42,28 +41,7 @@ fn backdated(frame: &[u8], key: &[u8; 32], back: u64) -> Vec<u8> {
 fn hostile_packets_execute_nothing_are_counted_and_leave_the_setpoint_stream_alone() {
     let tmp = TempDir::new("hostile");
     let dir = tmp.path();
-    let (key_path, wrong_path) = (dir.join("ground.key"), dir.join("wrong.key"));
-    groundlink::key::write_key(&key_path, true).expect("key");
-    groundlink::key::write_key(&wrong_path, true).expect("key");
-    let key = groundlink::key::read_key(&key_path).expect("key");
-    let wrong = groundlink::key::read_key(&wrong_path).expect("key");
-    let port = free_udp_port();
-    let addr: SocketAddr = format!("127.0.0.1:{port}").parse().expect("addr");
-    let log = std::fs::File::create(dir.join("air.log")).expect("log");
-    let json = dir.join("summary.json");
-    let child = Command::new(env!("CARGO_BIN_EXE_air"))
-        .args(["sim", "--wait-for-gcs", "--headless", "--max-time-s", "150", "--ground", &addr.to_string()])
-        .arg("--key")
-        .arg(&key_path)
-        .arg("--run-dir")
-        .arg(dir.join("run"))
-        .arg("--summary-json")
-        .arg(&json)
-        .stdout(log.try_clone().expect("log"))
-        .stderr(log)
-        .spawn()
-        .expect("air sim");
-    let mut air = Killed(child);
+    let LiveAir { mut air, addr, key, wrong, json } = LiveAir::spawn(dir, 150);
     let air_log = || std::fs::read_to_string(dir.join("air.log")).unwrap_or_default();
     let attacker = UdpSocket::bind("127.0.0.1:0").expect("socket");
     let mut gcs = Client::new(addr, key);

@@ -2,10 +2,13 @@
 //! machine and link code, the terminal left out.
 
 use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use gcs_tui::app::{App, Key};
 use gcs_tui::net::Link;
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
+use tests::{Killed, free_udp_port};
 
 pub struct Client {
     pub app: App,
@@ -37,5 +40,42 @@ impl Client {
 
     pub fn state(&self) -> Option<IbvsMissionState> {
         self.app.status.as_ref().map(|(_, s)| s.state)
+    }
+}
+
+/// `air sim --wait-for-gcs` on a free loopback port, with a signing key (and a second,
+/// wrong one) in `dir`; its output goes to `dir/air.log`, its run folder to `dir/run`.
+pub struct LiveAir {
+    pub air: Killed,
+    pub addr: SocketAddr,
+    pub key: [u8; 32],
+    pub wrong: [u8; 32],
+    pub json: PathBuf,
+}
+
+impl LiveAir {
+    pub fn spawn(dir: &Path, max_time_s: u32) -> LiveAir {
+        let (key_path, wrong_path) = (dir.join("ground.key"), dir.join("wrong.key"));
+        groundlink::key::write_key(&key_path, true).expect("key");
+        groundlink::key::write_key(&wrong_path, true).expect("key");
+        let key = groundlink::key::read_key(&key_path).expect("key");
+        let wrong = groundlink::key::read_key(&wrong_path).expect("key");
+        let addr: SocketAddr = format!("127.0.0.1:{}", free_udp_port()).parse().expect("addr");
+        let log = std::fs::File::create(dir.join("air.log")).expect("log");
+        let json = dir.join("summary.json");
+        let child = Command::new(env!("CARGO_BIN_EXE_air"))
+            .args(["sim", "--wait-for-gcs", "--headless", "--max-time-s", &max_time_s.to_string()])
+            .args(["--ground", &addr.to_string()])
+            .arg("--key")
+            .arg(&key_path)
+            .arg("--run-dir")
+            .arg(dir.join("run"))
+            .arg("--summary-json")
+            .arg(&json)
+            .stdout(log.try_clone().expect("log"))
+            .stderr(log)
+            .spawn()
+            .expect("air sim");
+        LiveAir { air: Killed(child), addr, key, wrong, json }
     }
 }
