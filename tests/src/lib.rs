@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 pub mod flight;
+pub mod fuzz;
 
 /// A folder under the system's temporary folder, unique to this process and `name`,
 /// removed with everything in it when dropped (pass or fail).

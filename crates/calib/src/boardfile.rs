@@ -50,6 +50,9 @@ pub fn parse(text: &str, file: &str) -> Result<Board> {
     let tag = need("tag_size_m", "tagSize")?;
     let spacing = need("spacing", "tagSpacing")?;
     let first = get("first_id", "first_id").unwrap_or(0.0);
+    if !((0.0..=586.0).contains(&first) && first.fract() == 0.0) {
+        bail!("{file}: `first_id` = {first} must be a tag36h11 id, a whole number in 0..=586");
+    }
     let whole = |v: f64, name: &str| -> Result<u32> {
         if (1.0..=50.0).contains(&v) && v.fract() == 0.0 {
             Ok(v as u32)

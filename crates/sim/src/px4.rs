@@ -122,7 +122,7 @@ struct OffboardSetpoint {
 }
 
 /// Telemetry streams and their rates, Hz (PX4's "onboard" MAVLink mode is similar).
-const STREAMS: [(&str, f64); 7] = [
+pub const STREAMS: [(&str, f64); 7] = [
     ("HEARTBEAT", 1.0),
     ("ATTITUDE", 50.0),
     ("ATTITUDE_QUATERNION", 50.0),
