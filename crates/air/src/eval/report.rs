@@ -160,7 +160,12 @@ pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> 
         format!("{}, {}", r.variant, if r.within_assumptions { "within the assumptions" } else { "beyond them" })
     }));
     md.push_str("\n## The paper's comparison: arenas with obstacles, within the assumptions\n\n");
-    let compared: Vec<&ResultLine> = results.iter().filter(|r| r.obstacles > 0 && r.within_assumptions).collect();
+    // Only arenas flown by every variant, so that the rows compare the same arenas.
+    let flown_by_all =
+        |arena: &str| variants.iter().all(|v| results.iter().any(|r| r.arena == arena && &r.variant == v));
+    let compared: Vec<&ResultLine> =
+        results.iter().filter(|r| r.obstacles > 0 && r.within_assumptions && flown_by_all(&r.arena)).collect();
+    let _ = writeln!(md, "The arenas flown by every variant ({} flights).\n", compared.len());
     md.push_str(&table_by(&compared, "variant |", |r| r.variant.clone()));
     for v in &variants {
         let rows: Vec<&ResultLine> = results.iter().filter(|r| &r.variant == v && r.within_assumptions).collect();
