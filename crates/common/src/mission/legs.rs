@@ -45,9 +45,11 @@ impl Mission {
         progress: f64,
     ) -> BodyVelocitySetpoint {
         if let Some(tag) = self.visible(gate, input) {
-            // Off-centre: keep turning toward it (the turn still counts toward the search).
+            // Off-centre: keep turning toward it (the turn still counts toward the search);
+            // past the search's time limit, servo on it as it is.
+            let centring = self.params.search_centre_xg > 0.0 && now_s - since_s <= self.params.search_timeout_s;
             match self.off_centre(gate, tag) {
-                Some(dx) if self.params.search_centre_xg > 0.0 && dx.abs() > self.params.search_centre_xg => {
+                Some(dx) if centring && dx.abs() > self.params.search_centre_xg => {
                     let rate = self.params.search_yaw_rate_rad_s;
                     let sp = yaw((CENTRE_GAIN_RAD_S * dx).clamp(-rate, rate));
                     self.last_xg = Some(dx);

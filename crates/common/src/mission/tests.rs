@@ -414,6 +414,15 @@ fn a_tag_found_at_the_edge_is_turned_to_before_servoing() {
     assert_eq!((turn.forward_m_s, turn.right_m_s, turn.down_m_s), (0.0, 0.0, 0.0), "turn in place");
     assert!(turn.yaw_rate_rad_s.abs() <= MissionParams::default().search_yaw_rate_rad_s + 1e-12);
 
+    // Past the search's time limit, a tag still off-centre is servoed on as it is.
+    let late = 2.0 + MissionParams::default().search_timeout_s + 0.5;
+    let mut rows = to_search();
+    rows.extend([
+        (2.1, step(FLY, 1.0, View::AtLeftEdge(0)), "search"),
+        (late, step(FLY, 1.0, View::AtLeftEdge(0)), "track"),
+    ]);
+    run(mission_with(params(), true), &rows);
+
     // With centring off, the first sight tracks.
     let p = MissionParams { search_centre_xg: 0.0, ..params() };
     let mut rows = to_search();
