@@ -30,12 +30,17 @@ fn autopilot_datagrams_never_panic_the_link() {
     });
 }
 
-/// Writes the seed corpus: one datagram of each message the simulated PX4 streams, and
-/// one with all of them. Run once with `cargo test -p air --test fuzz_px4 -- --ignored`.
+/// The seed corpus is one datagram of each message the simulated PX4 streams, and one with
+/// all of them: written here into a temporary folder (`FUZZ_WRITE_SEEDS=1` writes the
+/// corpus itself) and compared with the committed seeds.
 #[test]
-#[ignore]
-fn write_seeds() {
-    let dir = tests::root().join("fuzz/corpus/px4_messages");
+fn the_seeds_are_what_the_simulated_px4_sends() {
+    let tmp = tests::TempDir::new("px4-seeds");
+    let dir = if std::env::var_os("FUZZ_WRITE_SEEDS").is_some() {
+        tests::root().join("fuzz/corpus/px4_messages")
+    } else {
+        tmp.path().to_path_buf()
+    };
     std::fs::create_dir_all(&dir).expect("corpus folder");
     let px4 = sim::px4::Px4Sim::new(sim::arena::Arena::paper_default(), Default::default(), Default::default());
     let header = MavHeader { system_id: 1, component_id: 1, sequence: 0 };
@@ -48,4 +53,7 @@ fn write_seeds() {
     }
     mavlink::write_v2_msg(&mut all, header, &px4.heartbeat()).expect("encode");
     std::fs::write(dir.join("all"), &all).expect("seed");
+    let fresh = std::fs::read(dir.join("all")).expect("written");
+    let committed = std::fs::read(tests::root().join("fuzz/corpus/px4_messages/all")).expect("committed seed");
+    assert_eq!(fresh, committed, "the corpus is stale: FUZZ_WRITE_SEEDS=1 rewrites it");
 }
