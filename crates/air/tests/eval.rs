@@ -14,6 +14,29 @@ struct Batch {
     dir: TempDir,
     unsharded: String,
     stderr: String,
+    /// The avoidance runs' trajectories, read as soon as they were flown: the shard tests
+    /// fly the same arenas into the same run folders while other tests run.
+    trajectories: Vec<Vec<String>>,
+}
+
+/// The trajectory of a run folder's telemetry (time, state, commands, truth) row by row.
+fn trajectory(path: std::path::PathBuf) -> Vec<String> {
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let keep: Vec<usize> = header
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| *h == &"time_s" || *h == &"state" || h.starts_with("cmd_") || h.starts_with("truth_"))
+        .map(|(i, _)| i)
+        .collect();
+    assert!(keep.len() >= 9, "{header:?}");
+    lines.map(|l| keep.iter().map(|&i| l.split(',').nth(i).unwrap_or("")).collect::<Vec<_>>().join(",")).collect()
+}
+
+/// The arenas' avoidance trajectories under `runs`.
+fn trajectories(runs: std::path::PathBuf) -> Vec<Vec<String>> {
+    (7..10).map(|seed| trajectory(runs.join(format!("arena-{seed}-avoidance/telemetry.csv")))).collect()
 }
 
 fn sorted(text: &str) -> Vec<String> {
@@ -47,7 +70,8 @@ fn batch() -> &'static Batch {
             run(AIR, &["eval", "run", &dir.arg("cases"), "--out", &dir.arg("all.jsonl"), "--runs", &dir.arg("runs")]);
         assert_eq!(code, 0, "{out}{err}");
         let unsharded = std::fs::read_to_string(dir.join("all.jsonl")).expect("results");
-        Batch { dir, unsharded, stderr: err }
+        let trajectories = trajectories(dir.join("runs"));
+        Batch { dir, unsharded, stderr: err, trajectories }
     })
 }
 
@@ -176,27 +200,9 @@ fn drawing_every_frame_flies_the_same_flights() {
     };
     let every = std::fs::read_to_string(dir.join("all.jsonl")).expect("results");
     assert_eq!(without_dirs(&every), without_dirs(&b.unsharded));
-    // The trajectory (time, state, commands, truth) row by row.
-    let trajectory = |path: std::path::PathBuf| -> Vec<String> {
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let mut lines = text.lines();
-        let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-        let keep: Vec<usize> = header
-            .iter()
-            .enumerate()
-            .filter(|(_, h)| *h == &"time_s" || *h == &"state" || h.starts_with("cmd_") || h.starts_with("truth_"))
-            .map(|(i, _)| i)
-            .collect();
-        assert!(keep.len() >= 9, "{header:?}");
-        lines.map(|l| keep.iter().map(|&i| l.split(',').nth(i).unwrap_or("")).collect::<Vec<_>>().join(",")).collect()
-    };
-    for seed in 7..10 {
-        let name = format!("arena-{seed}-avoidance/telemetry.csv");
-        assert_eq!(
-            trajectory(dir.join(&format!("runs/{name}"))),
-            trajectory(b.dir.join(&format!("runs/{name}"))),
-            "{name}"
-        );
+    let every = trajectories(dir.join("runs"));
+    for (seed, (every, lazy)) in (7..10).zip(every.iter().zip(&b.trajectories)) {
+        assert_eq!(every, lazy, "arena-{seed}-avoidance/telemetry.csv");
     }
 }
 
