@@ -11,7 +11,7 @@ use common::config::Config;
 use common::frames::{CameraMount, Derotation, Tilt};
 use common::mission::{Mission, MissionOutput, StepInput, TagObservation, VehicleState};
 use common::supervisor::{Observed, Supervisor, SupervisorParams};
-use vision::detect::{Detection, TagDetector};
+use vision::detect::{Detection, TagDetector, Window};
 
 use crate::px4_link::Px4Link;
 use crate::runlog::Row;
@@ -57,12 +57,41 @@ pub struct GrayView<'a> {
     pub height: usize,
 }
 
+/// A grey frame whose rows are asked for before they are read: a camera's frame has them
+/// all; a simulated one draws the rows when they are first asked for, so a detection in a
+/// window costs the simulator only the window's rows.
+pub trait GrayFrame {
+    fn size(&self) -> (usize, usize);
+    /// The frame with at least rows `v0..v1` in place (others may be blank), row-major.
+    fn rows(&mut self, v0: usize, v1: usize) -> &[u8];
+}
+
+impl GrayFrame for GrayView<'_> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    fn rows(&mut self, _v0: usize, _v1: usize) -> &[u8] {
+        self.data
+    }
+}
+
+/// Rows of the windows of [`Perception`] start and end on multiples of this: the AprilTag
+/// detector's threshold tiles (4 pixels of the decimated image) and the simulator's render
+/// bands then fall where they do in the whole frame.
+pub const WINDOW_ALIGN: usize = 16;
+
 /// Detection and the geometry from pixels to the virtual camera.
 pub struct Perception {
     detector: TagDetector,
     intrinsics: CameraIntrinsics,
     mount: CameraMount,
     plan_ids: Vec<u32>,
+    /// The tracked tag's detection in the last frame that was looked at.
+    last_target: Option<Detection>,
+    /// Frames searched in a window, and those of them the window missed.
+    pub windowed: u64,
+    pub window_misses: u64,
 }
 
 impl Perception {
@@ -72,6 +101,9 @@ impl Perception {
             intrinsics,
             mount: cfg.camera.mount(),
             plan_ids: cfg.mission.gates.iter().map(|g| g.tag_id).collect(),
+            last_target: None,
+            windowed: 0,
+            window_misses: 0,
         })
     }
 
@@ -90,11 +122,46 @@ impl Perception {
         Some(TagObservation { id: d.id, corners })
     }
 
-    /// The plan's tags in a grey frame, as detections and as observations.
-    pub fn perceive(&mut self, gray: GrayView, tilt: Tilt) -> (Vec<Detection>, Vec<TagObservation>) {
-        let detections = self.detector.detect(gray.data, gray.width, gray.height, &self.plan_ids);
+    /// Where tag `target` will be looked for first in the next `width` x `height` frame:
+    /// around its last detection, grown by `detector.window_margin_px`; `None` for the
+    /// whole frame (no window, or the tag not seen in the last frame looked at).
+    pub fn window(&self, target: Option<u32>, width: usize, height: usize) -> Option<Window> {
+        let margin = self.detector.config().window_margin_px;
+        let last = self.last_target.as_ref().filter(|d| margin > 0 && Some(d.id) == target)?;
+        let w = Window::around(last, f64::from(margin), WINDOW_ALIGN, width, height);
+        (!w.is_whole(width, height)).then_some(w)
+    }
+
+    /// The plan's tags in a grey frame, as detections and as observations. While `target`
+    /// is tracked it is looked for in [`Perception::window`] first, and the whole frame is
+    /// searched only when the window misses it; the other tags are then reported only if
+    /// they are in the window (the mission reads the target alone).
+    pub fn perceive(
+        &mut self,
+        frame: &mut dyn GrayFrame,
+        target: Option<u32>,
+        tilt: Tilt,
+    ) -> (Vec<Detection>, Vec<TagObservation>) {
+        let (width, height) = frame.size();
+        let mut detections = Vec::new();
+        let mut found = false;
+        if let Some(w) = self.window(target, width, height) {
+            self.windowed += 1;
+            detections = self.detector.detect_in(frame.rows(w.v0, w.v1), width, height, w, &self.plan_ids);
+            found = detections.iter().any(|d| Some(d.id) == target);
+            self.window_misses += u64::from(!found);
+        }
+        if !found {
+            detections = self.detector.detect(frame.rows(0, height), width, height, &self.plan_ids);
+        }
+        self.last_target = detections.iter().find(|d| Some(d.id) == target).cloned();
         let tags = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();
         (detections, tags)
+    }
+
+    /// Forgets the tracked tag's last position (a frame not looked at came between).
+    pub fn lose_track(&mut self) {
+        self.last_target = None;
     }
 }
 
@@ -117,13 +184,20 @@ pub fn step(
     supervisor: &mut Supervisor,
     perception: &mut Perception,
     now_s: f64,
-    gray: Option<GrayView>,
+    gray: Option<&mut dyn GrayFrame>,
     link: (VehicleState, Tilt),
     obstacle: Option<&ObstacleReport>,
 ) -> StepResult {
     let (vehicle, tilt) = link;
     // No image: a frame whose pixels no decision reads (see `MissionState::reads_tags`).
-    let (detections, tags) = gray.map_or_else(Default::default, |g| perception.perceive(g, tilt));
+    let target = supervisor.mission().target_id();
+    let (detections, tags) = match gray {
+        Some(g) => perception.perceive(g, target, tilt),
+        None => {
+            perception.lose_track();
+            Default::default()
+        }
+    };
     let input = StepInput { vehicle, tags: &tags, obstacle };
     let output = supervisor.step(now_s, &input, obstacle.is_some());
     StepResult { detections, output }

@@ -89,6 +89,11 @@ pub struct DetectorConfig {
     /// the candidate quads that floor and wall texture make; a printed tag has about 200
     /// levels at nominal exposure, so 25 still finds one at an eighth of that.
     pub min_white_black_diff: u8,
+    /// While a tag is tracked, look for it first in a window around where it was in the
+    /// last frame, this many pixels wider on every side than its corners' bounding box, and
+    /// in the whole frame only when the window misses it (0: always the whole frame). The
+    /// window is a fraction of the frame, so detection costs a fraction of the time.
+    pub window_margin_px: u32,
 }
 
 impl Default for DetectorConfig {
@@ -102,6 +107,7 @@ impl Default for DetectorConfig {
             min_decision_margin: 20.0,
             max_hamming: 1,
             min_white_black_diff: 25,
+            window_margin_px: 48,
         }
     }
 }
@@ -109,7 +115,7 @@ impl Default for DetectorConfig {
 impl DetectorConfig {
     /// No decimation: the slowest and most precise setting (calibration, `air detect`).
     pub fn full_resolution() -> DetectorConfig {
-        DetectorConfig { decimation: 1.0, ..DetectorConfig::default() }
+        DetectorConfig { decimation: 1.0, window_margin_px: 0, ..DetectorConfig::default() }
     }
 
     /// Checks the ranges; the message names the field.
@@ -134,6 +140,12 @@ impl DetectorConfig {
                 "detector.min_white_black_diff = {} must be in 0..=128 grey levels (a tag with less contrast than \
                  that between its black and white is still a tag)",
                 self.min_white_black_diff
+            ));
+        }
+        if self.window_margin_px > 4096 {
+            return Err(format!(
+                "detector.window_margin_px = {} must be in 0..=4096 px (0 turns the window off)",
+                self.window_margin_px
             ));
         }
         Ok(())

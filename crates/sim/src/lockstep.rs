@@ -14,9 +14,8 @@ use common::rng::SplitMix64;
 
 use crate::arena::Arena;
 use crate::px4::{Px4Params, Px4Sim};
-use crate::render::{CameraPose, Effects, Renderer};
+use crate::render::{CameraPose, Canvas, Effects, Renderer};
 use crate::vehicle::{Vehicle, VehicleParams, Wind};
-use vision::image::{DepthImage, RgbImage};
 
 /// Physics step, s.
 pub const PHYSICS_DT_S: f64 = 0.002;
@@ -42,10 +41,9 @@ pub struct Frame {
     /// Capture time on the simulated clock, s.
     pub time_s: f64,
     pub sequence: u64,
-    pub rgb: RgbImage,
-    /// The luma of `rgb`, as `common::camera::rgb_to_luma` gives it (drawn with it).
-    pub gray: Vec<u8>,
-    pub depth: DepthImage,
+    /// The RGB image, its luma and the depth buffer, as far as they are drawn (see
+    /// [`SimCamera::expose_at`] and [`SimCamera::develop_rows`]).
+    pub canvas: Canvas,
     /// Ground-truth camera pose at capture.
     pub pose: CameraPose,
     /// The sensor's state at capture (noise seed, exposure, blur), so that a frame exposed
@@ -54,9 +52,10 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Whether the frame's pixels have not been drawn (see [`SimCamera::expose_at`]).
+    /// Whether none of the frame's pixels are drawn (see [`SimCamera::expose_at`]); its
+    /// depth buffer may be.
     pub fn is_latent(&self) -> bool {
-        self.gray.is_empty()
+        self.canvas.is_blank()
     }
 }
 
@@ -118,15 +117,33 @@ impl SimCamera {
             exposure_time_s: self.exposure_time_s,
             seed: self.rng.next_u64(),
         };
-        let (rgb, depth) = (RgbImage::new(0, 0), DepthImage { width: 0, height: 0, data: Vec::new() });
-        Frame { time_s, sequence, rgb, gray: Vec::new(), depth, pose, effects: fx }
+        let canvas = Canvas::empty();
+        Frame { time_s, sequence, canvas, pose, effects: fx }
     }
 
-    /// Draws a latent frame's pixels (a frame already drawn is left as it is).
+    /// Draws the rest of a frame's pixels (what is already drawn is left as it is).
     pub fn develop(&self, frame: &mut Frame) {
-        if frame.is_latent() {
-            (frame.rgb, frame.depth, frame.gray) = self.renderer.render_with_luma(&frame.pose, &frame.effects);
+        let h = self.renderer.intrinsics().height as usize;
+        self.develop_rows(frame, 0, h);
+    }
+
+    /// Draws rows `v0..v1` of a frame (and the rest of their bands of
+    /// [`crate::render::BAND_ROWS`] rows), as they are in the whole frame, bit for bit.
+    pub fn develop_rows(&self, frame: &mut Frame, v0: usize, v1: usize) {
+        self.draw(frame, v0, v1, false);
+    }
+
+    /// Draws a frame's whole depth buffer and its rows `v0..v1` (none when `v0 == v1`):
+    /// what a depth network's frame needs, the sensor exposing only what is asked.
+    pub fn develop_depth(&self, frame: &mut Frame, v0: usize, v1: usize) {
+        self.draw(frame, v0, v1, true);
+    }
+
+    fn draw(&self, frame: &mut Frame, v0: usize, v1: usize, all_depth: bool) {
+        if frame.canvas.luma.is_empty() {
+            frame.canvas = Canvas::new(self.renderer.intrinsics(), true);
         }
+        self.renderer.draw_rows(&frame.pose, &frame.effects, v0, v1, all_depth, &mut frame.canvas);
     }
 }
 
@@ -255,8 +272,8 @@ mod tests {
         let v = Vehicle::on_ground(VehicleParams::default(), [0.0, 0.0], 0.0, &arena);
         let f0 = cams[0].capture(&v, 0.0, 0);
         let f1 = cams[1].capture(&v, 0.0, 0);
-        assert_eq!(f0.rgb, f1.rgb);
+        assert_eq!(f0.canvas.rgb, f1.canvas.rgb);
         let g0 = cams[0].capture(&v, 0.033, 1);
-        assert_ne!(f0.rgb, g0.rgb, "noise changes from frame to frame");
+        assert_ne!(f0.canvas.rgb, g0.canvas.rgb, "noise changes from frame to frame");
     }
 }

@@ -241,50 +241,93 @@ impl Renderer {
     }
 
     fn draw(&self, pose: &CameraPose, fx: &Effects, with_luma: bool) -> (RgbImage, DepthImage, Option<Vec<u8>>) {
+        let mut canvas = Canvas::new(&self.intrinsics, with_luma);
+        let h = canvas.depth.height;
+        self.draw_rows(pose, fx, 0, h, false, &mut canvas);
+        let luma = with_luma.then_some(canvas.luma);
+        (canvas.rgb, canvas.depth, luma)
+    }
+
+    /// Draws rows `v0..v1` of the frame seen from `pose` into `canvas` (and the rest of
+    /// the bands of [`BAND_ROWS`] they touch), leaving the bands already drawn as they are;
+    /// with `all_depth`, the depth buffer of every band too (the sensor exposes only the
+    /// rows asked for). A row comes out the same, bit for bit, whatever else of the frame
+    /// is drawn and in whatever order: noise is seeded per row and adaptive sampling works
+    /// on fixed blocks.
+    pub fn draw_rows(
+        &self,
+        pose: &CameraPose,
+        fx: &Effects,
+        v0: usize,
+        v1: usize,
+        all_depth: bool,
+        canvas: &mut Canvas,
+    ) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
+        let n_bands = h.div_ceil(BAND_ROWS);
+        if canvas.depth.width != w || canvas.depth.height != h || canvas.drawn.len() != n_bands {
+            *canvas = Canvas::new(&self.intrinsics, !canvas.luma.is_empty());
+        }
+        let want: Vec<bool> =
+            (0..n_bands).map(|k| !canvas.drawn[k] && k * BAND_ROWS < v1.min(h) && (k + 1) * BAND_ROWS > v0).collect();
+        let depth_wanted = |k: usize| all_depth && !canvas.depth_done[k];
+        if !want.contains(&true) && !(0..n_bands).any(depth_wanted) {
+            return;
+        }
         let pose = *pose;
         let vis = self.normalized_bounds(&pose);
+        let sensor = Sensor::new(&self.intrinsics, fx);
+        // Without blur across rows, each band is exposed as soon as it is drawn (while its
+        // rows are still in cache); otherwise once every band the blur reaches is.
+        let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
+        let reach = sensor.offsets.iter().map(|&(_, ov)| ov.unsigned_abs()).max().unwrap_or(0).div_ceil(BAND_ROWS);
+        let traced: Vec<bool> = (0..n_bands)
+            .map(|k| depth_wanted(k) || want[k.saturating_sub(reach)..(k + reach + 1).min(n_bands)].contains(&true))
+            .collect();
         let mut coarse = Vec::new();
         if self.adaptive && [w, h].iter().all(|n| n.is_multiple_of(2 * BLOCK)) {
-            // The corners of the coarse blocks, traced once (bands share their edges).
+            // The corners of the coarse blocks of the bands to trace, traced once (bands
+            // share their edges); band k's blocks have their corners on rows k and k + 1.
             let (gw, cw) = (w / BLOCK + 1, w / (2 * BLOCK) + 1);
             coarse = vec![MISS; cw * (h / (2 * BLOCK) + 1)];
-            self.in_bands(coarse.chunks_mut(BAND_ROWS * cw).collect(), |k, rows: &mut [Hit]| {
-                let (j0, mut cands) = (k * BAND_ROWS, Vec::new());
-                for (dj, row) in rows.chunks_mut(cw).enumerate() {
-                    for (i, hit) in row.iter_mut().enumerate() {
-                        let (x, y) = self.grid_rays[2 * (j0 + dj) * gw + 2 * i];
-                        *hit = self.trace_ray(&pose, &vis, &vis.order, x, y, &mut cands);
-                    }
+            let rows_per_band = BAND_ROWS / (2 * BLOCK);
+            let needed = |j: usize| {
+                let k = j / rows_per_band;
+                traced.get(k).copied().unwrap_or(false) || (j > 0 && traced.get((j - 1) / rows_per_band) == Some(&true))
+            };
+            let rows: Vec<(usize, &mut [Hit])> =
+                coarse.chunks_mut(cw).enumerate().filter(|(j, _)| needed(*j)).collect();
+            self.in_bands(rows, |_, (j, row): (usize, &mut [Hit])| {
+                let mut cands = Vec::new();
+                for (i, hit) in row.iter_mut().enumerate() {
+                    let (x, y) = self.grid_rays[2 * j * gw + 2 * i];
+                    *hit = self.trace_ray(&pose, &vis, &vis.order, x, y, &mut cands);
                 }
             });
         }
-        // Linear colour in [0..3] and z-depth in [3], one pixel per element. Every pixel is
-        // written, so last frame's buffer serves as it is.
+        // Linear colour in [0..3] and z-depth in [3], one pixel per element. Every pixel of
+        // a traced band is written, so last frame's buffer serves as it is.
         let mut lin = self.scratch.take(w * h);
-        let sensor = Sensor::new(&self.intrinsics, fx);
-        let mut image = RgbImage::new(w, h);
         let table = &self.sensor_noise[..];
-        // Without blur across rows, each band is exposed as soon as it is drawn (while its
-        // rows are still in cache); otherwise once the whole frame is.
-        let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
-        let mut depth = DepthImage { width: w, height: h, data: vec![0.0; w * h] };
-        let mut luma = with_luma.then(|| vec![0u8; w * h]);
-        let n_bands = h.div_ceil(BAND_ROWS);
-        let bands: Vec<_> = lin
+        let Canvas { rgb, depth, luma, drawn, depth_done } = canvas;
+        let with_luma = !luma.is_empty();
+        type Band<'a> = (usize, &'a mut [[f32; 4]], &'a mut [u8], &'a mut [f32], Option<&'a mut [u8]>);
+        let mut luma_bands = optional_chunks(with_luma.then_some(&mut *luma), BAND_ROWS * w, n_bands).into_iter();
+        let bands: Vec<Band> = lin
             .chunks_mut(BAND_ROWS * w)
-            .zip(image.data.chunks_mut(BAND_ROWS * w * 3))
+            .zip(rgb.data.chunks_mut(BAND_ROWS * w * 3))
             .zip(depth.data.chunks_mut(BAND_ROWS * w))
-            .zip(optional_chunks(luma.as_mut().filter(|_| fused), BAND_ROWS * w, n_bands))
+            .enumerate()
+            .map(|(k, ((l, c), d))| (k, l, c, d, luma_bands.next().flatten()))
+            .filter(|(k, ..)| traced[*k])
             .collect();
-        type Band<'a> = (((&'a mut [[f32; 4]], &'a mut [u8]), &'a mut [f32]), Option<&'a mut [u8]>);
-        self.in_bands(bands, |k, (((lin_band, rgb_band), depth_band), mut luma_band): Band| {
+        self.in_bands(bands, |_, (k, lin_band, rgb_band, depth_band, mut luma_band): Band| {
             let v0 = k * BAND_ROWS;
             self.render_rows(&pose, &vis, &coarse, v0, lin_band);
             for (z, p) in depth_band.iter_mut().zip(lin_band.iter()) {
                 *z = p[3];
             }
-            if fused {
+            if fused && want[k] {
                 let mut blurred = Vec::new();
                 for (dv, row) in rgb_band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |_| &lin_band[dv * w..(dv + 1) * w];
@@ -293,12 +336,15 @@ impl Renderer {
             }
         });
         if !fused {
-            let bands: Vec<_> = image
+            let mut luma_bands = optional_chunks(with_luma.then_some(&mut *luma), BAND_ROWS * w, n_bands).into_iter();
+            let bands: Vec<_> = rgb
                 .data
                 .chunks_mut(BAND_ROWS * w * 3)
-                .zip(optional_chunks(luma.as_mut(), BAND_ROWS * w, n_bands))
+                .enumerate()
+                .map(|(k, band)| (k, band, luma_bands.next().flatten()))
+                .filter(|(k, ..)| want[*k])
                 .collect();
-            self.in_bands(bands, |k, (band, mut luma_band): (&mut [u8], Option<&mut [u8]>)| {
+            self.in_bands(bands, |_, (k, band, mut luma_band): (usize, &mut [u8], Option<&mut [u8]>)| {
                 let mut blurred = Vec::new();
                 for (dv, row) in band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |sv: usize| &lin[sv * w..(sv + 1) * w];
@@ -308,7 +354,81 @@ impl Renderer {
             });
         }
         self.scratch.put(lin);
-        (image, depth, luma)
+        for (d, want) in drawn.iter_mut().zip(&want) {
+            *d |= *want;
+        }
+        for (d, traced) in depth_done.iter_mut().zip(&traced) {
+            *d |= *traced;
+        }
+    }
+}
+
+/// A frame being drawn: its images, which bands of [`BAND_ROWS`] rows are drawn (exposed
+/// by the sensor: RGB and luma), and which have their depth (the rest are blank). See
+/// [`Renderer::draw_rows`].
+#[derive(Debug, Clone)]
+pub struct Canvas {
+    pub rgb: RgbImage,
+    pub depth: DepthImage,
+    /// The luma of `rgb`, as [`common::camera::rgb_to_luma`] gives it (empty when not asked for).
+    pub luma: Vec<u8>,
+    drawn: Vec<bool>,
+    depth_done: Vec<bool>,
+}
+
+impl Canvas {
+    /// A blank canvas for the frames of a camera, with luma or without.
+    pub fn new(intrinsics: &CameraIntrinsics, with_luma: bool) -> Canvas {
+        let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
+        Canvas {
+            rgb: RgbImage::new(w, h),
+            depth: DepthImage { width: w, height: h, data: vec![0.0; w * h] },
+            luma: if with_luma { vec![0; w * h] } else { Vec::new() },
+            drawn: vec![false; h.div_ceil(BAND_ROWS)],
+            depth_done: vec![false; h.div_ceil(BAND_ROWS)],
+        }
+    }
+
+    /// A canvas of no size, nothing drawn (a latent frame's).
+    pub fn empty() -> Canvas {
+        Canvas {
+            rgb: RgbImage::new(0, 0),
+            depth: DepthImage { width: 0, height: 0, data: Vec::new() },
+            luma: Vec::new(),
+            drawn: Vec::new(),
+            depth_done: Vec::new(),
+        }
+    }
+
+    /// Fills the whole canvas with one grey level and one depth, and counts it drawn (a
+    /// camera that delivers black frames).
+    pub fn fill(&mut self, grey: u8, depth: f32) {
+        self.rgb.data.fill(grey);
+        self.luma.fill(grey);
+        self.depth.data.fill(depth);
+        self.drawn.fill(true);
+        self.depth_done.fill(true);
+    }
+
+    /// Whether every row is drawn.
+    pub fn is_complete(&self) -> bool {
+        self.drawn.iter().all(|d| *d)
+    }
+
+    /// Whether no row is drawn (the depth buffer may be).
+    pub fn is_blank(&self) -> bool {
+        !self.drawn.contains(&true)
+    }
+
+    /// Whether the whole depth buffer is drawn.
+    pub fn has_depth(&self) -> bool {
+        self.depth_done.iter().all(|d| *d)
+    }
+
+    /// Whether rows `v0..v1` are all drawn.
+    pub fn has_rows(&self, v0: usize, v1: usize) -> bool {
+        let last = v1.div_ceil(BAND_ROWS).min(self.drawn.len());
+        self.drawn[(v0 / BAND_ROWS).min(last)..last].iter().all(|d| *d)
     }
 }
 
@@ -321,6 +441,7 @@ mod visibility;
 pub use blocks::BLOCK;
 use blocks::*;
 use scene::*;
+pub use sensor::BAND_ROWS;
 use sensor::*;
 use tag_face::*;
 use visibility::*;
@@ -331,6 +452,38 @@ mod tests {
 
     /// The luma drawn with a frame is the frame's luma, with and without motion blur
     /// across rows (the two exposure paths).
+    #[test]
+    fn rows_drawn_apart_are_the_whole_frames_rows() {
+        let arena = Arena::paper_default();
+        let r = Renderer::new(CameraIntrinsics::d435i_640x480(), &arena);
+        let pose = CameraPose::from_body(Vector3::new(1.8, 0.0, -1.0), 0.0, 0.0, 0.1, &CameraMount::default());
+        let w = r.intrinsics().width as usize;
+        // Without blur, and with blur across rows (which reads rows beyond those asked for).
+        for rates in [Vector3::zeros(), Vector3::new(3.0, 1.0, 0.0)] {
+            let fx = Effects {
+                noise_sigma: 2.0,
+                seed: 9,
+                angular_velocity_cam: rates,
+                exposure_time_s: 0.01,
+                ..Effects::default()
+            };
+            let (rgb, depth, luma) = r.render_with_luma(&pose, &fx);
+            let mut canvas = Canvas::new(r.intrinsics(), true);
+            r.draw_rows(&pose, &fx, 200, 261, false, &mut canvas);
+            assert!(canvas.has_rows(200, 261) && !canvas.has_rows(0, 200) && !canvas.is_complete());
+            let rows = |img: &[u8], per: usize| img[200 * w * per..261 * w * per].to_vec();
+            assert_eq!(rows(&canvas.luma, 1), rows(&luma, 1), "rates {rates:?}");
+            assert_eq!(rows(&canvas.rgb.data, 3), rows(&rgb.data, 3), "rates {rates:?}");
+            assert!(canvas.luma[..100 * w].iter().all(|&g| g == 0), "rows not asked for stay blank");
+            // The depth buffer alone, then the rest of the rows: the whole frame, bit for bit.
+            r.draw_rows(&pose, &fx, 0, 0, true, &mut canvas);
+            assert!(canvas.has_depth() && canvas.depth == depth && !canvas.is_complete());
+            r.draw_rows(&pose, &fx, 0, 480, false, &mut canvas);
+            assert!(canvas.is_complete());
+            assert_eq!((canvas.rgb, canvas.depth, canvas.luma), (rgb, depth, luma), "rates {rates:?}");
+        }
+    }
+
     #[test]
     fn luma_drawn_with_the_frame_is_its_luma() {
         let arena = Arena::paper_default();

@@ -89,21 +89,42 @@ impl TagDetector {
     /// Detects tags in an 8-bit grey image (row-major, no padding). `only_ids` keeps the
     /// ids the mission expects (empty: keep all).
     pub fn detect(&mut self, gray: &[u8], width: usize, height: usize, only_ids: &[u32]) -> Vec<Detection> {
+        self.detect_in(gray, width, height, Window::whole(width, height), only_ids)
+    }
+
+    /// [`TagDetector::detect`] in the part `window` of the image only (clamped to it): the
+    /// detections are in the whole image's pixel coordinates. Pixels outside the window
+    /// are never read.
+    pub fn detect_in(
+        &mut self,
+        gray: &[u8],
+        width: usize,
+        height: usize,
+        window: Window,
+        only_ids: &[u32],
+    ) -> Vec<Detection> {
         if width == 0 || height == 0 || gray.len() < width * height {
             return Vec::new();
         }
+        let w = window.clamped(width, height);
+        let (cw, ch) = (w.u1 - w.u0, w.v1 - w.v0);
+        if cw == 0 || ch == 0 {
+            return Vec::new();
+        }
         // Reuse the C image buffer between frames of the same size.
-        let reuse = self.image.as_ref().is_some_and(|im| im.width() == width && im.height() == height);
+        let reuse = self.image.as_ref().is_some_and(|im| im.width() == cw && im.height() == ch);
         if !reuse {
-            self.image = apriltag::Image::zeros_with_alignment(width, height, 96).ok();
+            self.image = apriltag::Image::zeros_with_alignment(cw, ch, 96).ok();
         }
         let Some(image) = self.image.as_mut() else { return Vec::new() };
         let stride = image.stride();
         let buf = image.as_slice_mut();
-        for (dst, src) in buf.chunks_mut(stride).zip(gray.chunks(width)) {
-            dst[..width].copy_from_slice(src);
+        for (dst, src) in buf.chunks_mut(stride).zip(gray[w.v0 * width..].chunks(width).take(ch)) {
+            dst[..cw].copy_from_slice(&src[w.u0..w.u1]);
         }
         let image = &*image;
+        // The C library's pixel centres are at i + 0.5; the window's origin moves them.
+        let (du, dv) = (w.u0 as f64 - 0.5, w.v0 as f64 - 0.5);
         let mut out: Vec<Detection> = self
             .inner
             .detect(image)
@@ -112,7 +133,7 @@ impl TagDetector {
             .filter(|d| d.hamming() <= usize::from(self.config.max_hamming))
             .filter(|d| only_ids.is_empty() || only_ids.contains(&(d.id() as u32)))
             .map(|d| {
-                let shift = |[u, v]: [f64; 2]| [u - 0.5, v - 0.5];
+                let shift = |[u, v]: [f64; 2]| [u + du, v + dv];
                 Detection {
                     id: d.id() as u32,
                     corners_px: d.corners().map(shift),
@@ -124,5 +145,50 @@ impl TagDetector {
             .collect();
         out.sort_by_key(|d| d.id);
         out
+    }
+}
+
+/// A rectangle of an image, pixels: columns `u0..u1`, rows `v0..v1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    pub u0: usize,
+    pub v0: usize,
+    pub u1: usize,
+    pub v1: usize,
+}
+
+impl Window {
+    /// All of a `width` x `height` image.
+    pub fn whole(width: usize, height: usize) -> Window {
+        Window { u0: 0, v0: 0, u1: width, v1: height }
+    }
+
+    /// The window around a detection: its corners' bounding box grown by `margin` pixels
+    /// on every side, its edges moved outward to multiples of `align` (so that the
+    /// detector's tiles and a renderer's bands fall where they do in the whole image),
+    /// within a `width` x `height` image.
+    pub fn around(d: &Detection, margin: f64, align: usize, width: usize, height: usize) -> Window {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for c in &d.corners_px {
+            for k in 0..2 {
+                lo[k] = lo[k].min(c[k]);
+                hi[k] = hi[k].max(c[k]);
+            }
+        }
+        let align = align.max(1);
+        let down = |x: f64| ((x - margin).floor().max(0.0) as usize) / align * align;
+        let up = |x: f64, n: usize| (((x + margin).ceil().max(0.0) as usize).div_ceil(align) * align).min(n);
+        Window { u0: down(lo[0]), v0: down(lo[1]), u1: up(hi[0], width), v1: up(hi[1], height) }.clamped(width, height)
+    }
+
+    /// This window within a `width` x `height` image (empty when it lies outside).
+    pub fn clamped(self, width: usize, height: usize) -> Window {
+        let (u1, v1) = (self.u1.min(width), self.v1.min(height));
+        Window { u0: self.u0.min(u1), v0: self.v0.min(v1), u1, v1 }
+    }
+
+    /// Whether this is all of a `width` x `height` image.
+    pub fn is_whole(&self, width: usize, height: usize) -> bool {
+        *self == Window::whole(width, height)
     }
 }

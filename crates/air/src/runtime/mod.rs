@@ -279,8 +279,8 @@ fn frame_step(
         (l.vehicle_state(), l.tilt())
     };
     let gray = frame.gray();
-    let view = GrayView { data: &gray, width: frame.width, height: frame.height };
-    let step = control::step(sup, perception, frame.time_s, Some(view), (vehicle, tilt), obstacle.as_ref());
+    let mut view = GrayView { data: &gray, width: frame.width, height: frame.height };
+    let step = control::step(sup, perception, frame.time_s, Some(&mut view), (vehicle, tilt), obstacle.as_ref());
     let events = {
         let mut l = lock(&th.link);
         control::apply(&mut l, clock.now_s(), &step.output);

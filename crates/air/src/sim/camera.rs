@@ -55,13 +55,14 @@ impl CameraSource for SimCameraSource {
         position.z = position.z.min(-0.02);
         let f = self.camera.capture_at(position, pose.rpy, pose.rates, time_s, self.sequence);
         self.sequence += 1;
+        let c = f.canvas;
         Ok(Some(RawImage {
-            width: f.rgb.width,
-            height: f.rgb.height,
-            rgb: f.rgb.data,
+            width: c.rgb.width,
+            height: c.rgb.height,
+            rgb: c.rgb.data,
             time_s: Some(time_s),
-            luma: Some(f.gray),
-            depth_m: Some(f.depth.data),
+            luma: Some(c.luma),
+            depth_m: Some(c.depth.data),
         }))
     }
 }

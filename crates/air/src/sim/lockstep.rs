@@ -29,7 +29,7 @@ use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
 use sim::vehicle::Vehicle;
 use vision::obstacles::ObstacleDetector;
 
-use crate::control::{self, GrayView, Perception};
+use crate::control::{self, GrayFrame, Perception};
 use crate::outputs::Outputs;
 use crate::px4_link::Px4Link;
 use crate::runlog::RunLog;
@@ -241,13 +241,51 @@ impl CaptureJob {
         }
     }
 
-    /// The frame, drawn when `draw`, otherwise latent.
-    fn capture(self, camera: &mut SimCamera, draw: bool) -> Frame {
-        let mut frame = camera.expose_at(self.position, self.rpy, self.rates, self.time_s, self.sequence);
-        if draw {
-            camera.develop(&mut frame);
+    /// The frame, latent (see [`Draw`] for drawing it).
+    fn expose(self, camera: &mut SimCamera) -> Frame {
+        camera.expose_at(self.position, self.rpy, self.rates, self.time_s, self.sequence)
+    }
+}
+
+/// How much of a frame to draw before its control step asks for its pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Draw {
+    /// Nothing: no decision will read it, as far as is known now.
+    Latent,
+    /// The rows of the window its detection will look in first.
+    Rows(usize, usize),
+    /// The whole depth buffer, for the depth network, and these rows of the image.
+    Depth(usize, usize),
+    /// All of it: tags are looked for in the whole frame, or every frame is drawn.
+    Whole,
+}
+
+impl Draw {
+    fn apply(self, camera: &SimCamera, frame: &mut Frame) {
+        match self {
+            Draw::Latent => {}
+            Draw::Rows(v0, v1) => camera.develop_rows(frame, v0, v1),
+            Draw::Depth(v0, v1) => camera.develop_depth(frame, v0, v1),
+            Draw::Whole => camera.develop(frame),
         }
-        frame
+    }
+}
+
+/// A simulated frame as the control step reads it: rows are drawn when first asked for.
+struct Developing<'a> {
+    camera: &'a SimCamera,
+    frame: &'a mut Frame,
+}
+
+impl GrayFrame for Developing<'_> {
+    fn size(&self) -> (usize, usize) {
+        let k = self.camera.renderer.intrinsics();
+        (k.width as usize, k.height as usize)
+    }
+
+    fn rows(&mut self, v0: usize, v1: usize) -> &[u8] {
+        self.camera.develop_rows(self.frame, v0, v1);
+        &self.frame.canvas.luma
     }
 }
 
@@ -278,12 +316,28 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let overlap = opts.processing_latency_s >= period - 1e-9;
     let pool = lockstep_pool(opts.threads)?;
     let mut st = LoopState::default();
-    // Whether frame k's pixels will be read, as far as is known before it is consumed.
+    // How much of frame k to draw before its step, as far as is known before that: the
+    // depth network's frames whole, while tags are read the window detection will look in
+    // (a miss draws the rest), otherwise nothing.
     let depth_every = world.depth_every;
-    let drawn = |k: u64, sup: &Supervisor| {
-        !opts.lazy_frames || k.is_multiple_of(depth_every) || sup.mission().state().reads_tags()
+    let (width, height) = (opts.intrinsics.width as usize, opts.intrinsics.height as usize);
+    let to_draw = |k: u64, sup: &Supervisor, perception: &Perception| {
+        let rows =
+            sup.mission().state().reads_tags().then(|| {
+                perception.window(sup.mission().target_id(), width, height).map_or((0, height), |w| (w.v0, w.v1))
+            });
+        match (rows, k.is_multiple_of(depth_every)) {
+            _ if !opts.lazy_frames => Draw::Whole,
+            (Some((0, h)), _) if h == height => Draw::Whole,
+            (Some((v0, v1)), true) => Draw::Depth(v0, v1),
+            (Some((v0, v1)), false) => Draw::Rows(v0, v1),
+            (None, true) => Draw::Depth(0, 0),
+            (None, false) => Draw::Latent,
+        }
     };
-    let mut frame = pool.install(|| CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).capture(&mut camera, drawn(0, &sup)));
+    let mut frame = CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).expose(&mut camera);
+    let first = to_draw(0, &sup, &perception);
+    pool.install(|| first.apply(&camera, &mut frame));
     loop {
         let t = st.frames as f64 * period;
         let since_takeoff = sup.takeoff_s().map(|s| t - s);
@@ -295,30 +349,35 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             world.outbox.push_back((t + opts.processing_latency_s, o));
         }
         out.notes(sup.take_notes())?;
-        if frame.is_latent() && drawn(st.frames, &sup) {
-            // Drawn late: the mission entered a state that reads tags since the frame was taken.
-            pool.install(|| camera.develop(&mut frame));
-        }
-        let delivered = deliver(&mut world, &mut frame, since_takeoff);
+        // The step reads the frame if the mission reads tags now (it may have entered such
+        // a state since the frame was taken), whether its pixels are drawn yet or not.
+        let read = sup.mission().state().reads_tags();
+        let delivered = deliver(&mut world, &camera, &mut frame, since_takeoff);
         // What the autopilot has reported by the time of this frame.
         let reported = (world.link.vehicle_state(), world.link.tilt());
-        let draw = drawn(st.frames + 1, &sup);
-        let mut step = |world: &mut World, frame: &Frame| {
-            let ctx = Step { t, reported, delivered, since_takeoff };
-            perceive(world, &mut sup, &mut perception, &mut st, frame, &ctx)
+        let draw = to_draw(st.frames + 1, &sup, &perception);
+        let mut step = |world: &mut World, frame: &mut Frame, perception: &mut Perception, camera: &SimCamera| {
+            let ctx = Step { t, reported, delivered, since_takeoff, read };
+            perceive(world, &mut sup, perception, &mut st, Developing { camera, frame }, &ctx)
         };
         let (output, next_frame) = if overlap {
             fly_frame(&mut world, t, period, since_takeoff);
-            let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
-            pool.join(|| step(&mut world, &frame), || job.capture(&mut camera, draw))
+            let mut next = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1).expose(&mut camera);
+            let camera = &camera;
+            let (output, ()) =
+                pool.join(|| step(&mut world, &mut frame, &mut perception, camera), || draw.apply(camera, &mut next));
+            (output, next)
         } else {
-            let output = step(&mut world, &frame);
+            let output = pool.install(|| step(&mut world, &mut frame, &mut perception, &camera));
             if let Some((_, o)) = &output {
                 world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
             }
             fly_frame(&mut world, t, period, since_takeoff);
-            let job = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1);
-            (output, pool.install(|| job.capture(&mut camera, draw)))
+            let mut next = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1).expose(&mut camera);
+            // The step is done: the window is where this frame's detection puts it.
+            let draw = to_draw(st.frames + 1, &sup, &perception);
+            pool.install(|| draw.apply(&camera, &mut next));
+            (output, next)
         };
         if let Some((mut row, o)) = output {
             if overlap {
@@ -352,6 +411,8 @@ struct Step {
     reported: (common::mission::VehicleState, common::frames::Tilt),
     delivered: bool,
     since_takeoff: Option<f64>,
+    /// Whether the step looks at the frame's pixels.
+    read: bool,
 }
 
 /// Depth beside the control loop (its result arrives after its latency), then detection
@@ -361,7 +422,7 @@ fn perceive(
     sup: &mut Supervisor,
     perception: &mut Perception,
     st: &mut LoopState,
-    frame: &Frame,
+    mut frame: Developing,
     ctx: &Step,
 ) -> Option<(crate::runlog::Row, MissionOutput)> {
     let t = ctx.t;
@@ -371,7 +432,8 @@ fn perceive(
     st.last_frame_s = Some(t);
     let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
     if st.frames.is_multiple_of(world.depth_every) && !depth_stalled {
-        let mut map = world.midas.map(&frame.depth);
+        frame.camera.develop_depth(frame.frame, 0, 0);
+        let mut map = world.midas.map(&frame.frame.canvas.depth);
         if world.faults.is(ctx.since_takeoff, FaultKind::DepthGarbage) {
             spoil(&mut map.data);
         }
@@ -393,11 +455,7 @@ fn perceive(
         r
     });
     let t0 = Instant::now();
-    let view = (!frame.is_latent()).then_some(GrayView {
-        data: &frame.gray,
-        width: frame.rgb.width,
-        height: frame.rgb.height,
-    });
+    let view: Option<&mut dyn GrayFrame> = ctx.read.then_some(&mut frame);
     let step = control::step(sup, perception, t, view, ctx.reported, obstacle.as_ref());
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
@@ -424,7 +482,7 @@ fn observe(world: &World, st: &LoopState) -> Observed {
 }
 
 /// Whether this frame reaches the control loop, and what it looks like when it does.
-fn deliver(world: &mut World, frame: &mut Frame, since_takeoff: Option<f64>) -> bool {
+fn deliver(world: &mut World, camera: &SimCamera, frame: &mut Frame, since_takeoff: Option<f64>) -> bool {
     let f = &world.faults;
     if f.is(since_takeoff, FaultKind::CameraStall) {
         return false;
@@ -436,10 +494,11 @@ fn deliver(world: &mut World, frame: &mut Frame, since_takeoff: Option<f64>) -> 
         return false;
     }
     if f.is(since_takeoff, FaultKind::CameraBlack) {
-        frame.gray.fill(0);
-        frame.rgb.data.fill(0);
+        if frame.is_latent() {
+            frame.canvas = sim::render::Canvas::new(camera.renderer.intrinsics(), true);
+        }
         // A black frame shows MiDaS nothing near: a flat, far map.
-        frame.depth.data.fill(f32::INFINITY);
+        frame.canvas.fill(0, f32::INFINITY);
     }
     true
 }

@@ -23,7 +23,7 @@ impl Renderer {
 }
 
 /// Rows per band of [`Renderer::in_bands`]; a multiple of [`BLOCK`].
-pub(crate) const BAND_ROWS: usize = 2 * BLOCK;
+pub const BAND_ROWS: usize = 2 * BLOCK;
 
 /// Motion blur, exposure and noise, then quantization to 8 bits, row by row. The response
 /// is linear (as machine-vision cameras are), so a half-covered pixel is half-way grey and
