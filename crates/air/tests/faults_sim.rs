@@ -34,6 +34,17 @@ fn px4_link_lost_lands_by_the_failsafe_and_resends_the_land() {
     assert!(landed < 30.0, "landed soon after the link came back, not at the time limit: {}", f.summary);
 }
 
+/// The heartbeat failsafe while the vehicle flies through the first gate (its forward leg
+/// is 10.2-14.6 s after takeoff): the landing waits until it is through, not on the gate.
+#[test]
+fn heartbeat_lost_in_a_gate_lands_once_through() {
+    let f = fly("px4-heartbeat@9+5");
+    assert_outcome(&f, "failsafe");
+    assert_event(&f, "landing once through gate 1");
+    assert_eq!(f.summary["gates_passed"], 1, "{}", f.summary);
+    assert_eq!(f.offboard_entries(), 1);
+}
+
 #[test]
 fn frames_dropped_at_random_do_not_stop_the_mission() {
     let f = fly("frame-drop=0.3@2+10");

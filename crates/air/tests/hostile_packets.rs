@@ -161,13 +161,8 @@ fn hostile_packets_execute_nothing_are_counted_and_leave_the_setpoint_stream_alo
     };
     assert!(status.success(), "{}", air_log());
     let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("summary")).expect("json");
-    // Our abort ended it. (An abort that comes during a gate pass lands on the gate: the
-    // land should wait for the end of the pass, a known fault of the failsafe, not of the
-    // link; the flood's 10 s sometimes end there.)
-    let on_a_gate = s["collisions"]
-        .as_array()
-        .is_some_and(|c| c.iter().all(|c| c["what"].as_str().is_some_and(|w| w.starts_with("gate"))));
-    assert!(s["outcome"] == "aborted" || (s["outcome"] == "collision" && on_a_gate), "{s}");
+    // Our abort ended it (one that comes during a gate pass lands once through the gate).
+    assert_eq!(s["outcome"], "aborted", "{s}");
     let p99 = s["px4_setpoint_gap_ms_p99"].as_f64().expect("setpoint gaps");
     eprintln!(
         "flood: sent {sent}, air counted {} malformed; setpoint gap p99 {p99:.1} ms, max {} ms",

@@ -38,6 +38,10 @@ pub struct Mission {
     pending: MissionOutput,
     /// Where the target was last seen in the image (xg), for re-acquisition.
     last_xg: Option<f64>,
+    /// A landing asked for during a pass's forward leg, put off until the leg has carried
+    /// the vehicle through the gate: landing in the opening would put it on the gate's
+    /// panel.
+    land_after_pass: Option<Outcome>,
 }
 
 impl Mission {
@@ -61,6 +65,7 @@ impl Mission {
             last_step_s: None,
             pending: MissionOutput::default(),
             last_xg: None,
+            land_after_pass: None,
         })
     }
 
@@ -116,7 +121,32 @@ impl Mission {
         if let MissionState::Land { .. } = to {
             self.pending.requests.push(VehicleRequest::Land);
         }
+        if !matches!(to, MissionState::Pass { .. }) {
+            self.land_after_pass = None;
+        }
         self.state = to;
+    }
+
+    /// Lands now, or, in a pass's forward leg, once the leg is over (the vehicle is then
+    /// past the gate's panel). True unless a landing was already put off.
+    fn land_clear_of_gates(&mut self, now_s: f64, outcome: Outcome) -> bool {
+        if let MissionState::Pass { phase: PassPhase::Forward, since_s, gate, .. } = self.state {
+            if self.land_after_pass.is_some() {
+                return false;
+            }
+            let g = &self.params.gates[gate];
+            let left = (g.pass_distance_m / self.params.pass_speed_m_s - (now_s - since_s)).max(0.0);
+            self.event(now_s, format!("{outcome}: landing once through gate {} (in {left:.1} s)", gate + 1));
+            self.land_after_pass = Some(outcome);
+            return true;
+        }
+        self.transition(now_s, MissionState::Land { outcome });
+        true
+    }
+
+    /// The landing put off by [`Mission::land_clear_of_gates`], if any.
+    pub fn landing_put_off(&self) -> Option<&Outcome> {
+        self.land_after_pass.as_ref()
     }
 
     /// Applies an operator command. Abort is always accepted.
@@ -164,7 +194,7 @@ impl Mission {
                     }
                     _ => {
                         self.avoidance.reset();
-                        self.transition(now_s, MissionState::Land { outcome });
+                        self.land_clear_of_gates(now_s, outcome);
                         Ok(())
                     }
                 }
@@ -172,17 +202,20 @@ impl Mission {
         }
     }
 
-    /// A failsafe raised by the runtime (camera stalled, depth stalled, link lost…).
-    pub fn failsafe(&mut self, now_s: f64, reason: &str) {
+    /// A failsafe raised by the runtime (camera stalled, depth stalled, link lost…). True
+    /// if the mission took it (it was flying and is now landing, holding, or landing once
+    /// through the gate it is passing).
+    pub fn failsafe(&mut self, now_s: f64, reason: &str) -> bool {
         if !self.state.is_flying_offboard() || matches!(self.state, MissionState::Hold { .. }) {
-            return;
+            return false;
         }
         self.avoidance.reset();
         match self.params.failsafe {
-            FailsafeAction::Land => {
-                self.transition(now_s, MissionState::Land { outcome: Outcome::Failsafe(reason.into()) })
+            FailsafeAction::Land => self.land_clear_of_gates(now_s, Outcome::Failsafe(reason.into())),
+            FailsafeAction::Hold => {
+                self.transition(now_s, MissionState::Hold { reason: reason.into() });
+                true
             }
-            FailsafeAction::Hold => self.transition(now_s, MissionState::Hold { reason: reason.into() }),
         }
     }
 

@@ -383,9 +383,7 @@ impl Supervisor {
     }
 
     fn raise_because(&mut self, now_s: f64, which: Failsafe, reason: &str) -> bool {
-        let before = self.mission.state().name();
-        self.mission.failsafe(now_s, reason);
-        let taken = self.mission.state().name() != before;
+        let taken = self.mission.failsafe(now_s, reason);
         if taken {
             self.raised.push(which);
             self.note(now_s, NoteSource::Supervisor, format!("failsafe: {reason}"));

@@ -4,7 +4,7 @@
 use common::avoidance::{DecisionParams, ManoeuvreParams, MaskAnalysis, ObstacleReport, ObstacleSide};
 use common::ibvs::{DesiredFeatures, Gain, IbvsController, IbvsParams, Saturation};
 use common::mission::{
-    FailsafeAction, GatePlan, Mission, MissionParams, MissionState, OperatorCommand, SearchHint, StepInput,
+    FailsafeAction, GatePlan, Mission, MissionParams, MissionState, OperatorCommand, PassPhase, SearchHint, StepInput,
     TagObservation, VehicleRequest, VehicleState,
 };
 use common::moments::Moments;
@@ -140,7 +140,8 @@ proptest! {
 
     /// Once a failsafe is raised, no event but an operator's brings the mission back to
     /// flying its plan: it lands (or holds), or stops when PX4 takes over, and it never asks
-    /// to arm or to enter OFFBOARD again.
+    /// to arm or to enter OFFBOARD again. In a pass's forward leg the landing may wait for
+    /// the leg's end (the vehicle is in the gate), and nothing else.
     #[test]
     fn a_failsafe_state_is_left_only_by_an_operator(
         hold in any::<bool>(),
@@ -159,13 +160,19 @@ proptest! {
             m.step(t, &StepInput { vehicle: fly, tags, obstacle: None });
         }
         prop_assume!(matches!(m.state(), MissionState::Search { .. } | MissionState::Track { .. } | MissionState::Pass { .. } | MissionState::Avoid { .. } | MissionState::Takeoff));
-        m.failsafe(t, "test");
-        let allowed = |s: &MissionState| matches!(s, MissionState::Land { .. } | MissionState::Done { .. } | MissionState::Hold { .. } | MissionState::Stopped { .. });
-        prop_assert!(allowed(m.state()), "{:?}", m.state());
+        prop_assert!(m.failsafe(t, "test"));
+        let allowed = |m: &Mission| {
+            let put_off = m.landing_put_off().is_some()
+                && matches!(m.state(), MissionState::Pass { phase: PassPhase::Forward, .. });
+            put_off || matches!(m.state(), MissionState::Land { .. } | MissionState::Done { .. } | MissionState::Hold { .. } | MissionState::Stopped { .. })
+        };
+        prop_assert!(allowed(&m), "{:?}", m.state());
         for e in events {
             t += 0.033;
             match e {
-                Event::Failsafe => m.failsafe(t, "again"),
+                Event::Failsafe => {
+                    m.failsafe(t, "again");
+                }
                 Event::Step { armed, offboard, landed, altitude_m, tag, obstacle } => {
                     let vehicle = VehicleState { armed, offboard, landed, altitude_m };
                     let tags: Vec<TagObservation> = tag.map(|id| TagObservation { id, corners: seen[0].corners }).into_iter().collect();
@@ -177,7 +184,7 @@ proptest! {
                     );
                 }
             }
-            prop_assert!(allowed(m.state()), "left the failsafe for {:?}", m.state());
+            prop_assert!(allowed(&m), "left the failsafe for {:?}", m.state());
         }
     }
 }

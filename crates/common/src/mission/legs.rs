@@ -201,7 +201,13 @@ impl Mission {
             {
                 Some(PassPhase::Forward)
             }
-            PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => Some(PassPhase::Descend),
+            PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => {
+                if let Some(outcome) = self.land_after_pass.take() {
+                    self.transition(now_s, MissionState::Land { outcome });
+                    return BodyVelocitySetpoint::HOLD;
+                }
+                Some(PassPhase::Descend)
+            }
             PassPhase::Descend if climb <= 0.0 || v.altitude_m <= start_altitude_m || elapsed > vertical_cap_s => {
                 if gate + 1 < self.params.gates.len() {
                     self.start_search(now_s, gate + 1);

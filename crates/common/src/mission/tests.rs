@@ -381,6 +381,50 @@ fn runtime_failsafe_lands_or_holds() {
     assert_eq!(idle.state(), &MissionState::Idle);
 }
 
+/// A landing asked for in a pass's forward leg (by a failsafe or the operator) waits for
+/// the leg's end: the vehicle is then through the gate instead of over its panel. A kill
+/// does not wait.
+#[test]
+fn a_landing_in_the_forward_leg_waits_until_the_vehicle_is_through() {
+    let through = |ask: Ev| {
+        let mut rows = to_search();
+        rows.extend([
+            (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
+            (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
+            (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        ]);
+        let (mut m, _) = run(mission_with(params(), true), &rows);
+        match ask {
+            Ev::Cmd(c) => m.command(5.0, c).expect("accepted"),
+            _ => assert!(m.failsafe(5.0, "PX4 heartbeat lost"), "taken"),
+        }
+        assert!(m.landing_put_off().is_some());
+        assert!(!m.failsafe(5.1, "PX4 heartbeat lost"), "already put off");
+        let rows = [
+            (5.5, step(FLY, 1.5, View::Nothing), "pass-forward"),
+            (6.7, step(FLY, 1.5, View::Nothing), "land"),
+            (7.0, step(FLY, 1.2, View::Nothing), "land"),
+        ];
+        let (m, outs) = run(m, &rows);
+        assert!(outs[0].setpoint.expect("sp").forward_m_s > 0.0, "the leg flies on");
+        assert_eq!(outs.iter().flat_map(|o| &o.requests).filter(|r| **r == VehicleRequest::Land).count(), 1);
+        m
+    };
+    let m = through(Ev::Cmd(OperatorCommand::Abort));
+    assert!(matches!(m.state(), MissionState::Land { outcome: Outcome::Aborted }));
+    let m = through(step(FLY, 0.0, View::Nothing));
+    assert!(matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r == "PX4 heartbeat lost"));
+    // Kill is at once.
+    let mut rows = to_search();
+    rows.extend([
+        (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
+        (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
+        (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        (5.0, Ev::Cmd(OperatorCommand::Kill), "done"),
+    ]);
+    run(mission_with(params(), true), &rows);
+}
+
 #[test]
 fn arm_on_the_ground_then_start_and_kill_from_the_air() {
     let mut m = mission_with(params(), true);
