@@ -258,13 +258,23 @@ pub struct ManoeuvreParams {
     pub forward_m_s: f64,
     /// Duration of the forward leg, s.
     pub forward_s: f64,
-    /// Duration of the hold for CENTER, s.
+    /// Duration of the hold for CENTER (and of a back-off), s.
     pub hold_s: f64,
+    /// Sideways speed of a forward leg away from an obstacle reported beside it, m/s (0:
+    /// the leg flies straight whatever it sees).
+    pub sidestep_m_s: f64,
 }
 
 impl Default for ManoeuvreParams {
     fn default() -> Self {
-        ManoeuvreParams { turn_rate_rad_s: 0.5, turn_s: 1.0, forward_m_s: 0.4, forward_s: 4.0, hold_s: 1.5 }
+        ManoeuvreParams {
+            turn_rate_rad_s: 0.5,
+            turn_s: 1.0,
+            forward_m_s: 0.4,
+            forward_s: 4.0,
+            hold_s: 1.5,
+            sidestep_m_s: 0.2,
+        }
     }
 }
 
@@ -278,6 +288,9 @@ pub enum Manoeuvre {
     TurnLeftThenForward,
     /// Obstacle ahead or too close: hold position.
     Hold,
+    /// Obstacle ahead of a turn's forward leg: back along the leg (the way just flown,
+    /// known to be clear) for the CENTER hold's time, at the leg's speed.
+    BackOff,
 }
 
 impl Manoeuvre {
@@ -292,7 +305,7 @@ impl Manoeuvre {
 
     pub fn duration_s(&self, p: &ManoeuvreParams) -> f64 {
         match self {
-            Manoeuvre::Hold => p.hold_s,
+            Manoeuvre::Hold | Manoeuvre::BackOff => p.hold_s,
             _ => p.turn_s + p.forward_s,
         }
     }
@@ -303,6 +316,9 @@ impl Manoeuvre {
             Manoeuvre::TurnRightThenForward => 1.0,
             Manoeuvre::TurnLeftThenForward => -1.0,
             Manoeuvre::Hold => return BodyVelocitySetpoint::HOLD,
+            Manoeuvre::BackOff => {
+                return BodyVelocitySetpoint { forward_m_s: -p.forward_m_s, ..BodyVelocitySetpoint::HOLD };
+            }
         };
         if elapsed_s < p.turn_s {
             BodyVelocitySetpoint { yaw_rate_rad_s: turn_sign * p.turn_rate_rad_s, ..BodyVelocitySetpoint::HOLD }
@@ -337,7 +353,13 @@ pub enum AvoidanceCommand {
 }
 
 /// The LOCK/UNLOCK rule: a filtered decision starts a manoeuvre, and no decision is taken
-/// until it has run to completion.
+/// until it has run to completion. One guard rides on the lock: a turn's forward leg flies
+/// where the camera looks, so an obstacle reported in the CENTER there (as many times in a
+/// row as a decision needs) is straight ahead of it and near; the leg then stops and the
+/// vehicle backs off along it (the way it came) before the mission decides afresh: a hold
+/// where it stopped would leave it beside an obstacle the next turn takes out of view.
+/// A side report in the leg decides nothing either: the leg only drifts sideways away from
+/// it (`sidestep_m_s`) until a report shows that side clear.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AvoidancePolicy {
     decision: DecisionParams,
@@ -348,6 +370,14 @@ pub struct AvoidancePolicy {
     pub ignored_while_locked: u64,
     /// Reports dropped because they were too old.
     pub stale_reports: u64,
+    /// CENTER reports in a row during the current forward leg.
+    ahead_in_leg: u32,
+    /// Forward legs stopped by an obstacle ahead.
+    pub legs_stopped: u64,
+    /// The turn whose forward leg the current back-off stopped.
+    stopped_turn: Option<Manoeuvre>,
+    /// The side of the obstacle the current forward leg last saw beside it.
+    leg_side: Option<ObstacleSide>,
 }
 
 impl AvoidancePolicy {
@@ -359,6 +389,10 @@ impl AvoidancePolicy {
             lock: LockState::Unlocked,
             ignored_while_locked: 0,
             stale_reports: 0,
+            ahead_in_leg: 0,
+            legs_stopped: 0,
+            stopped_turn: None,
+            leg_side: None,
         }
     }
 
@@ -366,19 +400,48 @@ impl AvoidancePolicy {
         self.lock
     }
 
-    /// Feeds one depth result. Returns the manoeuvre it locked, if any.
+    /// The turn whose forward leg the last back-off stopped (the way the vehicle faces
+    /// after it, with the tag on the other side).
+    pub fn stopped_turn(&self) -> Option<Manoeuvre> {
+        self.stopped_turn
+    }
+
+    /// Feeds one depth result. Returns the manoeuvre it locked, if any (a back-off when
+    /// it stopped a forward leg).
     pub fn on_report(&mut self, now_s: f64, report: &ObstacleReport) -> Option<Manoeuvre> {
-        if self.lock.is_locked() {
+        let fresh = now_s - report.frame_time_s <= self.decision.max_age_s;
+        if let LockState::Locked { manoeuvre, since_s } = self.lock {
+            let turning = matches!(manoeuvre, Manoeuvre::TurnLeftThenForward | Manoeuvre::TurnRightThenForward);
+            let in_leg = turning && now_s - since_s >= self.manoeuvre.turn_s;
+            // Only frames taken in the leg show what is ahead of it.
+            let of_leg = report.frame_time_s >= since_s + self.manoeuvre.turn_s;
+            if in_leg && of_leg && fresh {
+                self.leg_side = matches!(report.side, ObstacleSide::Left | ObstacleSide::Right).then_some(report.side);
+            }
+            if in_leg && of_leg && fresh && report.side == ObstacleSide::Center {
+                self.ahead_in_leg += 1;
+                if self.ahead_in_leg >= self.decision.persistence.max(1) {
+                    self.legs_stopped += 1;
+                    self.ahead_in_leg = 0;
+                    self.lock = LockState::Locked { manoeuvre: Manoeuvre::BackOff, since_s: now_s };
+                    self.stopped_turn = Some(manoeuvre);
+                    return Some(Manoeuvre::BackOff);
+                }
+            } else {
+                self.ahead_in_leg = 0;
+            }
             self.ignored_while_locked += 1;
             return None;
         }
-        if now_s - report.frame_time_s > self.decision.max_age_s {
+        if !fresh {
             self.stale_reports += 1;
             return None;
         }
         let decided = self.filter.update(report.side);
         let manoeuvre = Manoeuvre::for_side(decided)?;
         self.lock = LockState::Locked { manoeuvre, since_s: now_s };
+        self.ahead_in_leg = 0;
+        self.leg_side = None;
         Some(manoeuvre)
     }
 
@@ -394,7 +457,14 @@ impl AvoidancePolicy {
             self.filter.reset();
             AvoidanceCommand::Completed { manoeuvre }
         } else {
-            AvoidanceCommand::Manoeuvre { manoeuvre, setpoint: manoeuvre.setpoint(elapsed, &self.manoeuvre) }
+            let mut setpoint = manoeuvre.setpoint(elapsed, &self.manoeuvre);
+            let in_leg = setpoint.forward_m_s > 0.0;
+            match self.leg_side {
+                Some(ObstacleSide::Left) if in_leg => setpoint.right_m_s = self.manoeuvre.sidestep_m_s,
+                Some(ObstacleSide::Right) if in_leg => setpoint.right_m_s = -self.manoeuvre.sidestep_m_s,
+                _ => {}
+            }
+            AvoidanceCommand::Manoeuvre { manoeuvre, setpoint }
         }
     }
 
@@ -402,6 +472,8 @@ impl AvoidancePolicy {
     pub fn reset(&mut self) {
         self.lock = LockState::Unlocked;
         self.filter.reset();
+        self.ahead_in_leg = 0;
+        self.leg_side = None;
     }
 }
 
@@ -536,6 +608,43 @@ mod tests {
             p.on_report(end + 0.2, &report(end + 0.2, ObstacleSide::Right)),
             Some(Manoeuvre::TurnLeftThenForward)
         );
+    }
+
+    #[test]
+    fn an_obstacle_ahead_of_the_forward_leg_stops_it() {
+        let mp = ManoeuvreParams::default();
+        let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, mp);
+        p.on_report(0.0, &report(0.0, ObstacleSide::Left));
+        assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
+        // CENTER during the turn (the view sweeps) is ignored, as is a frame of the turn
+        // reported in the leg and a single CENTER in the leg.
+        assert_eq!(p.on_report(0.5, &report(0.5, ObstacleSide::Center)), None);
+        assert_eq!(p.on_report(0.6, &report(0.6, ObstacleSide::Center)), None);
+        let leg = 0.1 + mp.turn_s;
+        assert_eq!(p.on_report(leg + 0.1, &report(leg - 0.1, ObstacleSide::Center)), None, "a frame of the turn");
+        assert_eq!(p.on_report(leg + 0.3, &report(leg + 0.2, ObstacleSide::Center)), None, "one is not enough");
+        assert_eq!(p.on_report(leg + 0.5, &report(leg + 0.4, ObstacleSide::Right)), None, "a side resets the count");
+        // An obstacle on the right of the leg: the leg drifts left, until the right is clear.
+        let drift = |p: &mut AvoidancePolicy, t: f64| match p.command(t) {
+            AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint.right_m_s,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(drift(&mut p, leg + 0.55), -mp.sidestep_m_s);
+        assert_eq!(p.on_report(leg + 0.6, &report(leg + 0.55, ObstacleSide::Clear)), None);
+        assert_eq!(drift(&mut p, leg + 0.62), 0.0);
+        assert_eq!(p.on_report(leg + 0.7, &report(leg + 0.6, ObstacleSide::Center)), None);
+        assert_eq!(p.legs_stopped, 0);
+        // Twice in a row: the leg stops and the vehicle backs off along it, still LOCKED.
+        let t = leg + 0.9;
+        assert_eq!(p.on_report(t, &report(leg + 0.8, ObstacleSide::Center)), Some(Manoeuvre::BackOff));
+        assert_eq!(p.legs_stopped, 1);
+        assert_eq!(p.lock_state(), LockState::Locked { manoeuvre: Manoeuvre::BackOff, since_s: t });
+        let back = BodyVelocitySetpoint { forward_m_s: -mp.forward_m_s, ..BodyVelocitySetpoint::HOLD };
+        assert_eq!(p.command(t + 0.1), AvoidanceCommand::Manoeuvre { manoeuvre: Manoeuvre::BackOff, setpoint: back });
+        // The back-off is not stopped again, and it runs to its end.
+        assert_eq!(p.on_report(t + 0.3, &report(t + 0.2, ObstacleSide::Center)), None);
+        assert_eq!(p.on_report(t + 0.5, &report(t + 0.4, ObstacleSide::Center)), None);
+        assert_eq!(p.command(t + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::BackOff });
     }
 
     #[test]

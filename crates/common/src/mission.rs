@@ -258,9 +258,13 @@ impl Mission {
             }
             MissionState::Track { gate, last_seen_s } => Some(self.track(now_s, input, gate, last_seen_s)),
             MissionState::Avoid { gate, .. } => {
-                if let Some(report) = input.obstacle {
-                    // Locked: the policy counts and ignores it.
-                    self.avoidance.on_report(now_s, report);
+                // Locked: the policy counts and ignores a report, unless it shows an
+                // obstacle ahead of a forward leg, which then stops.
+                if let Some(report) = input.obstacle
+                    && let Some(manoeuvre) = self.avoidance.on_report(now_s, report)
+                {
+                    self.event(now_s, format!("obstacle {} ahead of the forward leg: {manoeuvre:?}", report.side));
+                    self.transition(now_s, MissionState::Avoid { gate, manoeuvre });
                 }
                 Some(self.avoid(now_s, gate))
             }

@@ -164,11 +164,16 @@ impl Mission {
             AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint,
             AvoidanceCommand::Completed { manoeuvre } => {
                 self.event(now_s, "avoidance UNLOCKED".into());
-                // The tag is now on the side we turned away from.
-                let hint = match manoeuvre {
+                // The tag is now on the side we turned away from (a back-off keeps the
+                // heading of the turn whose leg it stopped).
+                let turned = match manoeuvre {
+                    Manoeuvre::BackOff => self.avoidance.stopped_turn().unwrap_or(Manoeuvre::Hold),
+                    m => m,
+                };
+                let hint = match turned {
                     Manoeuvre::TurnRightThenForward => SearchHint::Left,
                     Manoeuvre::TurnLeftThenForward => SearchHint::Right,
-                    Manoeuvre::Hold => self.params.gates[gate].search,
+                    Manoeuvre::Hold | Manoeuvre::BackOff => self.params.gates[gate].search,
                 };
                 self.start_search_with(now_s, gate, hint);
                 BodyVelocitySetpoint::HOLD
