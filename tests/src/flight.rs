@@ -13,9 +13,16 @@ impl Flight {
     /// Flies `air sim --lockstep --headless --seed 1` with `extra` arguments; panics with the
     /// output if it fails.
     pub fn fly(air: &str, name: &str, extra: &[&str]) -> Flight {
+        Flight::fly_in(air, name, true, extra)
+    }
+
+    /// [`Flight::fly`] in real time (the simulated PX4 behind UDP, no ground link) when not
+    /// `lockstep`.
+    pub fn fly_in(air: &str, name: &str, lockstep: bool, extra: &[&str]) -> Flight {
         let dir = TempDir::new(&format!("mission-{name}"));
         let (run_dir, json) = (dir.arg("run"), dir.arg("summary.json"));
-        let mut args = vec!["sim", "--lockstep", "--headless", "--seed", "1", "--run-dir", &run_dir];
+        let mode = if lockstep { "--lockstep" } else { "--no-ground" };
+        let mut args = vec!["sim", mode, "--headless", "--seed", "1", "--run-dir", &run_dir];
         args.extend(["--summary-json", &json]);
         args.extend(extra);
         let (code, out, err) = run(air, &args);

@@ -211,12 +211,12 @@ pub struct SimArgs {
     /// Inject a fault, KIND@T[+D]: at T seconds after takeoff, for D seconds (default: to
     /// the end). Repeatable. Kinds: px4-link, px4-heartbeat, camera-stall, frame-drop=P,
     /// camera-black, depth-stall, depth-garbage, tag-occlusion=ID, pilot-takeover, gust=N,
-    /// battery-low (the README's fault table). Lockstep only.
-    #[arg(long, value_name = "KIND@T[+D]", requires = "lockstep")]
+    /// battery-low, ground-link (the README's fault table). In lockstep and in real time.
+    #[arg(long, value_name = "KIND@T[+D]")]
     pub fault: Vec<sim::faults::Fault>,
     /// Faults from a TOML list, `faults = ["KIND@T[+D]", ...]`, all in this flight (with
-    /// any --fault). Lockstep only.
-    #[arg(long, value_name = "FILE", requires = "lockstep")]
+    /// any --fault).
+    #[arg(long, value_name = "FILE")]
     pub faults: Option<PathBuf>,
     #[command(flatten)]
     pub ground: GroundArgs,

@@ -45,6 +45,19 @@ pub struct GroundOptions {
     pub listen: SocketAddr,
     /// The shared signing key; `None` is `--insecure`.
     pub key: Option<[u8; 32]>,
+    /// While this says so, the link neither hears nor sends anything (the simulator's
+    /// `ground-link` fault: a radio out of range).
+    pub silence: Option<Silence>,
+}
+
+/// A condition under which the ground link is silent.
+#[derive(Clone)]
+pub struct Silence(pub Arc<dyn Fn() -> bool + Send + Sync>);
+
+impl std::fmt::Debug for Silence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Silence(..)")
+    }
 }
 
 impl GroundOptions {
@@ -75,7 +88,7 @@ impl GroundOptions {
                     .context("the ground link needs a key: `air keygen`, or --insecure, or --no-ground")
             })?)
         };
-        Ok(Some(GroundOptions { listen, key }))
+        Ok(Some(GroundOptions { listen, key, silence: None }))
     }
 }
 
@@ -150,6 +163,7 @@ impl GroundLink {
             next_fast_s: 0.0,
             next_slow_s: 0.0,
             relayed: None,
+            silence: opts.silence.clone(),
         };
         let thread = crate::workers::Worker::spawn("ground-link", move || {
             while !stop.load(Ordering::Relaxed) {
@@ -224,16 +238,25 @@ struct Server {
     next_slow_s: f64,
     /// Armed, modes and landed state last relayed: a change goes out at once.
     relayed: Option<(bool, u8, u8, bool)>,
+    silence: Option<Silence>,
 }
 
 impl Server {
     fn turn(&mut self) {
         let mut buf = [0u8; 2048];
+        let silent = self.silence.as_ref().is_some_and(|s| (s.0)());
         // At most 64 datagrams a turn: a flood (say, from a wrong key) cannot starve what
         // air sends.
         for _ in 0..64 {
             let Ok((n, from)) = self.socket.recv_from(&mut buf) else { break };
-            self.receive(&buf[..n], from);
+            if !silent {
+                self.receive(&buf[..n], from);
+            }
+        }
+        if silent {
+            // Out of range: what air would send is lost too.
+            while self.outgoing.try_recv().is_ok() {}
+            return;
         }
         let peer = lock(&self.shared).peer;
         let Some(peer) = peer else {

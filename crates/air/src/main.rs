@@ -137,6 +137,7 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
 mod sim_wiring {
     use super::*;
     use air::sim::camera::SimCameraSource;
+    use air::sim::live_faults::{FaultyDepth, LiveFaults};
     use air::sim::lockstep::{SimOptions, run_lockstep};
     use air::sim::midas::{MidasLike, MidasLikeParams};
     use air::sim::px4::{SimPx4, TruePose};
@@ -226,7 +227,12 @@ mod sim_wiring {
         // (This fails only if the pool already exists, and then it is merely unnamed.)
         let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
         let clock: Arc<dyn Clock> = WallClock::new();
-        let px4 = SimPx4::spawn(arena.clone(), a.seed)?;
+        let mut plan = FaultPlan { faults: a.fault.clone() };
+        if let Some(file) = &a.faults {
+            plan.faults.extend(read_fault_list(file)?.faults);
+        }
+        let faults = (!plan.is_empty()).then(|| LiveFaults::new(plan, Arc::clone(&clock), a.seed));
+        let px4 = SimPx4::spawn(arena.clone(), a.seed, faults.clone())?;
         println!(
             "simulated PX4 on udp 127.0.0.1:{}; flying the mission in real time (Ctrl-C lands and stops)",
             px4.port()
@@ -235,19 +241,29 @@ mod sim_wiring {
         let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(a.seed));
         let truth = Arc::clone(&px4);
         let feed = Box::new(move || truth.pose());
-        let source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
+        let mut source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
+        source.faults = faults.clone();
+        let depth: Box<dyn air::depth::DepthEngine> = match &faults {
+            Some(f) => Box::new(FaultyDepth { inner: midas(a.seed), faults: Arc::clone(f) }),
+            None => midas(a.seed),
+        };
+        let mut ground = air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?;
+        if let (Some(g), Some(f)) = (ground.as_mut(), &faults) {
+            let f = Arc::clone(f);
+            g.silence = Some(air::ground::Silence(Arc::new(move || f.is(sim::faults::FaultKind::GroundLink))));
+        }
         let rt = Realtime {
             px4: Realtime::px4_link(&config),
             link: common::link::LinkAddress::UdpOut { host: "127.0.0.1".into(), port: px4.port() },
             clock,
             camera: Box::new(source),
             intrinsics,
-            depth: Some(midas(a.seed)),
+            depth: Some(depth),
             avoidance: !a.no_avoidance,
             run_dir: run_dir.clone(),
             max_time_s: a.max_time_s,
             autostart: !a.wait_for_gcs,
-            ground: air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?,
+            ground,
             truth: Some(px4 as Arc<dyn air::runtime::TruthProbe>),
             mode: "real-time",
             seed: a.seed,

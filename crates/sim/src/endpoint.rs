@@ -27,6 +27,18 @@ pub struct EndpointStats {
     pub bad_datagrams: u64,
 }
 
+/// Which way a message goes through the endpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    /// From the companion to the autopilot.
+    In,
+    /// From the autopilot to the companion.
+    Out,
+}
+
+/// Decides whether a message passes (true) or is lost (false): fault injection.
+pub type LinkFilter = Box<dyn FnMut(Direction, &MavMessage) -> bool + Send>;
+
 /// A PX4-like vehicle on a UDP socket.
 pub struct Endpoint {
     socket: UdpSocket,
@@ -34,6 +46,8 @@ pub struct Endpoint {
     peers: Vec<SocketAddr>,
     sequence: u8,
     pub stats: EndpointStats,
+    /// Messages it refuses pass neither way (see [`Endpoint::set_filter`]).
+    filter: Option<LinkFilter>,
 }
 
 /// Why the endpoint could not open.
@@ -74,7 +88,24 @@ impl Endpoint {
             LinkAddress::Serial { .. } => return Err(EndpointError::NotUdp),
         };
         socket.set_nonblocking(true).map_err(socket_error("make the socket non-blocking"))?;
-        Ok(Endpoint { socket, fixed_peer, peers: Vec::new(), sequence: 0, stats: EndpointStats::default() })
+        Ok(Endpoint {
+            socket,
+            fixed_peer,
+            peers: Vec::new(),
+            sequence: 0,
+            stats: EndpointStats::default(),
+            filter: None,
+        })
+    }
+
+    /// Loses every message, either way, for which `filter` says false (a link outage, a
+    /// missing heartbeat); the rest pass as before.
+    pub fn set_filter(&mut self, filter: LinkFilter) {
+        self.filter = Some(filter);
+    }
+
+    fn passes(&mut self, direction: Direction, msg: &MavMessage) -> bool {
+        self.filter.as_mut().is_none_or(|f| f(direction, msg))
     }
 
     /// The bound local address.
@@ -99,7 +130,9 @@ impl Endpoint {
                     while let Ok((header, msg)) = reader.read_message::<MavMessage>(MavlinkVersion::V2) {
                         any = true;
                         self.stats.received += 1;
-                        px4.handle(&header, &msg);
+                        if self.passes(Direction::In, &msg) {
+                            px4.handle(&header, &msg);
+                        }
                     }
                     if !any {
                         self.stats.bad_datagrams += 1;
@@ -113,6 +146,9 @@ impl Endpoint {
     }
 
     fn send(&mut self, header: MavHeader, msg: &MavMessage) {
+        if !self.passes(Direction::Out, msg) {
+            return;
+        }
         let mut out = Vec::with_capacity(280);
         let header = MavHeader { sequence: self.sequence, ..header };
         self.sequence = self.sequence.wrapping_add(1);
@@ -133,7 +169,7 @@ impl Endpoint {
         &mut self,
         px4: &mut Px4Sim,
         duration: Option<Duration>,
-        mut stop: impl FnMut(&Px4Sim) -> bool,
+        mut stop: impl FnMut(&mut Px4Sim) -> bool,
         mut on_event: impl FnMut(&str),
     ) {
         let start = Instant::now();

@@ -54,6 +54,11 @@ pub trait TruthProbe: Send + Sync {
     fn crashed(&self) -> bool;
     /// Stops the simulator and returns its record (gate crossings, collisions, clearance).
     fn finish(&self) -> Option<Truth>;
+    /// What the simulator has to say for the run folder since last asked (faults that
+    /// began or ended), stamped on the runtime's clock.
+    fn take_events(&self) -> Vec<(f64, String)> {
+        Vec::new()
+    }
 }
 
 /// A real-time flight: what it flies with.
@@ -226,6 +231,9 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
             control::apply(&mut lock(&th.link), now, &o);
         }
         out.notes(sup.take_notes())?;
+        for (at, text) in rt.truth.as_ref().map(|t| t.take_events()).unwrap_or_default() {
+            out.event(at - sup.start_s(), &text)?;
+        }
         if sup.is_over(now, &seen) {
             break;
         }

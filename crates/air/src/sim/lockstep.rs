@@ -463,7 +463,7 @@ fn perceive(
 }
 
 /// What a broken network gives: NaN, +inf and -inf scattered through the map.
-fn spoil(map: &mut [f32]) {
+pub(crate) fn spoil(map: &mut [f32]) {
     for (i, v) in map.iter_mut().enumerate() {
         match i % 97 {
             0 => *v = f32::NAN,

@@ -7,8 +7,10 @@
 //! | [`camera`] | the simulated camera as a [`vision::camera::CameraSource`] |
 //! | [`midas`] | MiDaS-like depth from the renderer's depth buffer, as a [`crate::depth::DepthEngine`] |
 //! | [`lockstep`] | the mission in simulated time, with fault injection |
+//! | [`live_faults`] | fault injection in the real-time simulation |
 
 pub mod camera;
+pub mod live_faults;
 pub mod lockstep;
 pub mod midas;
 pub mod px4;

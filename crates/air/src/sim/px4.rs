@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use anyhow::Result;
+use mavlink::dialects::common::MavMessage;
 use nalgebra::Vector3;
 
 use common::link::LinkAddress;
@@ -12,8 +13,11 @@ use common::rng::Stream;
 use sim::arena::Arena;
 
 use crate::runtime::{TruthProbe, lock};
+use crate::sim::live_faults::LiveFaults;
 use crate::summary::Truth;
 use crate::workers::Worker;
+use sim::endpoint::Direction;
+use sim::faults::FaultKind;
 
 /// Where the simulated vehicle truly is, for the simulated camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,24 +40,38 @@ struct Shared {
 #[derive(Debug)]
 pub struct SimPx4 {
     port: u16,
+    faults: Option<Arc<LiveFaults>>,
     stop: Arc<AtomicBool>,
     shared: Arc<Shared>,
     worker: Mutex<Option<Worker>>,
 }
 
 impl SimPx4 {
-    /// Starts the simulated PX4 on a free loopback port.
-    pub fn spawn(arena: Arena, seed: u64) -> Result<Arc<SimPx4>> {
+    /// Starts the simulated PX4 on a free loopback port, with the faults of `faults` (its
+    /// link, its heartbeat, its battery, a pilot, a gust) if given.
+    pub fn spawn(arena: Arena, seed: u64, faults: Option<Arc<LiveFaults>>) -> Result<Arc<SimPx4>> {
         let address = LinkAddress::UdpIn { host: "127.0.0.1".into(), port: 0 };
         let mut endpoint = sim::endpoint::Endpoint::open(&address)?;
         let port = endpoint.local_addr()?.port();
         let stop = Arc::new(AtomicBool::new(false));
         let shared = Arc::new(Shared::default());
         let (s, sh) = (Arc::clone(&stop), Arc::clone(&shared));
+        if let Some(f) = faults.clone() {
+            endpoint.set_filter(Box::new(move |direction, msg| {
+                let heartbeat = direction == Direction::Out && matches!(msg, MavMessage::HEARTBEAT(_));
+                !(f.is(FaultKind::Px4Link) || (heartbeat && f.is(FaultKind::Px4Heartbeat)))
+            }));
+        }
+        let live = faults.clone();
         let worker = Worker::spawn("sim-px4", move || {
             let mut px4 = sim::px4::Px4Sim::new(arena, Default::default(), Default::default());
-            px4.vehicle.wind = sim::vehicle::Wind::new(Vector3::zeros(), 0.15, 2.0, Stream::Wind.seed(seed));
-            let on_turn = |p: &sim::px4::Px4Sim| {
+            let wind_mean = Vector3::zeros();
+            px4.vehicle.wind = sim::vehicle::Wind::new(wind_mean, 0.15, 2.0, Stream::Wind.seed(seed));
+            let mut gust_direction = None;
+            let on_turn = |p: &mut sim::px4::Px4Sim| {
+                if let Some(f) = &live {
+                    inject(p, f, wind_mean, &mut gust_direction);
+                }
                 let v = &p.vehicle;
                 let (roll, pitch, yaw) = v.euler();
                 *lock(&sh.pose) =
@@ -72,7 +90,7 @@ impl SimPx4 {
                 setpoint_gaps_s: px4.setpoint_gaps_s.clone(),
             });
         })?;
-        Ok(Arc::new(SimPx4 { port, stop, shared, worker: Mutex::new(Some(worker)) }))
+        Ok(Arc::new(SimPx4 { port, faults, stop, shared, worker: Mutex::new(Some(worker)) }))
     }
 
     /// The loopback UDP port it listens on.
@@ -86,9 +104,38 @@ impl SimPx4 {
     }
 }
 
+/// The faults that act on the simulated autopilot and its world, each loop turn.
+fn inject(p: &mut sim::px4::Px4Sim, f: &LiveFaults, wind_mean: Vector3<f64>, gust: &mut Option<Vector3<f64>>) {
+    if p.armed && p.vehicle.body.position.z < -0.05 {
+        f.mark_takeoff();
+    }
+    f.poll();
+    if f.is(FaultKind::BatteryLow) {
+        p.battery_critical();
+    }
+    if f.is(FaultKind::PilotTakeover) {
+        p.pilot_takeover();
+    }
+    p.vehicle.wind.mean_m_s = match f.active(|k| matches!(k, FaultKind::Gust { .. })) {
+        Some(FaultKind::Gust { speed_m_s }) => {
+            // Across the heading at the gust's onset, from the left (as in lockstep).
+            let yaw = p.vehicle.euler().2;
+            wind_mean + *gust.get_or_insert(Vector3::new(-yaw.sin(), yaw.cos(), 0.0)) * speed_m_s
+        }
+        _ => {
+            *gust = None;
+            wind_mean
+        }
+    };
+}
+
 impl TruthProbe for SimPx4 {
     fn crashed(&self) -> bool {
         self.shared.crashed.load(Ordering::Relaxed)
+    }
+
+    fn take_events(&self) -> Vec<(f64, String)> {
+        self.faults.as_ref().map(|f| f.take_events()).unwrap_or_default()
     }
 
     fn finish(&self) -> Option<Truth> {
