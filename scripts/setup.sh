@@ -2,7 +2,8 @@
 # Installs, idempotently, what the workspace needs on a fresh Debian or Ubuntu machine.
 #
 #   - Debian packages: OpenCV (dev headers), clang + libclang (for the opencv crate's bindgen),
-#     pkg-config, cmake, python3-pip, tmux (for scripts/try-gcs.sh and its test).
+#     pkg-config, cmake, python3-pip, tmux (for scripts/try-gcs.sh and its test), GNU
+#     parallel (docs/eval/parallel.sh), DejaVu fonts (text in `air report`'s PNGs).
 #   - The ONNX Runtime shared library, taken from the `onnxruntime` PyPI wheel and unpacked
 #     into .local/onnxruntime/lib/ inside this checkout (no download at build or run time).
 #   - A project-local Python venv (.local/venv) with the packages the tests use.
@@ -26,7 +27,7 @@ else
 fi
 
 # --- Debian packages --------------------------------------------------------------------
-apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip python3-venv tmux parallel)
+apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip python3-venv tmux parallel fonts-dejavu-core)
 if [ "${SETUP_SKIP_APT:-0}" != "1" ] && command -v apt-get >/dev/null 2>&1; then
   missing=()
   for p in "${apt_pkgs[@]}"; do

@@ -37,6 +37,26 @@ pub enum Command {
     #[cfg(feature = "sim")]
     #[command(subcommand)]
     Eval(EvalCommand),
+    /// Draw a run's figures (PNG and SVG): top view of the trajectories with the arena
+    /// (several runs overlaid), commanded against measured velocity and yaw rate with the
+    /// mission's phases shaded, the IBVS error, the avoidance decisions.
+    #[cfg(feature = "sim")]
+    Report(ReportArgs),
+}
+
+#[cfg(feature = "sim")]
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// Run folders (each with its telemetry.csv; arena.toml, written by `air sim`, adds
+    /// the gates and cylinders to the top view).
+    #[arg(required = true)]
+    pub runs: Vec<PathBuf>,
+    /// Where the figures go.
+    #[arg(long, default_value = "report")]
+    pub out: PathBuf,
+    /// Legend names, one per run folder, comma-separated (default: the folders' names).
+    #[arg(long, value_delimiter = ',')]
+    pub labels: Vec<String>,
 }
 
 #[cfg(feature = "sim")]

@@ -24,7 +24,8 @@ pub struct StepResult {
 }
 
 impl StepResult {
-    /// The telemetry row of this step (without simulator ground truth).
+    /// The telemetry row of this step (without simulator ground truth or PX4's
+    /// measurements, which the loop adds).
     pub fn row(&self, t: f64, mission: &Mission, obstacle: Option<&ObstacleReport>, vehicle: VehicleState) -> Row {
         let s = mission.state();
         let mut row = Row::from_step(t, &self.output, s.name(), s.gate(), mission.target_id(), mission.lock_state());
@@ -213,6 +214,12 @@ pub fn apply(link: &mut Px4Link, now_s: f64, output: &MissionOutput) {
     for r in &output.requests {
         link.request(*r);
     }
+}
+
+/// PX4's measured velocity (NED) and yaw rate, for the telemetry row.
+pub fn measured(link: &Px4Link) -> [f64; 4] {
+    let a = &link.autopilot;
+    [a.velocity_ned[0], a.velocity_ned[1], a.velocity_ned[2], a.yaw_rate_rad_s]
 }
 
 /// What the supervisor needs from the PX4 link, plus what the loop knows.

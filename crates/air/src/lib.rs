@@ -19,6 +19,7 @@
 //! | [`demo`] | `air ibvs-demo` |
 //! | `sim` | the simulator's camera, depth and PX4, and the lockstep loop (feature `sim`) |
 //! | `eval` | `air eval`: seeded arenas, sharded batch flights, the report (feature `sim`) |
+//! | `report` | `air report`: a run's figures (trajectory, velocity, IBVS error, avoidance) (feature `sim`) |
 //!
 //! The supervisor (start, failsafes, limits, end) is `common::supervisor`; perception is
 //! the `vision` crate. Without the `sim` feature nothing here depends on the simulator.
@@ -36,6 +37,8 @@ pub mod eval;
 pub mod ground;
 pub mod outputs;
 pub mod px4_link;
+#[cfg(feature = "sim")]
+pub mod report;
 pub mod runlog;
 pub mod runtime;
 #[cfg(feature = "sim")]

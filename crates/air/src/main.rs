@@ -49,6 +49,8 @@ fn new_run_dir(prefix: &str) -> PathBuf {
 fn finish(summary: &Summary, run_dir: &Path, json: Option<&Path>) -> Result<()> {
     println!("{}", summary.text());
     println!("run folder: {}", run_dir.display());
+    #[cfg(feature = "sim")]
+    println!("figures: air report {} --out {}", run_dir.display(), run_dir.join("report").display());
     if let Some(p) = json {
         std::fs::write(p, serde_json::to_string_pretty(summary)?)
             .with_context(|| format!("writing {}", p.display()))?;
@@ -269,9 +271,31 @@ mod sim_wiring {
             seed: a.seed,
             config,
         };
+        if run_dir.join("telemetry.csv").exists() {
+            anyhow::bail!("the run folder {} already holds a run; give another --run-dir", run_dir.display());
+        }
+        air::sim::lockstep::write_arena(&run_dir, &arena)?;
         let summary = air::runtime::run(rt, interrupt_flag(), progress)?;
         finish(&summary, &run_dir, a.summary_json.as_deref())
     }
+}
+
+/// `air report RUN_DIR ... --out DIR`.
+#[cfg(feature = "sim")]
+fn report(a: &air::cli::ReportArgs) -> Result<()> {
+    if !a.labels.is_empty() && a.labels.len() != a.runs.len() {
+        anyhow::bail!("--labels has {} names for {} run folders: give one per folder", a.labels.len(), a.runs.len());
+    }
+    let mut runs = Vec::new();
+    for (k, dir) in a.runs.iter().enumerate() {
+        let mut run = air::report::Run::read(dir)?;
+        run.label = a.labels.get(k).cloned();
+        runs.push(run);
+    }
+    for path in air::report::write(&runs, &a.out)? {
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 /// `air eval gen | run | report`.
@@ -403,6 +427,8 @@ fn main() -> ExitCode {
         Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
         #[cfg(feature = "sim")]
         Command::Eval(e) => eval_wiring::eval(&e),
+        #[cfg(feature = "sim")]
+        Command::Report(a) => report(&a),
         Command::CheckConfig(a) => check_config(&a.config),
     };
     match result {

@@ -73,6 +73,8 @@ pub struct AutopilotState {
     /// Local position (NED) and velocity, from LOCAL_POSITION_NED.
     pub position_ned: [f64; 3],
     pub velocity_ned: [f64; 3],
+    /// Yaw rate, from ATTITUDE's yawspeed, rad/s.
+    pub yaw_rate_rad_s: f64,
     pub battery_pct: i8,
     pub battery_v: f64,
 }
@@ -218,6 +220,7 @@ impl Px4Link {
                 self.autopilot.roll_rad = f64::from(a.roll);
                 self.autopilot.pitch_rad = f64::from(a.pitch);
                 self.autopilot.yaw_rad = f64::from(a.yaw);
+                self.autopilot.yaw_rate_rad_s = f64::from(a.yawspeed);
             }
             MavMessage::LOCAL_POSITION_NED(p) => {
                 self.autopilot.altitude_m = -f64::from(p.z);

@@ -32,12 +32,17 @@ pub struct Row {
     pub altitude_m: f64,
     /// Simulator ground truth (x, y, z, yaw), when there is one.
     pub truth: Option<[f64; 4]>,
+    /// What PX4 measures: velocity (NED, LOCAL_POSITION_NED's vx, vy, vz) and yaw rate
+    /// (ATTITUDE's yawspeed).
+    pub measured: Option<[f64; 4]>,
+    /// The simulator's true velocity (NED) and yaw rate, when there is one.
+    pub truth_velocity: Option<[f64; 4]>,
 }
 
 /// Rows are written to disk at least this often (simulated or wall seconds of the run).
 const FLUSH_EVERY_S: f64 = 0.5;
 
-pub const HEADER: &str = "time_s,state,gate,target_id,tags_seen,xn,yn,an,yaw,e_xn,e_yn,e_an,e_yaw,error_norm,cmd_forward_m_s,cmd_right_m_s,cmd_down_m_s,cmd_yaw_rate_rad_s,decision,lock,white_fraction,centroid_u,centroid_v,armed,offboard,altitude_m,truth_x_m,truth_y_m,truth_z_m,truth_yaw_rad";
+pub const HEADER: &str = "time_s,state,gate,target_id,tags_seen,xn,yn,an,yaw,e_xn,e_yn,e_an,e_yaw,error_norm,cmd_forward_m_s,cmd_right_m_s,cmd_down_m_s,cmd_yaw_rate_rad_s,decision,lock,white_fraction,centroid_u,centroid_v,armed,offboard,altitude_m,truth_x_m,truth_y_m,truth_z_m,truth_yaw_rad,vel_n_m_s,vel_e_m_s,vel_d_m_s,yaw_rate_rad_s,truth_vel_n_m_s,truth_vel_e_m_s,truth_vel_d_m_s,truth_yaw_rate_rad_s";
 
 fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
@@ -96,6 +101,8 @@ impl Row {
             u8::from(self.offboard).to_string(),
             f6(self.altitude_m),
             four(self.truth),
+            four(self.measured),
+            four(self.truth_velocity),
         ]
         .join(",")
     }
@@ -114,7 +121,7 @@ impl RunLog {
     /// The run folder of a flight named by what it flies (an evaluation case): an older
     /// flight of the same name is replaced.
     pub fn replace(dir: &Path, config_toml: &str) -> Result<RunLog> {
-        for name in ["telemetry.csv", "events.log", "summary.json", "config.toml"] {
+        for name in ["telemetry.csv", "events.log", "summary.json", "config.toml", "arena.toml"] {
             let p = dir.join(name);
             if p.exists() {
                 std::fs::remove_file(&p).with_context(|| format!("cannot replace {}", p.display()))?;

@@ -282,9 +282,9 @@ fn frame_step(
     if obstacle.is_some() {
         st.last_obstacle = obstacle;
     }
-    let (vehicle, tilt) = {
+    let (vehicle, tilt, measured) = {
         let l = lock(&th.link);
-        (l.vehicle_state(), l.tilt())
+        (l.vehicle_state(), l.tilt(), control::measured(&l))
     };
     let gray = frame.gray();
     let mut view = GrayView { data: &gray, width: frame.width, height: frame.height };
@@ -299,7 +299,9 @@ fn frame_step(
     out.link_events(t, events)?;
     out.notes(sup.take_notes())?;
     publish_snapshot(sup, th, st, out, &step.output, clock);
-    out.row(&step.row(t, sup.mission(), obstacle.as_ref(), vehicle), sup.mission(), &step.output)?;
+    let mut row = step.row(t, sup.mission(), obstacle.as_ref(), vehicle);
+    row.measured = Some(measured);
+    out.row(&row, sup.mission(), &step.output)?;
     for e in lock(&th.depth_errors).drain(..) {
         if e.contains("depth map rejected") {
             st.depth_rejected += 1;

@@ -308,6 +308,9 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let mut sup = control::supervised_mission(cfg, params, opts.avoidance, 0.0)?;
     let open = if opts.replace_run_dir { RunLog::replace } else { RunLog::create };
     let log = opts.run_dir.as_ref().map(|d| open(d, &cfg.to_toml())).transpose()?;
+    if let Some(d) = &opts.run_dir {
+        write_arena(d, &opts.arena)?;
+    }
     let mut out = Outputs::new(progress, log, None);
     for f in &opts.faults.faults {
         out.event(0.0, &format!("fault planned: {f} (seconds after takeoff)"))?;
@@ -386,6 +389,12 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             // The row's vehicle state and truth are those at the end of the frame.
             let v = &world.ls.px4.vehicle;
             row.truth = Some([v.body.position.x, v.body.position.y, v.body.position.z, v.euler().2]);
+            let (vel, rates) = (v.body.velocity, v.body.rates);
+            // Yaw rate from the body rates (ZYX Euler: psi' = (q sin(phi) + r cos(phi)) / cos(theta)).
+            let (roll, pitch, _) = v.euler();
+            let yaw_rate = (rates.y * roll.sin() + rates.z * roll.cos()) / pitch.cos();
+            row.truth_velocity = Some([vel.x, vel.y, vel.z, yaw_rate]);
+            row.measured = Some(control::measured(&world.link));
             let vs = world.link.vehicle_state();
             (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
             out.row(&row, sup.mission(), &o)?;
@@ -403,6 +412,14 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         }
     }
     summarize(opts, &world, &sup, &st, wall, &mut out)
+}
+
+/// The arena beside the run, for `air report`'s top view.
+pub fn write_arena(run_dir: &std::path::Path, arena: &Arena) -> Result<()> {
+    let path = run_dir.join("arena.toml");
+    let text = toml::to_string(arena).map_err(|e| anyhow::anyhow!("cannot write the arena as TOML: {e}"))?;
+    std::fs::create_dir_all(run_dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", run_dir.display()))?;
+    std::fs::write(&path, text).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))
 }
 
 /// The control step's context in one frame.
