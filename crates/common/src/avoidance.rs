@@ -378,6 +378,12 @@ pub struct AvoidancePolicy {
     stopped_turn: Option<Manoeuvre>,
     /// The side of the obstacle the current forward leg last saw beside it.
     leg_side: Option<ObstacleSide>,
+    /// CENTER holds since the last turn or CLEAR view: a second CENTER in a row turns
+    /// away instead of holding again (an obstacle between the vehicle and the tag stays
+    /// there however long the vehicle holds).
+    centre_holds: u32,
+    /// CENTER decisions turned into an escape turn.
+    pub centre_escapes: u64,
 }
 
 impl AvoidancePolicy {
@@ -393,6 +399,8 @@ impl AvoidancePolicy {
             legs_stopped: 0,
             stopped_turn: None,
             leg_side: None,
+            centre_holds: 0,
+            centre_escapes: 0,
         }
     }
 
@@ -437,8 +445,25 @@ impl AvoidancePolicy {
             self.stale_reports += 1;
             return None;
         }
+        // A view seen CLEAR ends the run of CENTER holds (the filter's own CLEAR only means
+        // it has not decided yet).
+        if report.side == ObstacleSide::Clear {
+            self.centre_holds = 0;
+        }
         let decided = self.filter.update(report.side);
-        let manoeuvre = Manoeuvre::for_side(decided)?;
+        let mut manoeuvre = Manoeuvre::for_side(decided)?;
+        match manoeuvre {
+            Manoeuvre::Hold if self.centre_holds >= 1 => {
+                // The escape from CENTER: turn away from the side that holds more of the
+                // obstacle (the mask's left and right thirds).
+                let [left, _, right] = report.analysis.thirds;
+                manoeuvre = if left > right { Manoeuvre::TurnRightThenForward } else { Manoeuvre::TurnLeftThenForward };
+                self.centre_escapes += 1;
+                self.centre_holds = 0;
+            }
+            Manoeuvre::Hold => self.centre_holds += 1,
+            _ => self.centre_holds = 0,
+        }
         self.lock = LockState::Locked { manoeuvre, since_s: now_s };
         self.ahead_in_leg = 0;
         self.leg_side = None;
@@ -474,6 +499,7 @@ impl AvoidancePolicy {
         self.filter.reset();
         self.ahead_in_leg = 0;
         self.leg_side = None;
+        self.centre_holds = 0;
     }
 }
 
@@ -645,6 +671,35 @@ mod tests {
         assert_eq!(p.on_report(t + 0.3, &report(t + 0.2, ObstacleSide::Center)), None);
         assert_eq!(p.on_report(t + 0.5, &report(t + 0.4, ObstacleSide::Center)), None);
         assert_eq!(p.command(t + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::BackOff });
+    }
+
+    #[test]
+    fn a_second_centre_in_a_row_turns_away_from_the_heavier_side() {
+        let mp = ManoeuvreParams::default();
+        let mut p = AvoidancePolicy::new(DecisionParams { persistence: 1, ..DecisionParams::default() }, mp);
+        let centre = |t: f64, thirds: [f64; 3]| ObstacleReport {
+            frame_time_s: t,
+            side: ObstacleSide::Center,
+            analysis: MaskAnalysis { thirds, ..MaskAnalysis::default() },
+        };
+        assert_eq!(p.on_report(0.0, &centre(0.0, [0.3, 0.5, 0.2])), Some(Manoeuvre::Hold));
+        assert_eq!(p.command(mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
+        // Still CENTER, more of it on the left: turn right.
+        let t = mp.hold_s + 0.1;
+        assert_eq!(p.on_report(t, &centre(t, [0.3, 0.5, 0.2])), Some(Manoeuvre::TurnRightThenForward));
+        assert_eq!(p.centre_escapes, 1);
+        let end = t + mp.turn_s + mp.forward_s;
+        assert!(matches!(p.command(end), AvoidanceCommand::Completed { .. }));
+        // After the turn a CENTER holds first again; a CLEAR between resets the count too.
+        assert_eq!(p.on_report(end + 0.1, &centre(end + 0.1, [0.1, 0.5, 0.4])), Some(Manoeuvre::Hold));
+        let t2 = end + 0.1 + mp.hold_s;
+        assert!(matches!(p.command(t2), AvoidanceCommand::Completed { .. }));
+        assert_eq!(p.on_report(t2 + 0.1, &report(t2 + 0.1, ObstacleSide::Clear)), None);
+        assert_eq!(p.on_report(t2 + 0.2, &centre(t2 + 0.2, [0.1, 0.5, 0.4])), Some(Manoeuvre::Hold));
+        let t3 = t2 + 0.2 + mp.hold_s;
+        assert!(matches!(p.command(t3), AvoidanceCommand::Completed { .. }));
+        // More on the right: turn left.
+        assert_eq!(p.on_report(t3 + 0.1, &centre(t3 + 0.1, [0.1, 0.5, 0.4])), Some(Manoeuvre::TurnLeftThenForward));
     }
 
     #[test]
