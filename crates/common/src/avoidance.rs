@@ -263,6 +263,10 @@ pub struct ManoeuvreParams {
     /// Sideways speed of a forward leg away from an obstacle reported beside it, m/s (0:
     /// the leg flies straight whatever it sees).
     pub sidestep_m_s: f64,
+    /// A CENTER report stops a forward leg only when its mask is at least this white
+    /// fraction: the obstacle is near (a far one in the centre band is what the leg flies
+    /// past), [0, 1].
+    pub leg_stop_white_fraction: f64,
 }
 
 impl Default for ManoeuvreParams {
@@ -274,6 +278,7 @@ impl Default for ManoeuvreParams {
             forward_s: 4.0,
             hold_s: 1.5,
             sidestep_m_s: 0.2,
+            leg_stop_white_fraction: 0.3,
         }
     }
 }
@@ -355,7 +360,8 @@ pub enum AvoidanceCommand {
 /// The LOCK/UNLOCK rule: a filtered decision starts a manoeuvre, and no decision is taken
 /// until it has run to completion. One guard rides on the lock: a turn's forward leg flies
 /// where the camera looks, so an obstacle reported in the CENTER there (as many times in a
-/// row as a decision needs) is straight ahead of it and near; the leg then stops and the
+/// row as a decision needs, with at least `leg_stop_white_fraction` of the mask) is
+/// straight ahead of it and near; the leg then stops and the
 /// vehicle backs off along it (the way it came) before the mission decides afresh: a hold
 /// where it stopped would leave it beside an obstacle the next turn takes out of view.
 /// A side report in the leg decides nothing either: the leg only drifts sideways away from
@@ -426,7 +432,8 @@ impl AvoidancePolicy {
             if in_leg && of_leg && fresh {
                 self.leg_side = matches!(report.side, ObstacleSide::Left | ObstacleSide::Right).then_some(report.side);
             }
-            if in_leg && of_leg && fresh && report.side == ObstacleSide::Center {
+            let near = report.analysis.white_fraction >= self.manoeuvre.leg_stop_white_fraction;
+            if in_leg && of_leg && fresh && report.side == ObstacleSide::Center && near {
                 self.ahead_in_leg += 1;
                 if self.ahead_in_leg >= self.decision.persistence.max(1) {
                     self.legs_stopped += 1;
@@ -640,6 +647,16 @@ mod tests {
     fn an_obstacle_ahead_of_the_forward_leg_stops_it() {
         let mp = ManoeuvreParams::default();
         let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, mp);
+        // A near obstacle fills much of the mask; a far one in the centre band does not stop the leg.
+        let report = |t: f64, side: ObstacleSide| ObstacleReport {
+            frame_time_s: t,
+            side,
+            analysis: MaskAnalysis { white_fraction: 0.4, ..MaskAnalysis::default() },
+        };
+        let far = ObstacleReport {
+            analysis: MaskAnalysis { white_fraction: 0.1, ..MaskAnalysis::default() },
+            ..report(0.0, ObstacleSide::Center)
+        };
         p.on_report(0.0, &report(0.0, ObstacleSide::Left));
         assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
         // CENTER during the turn (the view sweeps) is ignored, as is a frame of the turn
@@ -648,6 +665,9 @@ mod tests {
         assert_eq!(p.on_report(0.6, &report(0.6, ObstacleSide::Center)), None);
         let leg = 0.1 + mp.turn_s;
         assert_eq!(p.on_report(leg + 0.1, &report(leg - 0.1, ObstacleSide::Center)), None, "a frame of the turn");
+        let far_in_leg = |t: f64| ObstacleReport { frame_time_s: t, ..far };
+        assert_eq!(p.on_report(leg + 0.15, &far_in_leg(leg + 0.1)), None, "far");
+        assert_eq!(p.on_report(leg + 0.2, &far_in_leg(leg + 0.15)), None, "far, twice");
         assert_eq!(p.on_report(leg + 0.3, &report(leg + 0.2, ObstacleSide::Center)), None, "one is not enough");
         assert_eq!(p.on_report(leg + 0.5, &report(leg + 0.4, ObstacleSide::Right)), None, "a side resets the count");
         // An obstacle on the right of the leg: the leg drifts left, until the right is clear.

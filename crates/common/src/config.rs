@@ -442,6 +442,7 @@ impl Config {
         c.range(mv.forward_s, 0.0, 30.0, "avoidance.manoeuvre.forward_s", "s")?;
         c.range(mv.hold_s, 0.0, 30.0, "avoidance.manoeuvre.hold_s", "s")?;
         c.range(mv.sidestep_m_s, 0.0, 2.0, "avoidance.manoeuvre.sidestep_m_s", "m/s")?;
+        c.range(mv.leg_stop_white_fraction, 0.0, 1.0, "avoidance.manoeuvre.leg_stop_white_fraction", "")?;
         Ok(())
     }
 
