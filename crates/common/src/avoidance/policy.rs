@@ -1,0 +1,269 @@
+//! The decision half of avoidance: the manoeuvres and the LOCK/UNLOCK rule that runs each
+//! to completion (with the forward leg's look ahead and the escape from CENTER).
+
+use super::{DecisionParams, ObstacleReport, ObstacleSide, PersistenceFilter};
+use crate::frames::BodyVelocitySetpoint;
+
+/// Manoeuvre parameters (`[avoidance.manoeuvre]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ManoeuvreParams {
+    /// Yaw rate of the turn away from the obstacle, rad/s (> 0).
+    pub turn_rate_rad_s: f64,
+    /// Duration of the turn, s.
+    pub turn_s: f64,
+    /// Forward speed after the turn, m/s.
+    pub forward_m_s: f64,
+    /// Duration of the forward leg, s.
+    pub forward_s: f64,
+    /// Duration of the hold for CENTER (and of a back-off), s.
+    pub hold_s: f64,
+    /// Sideways speed of a forward leg away from an obstacle reported beside it, m/s (0:
+    /// the leg flies straight whatever it sees).
+    pub sidestep_m_s: f64,
+    /// A CENTER report stops a forward leg only when its mask is at least this white
+    /// fraction: the obstacle is near (a far one in the centre band is what the leg flies
+    /// past), [0, 1].
+    pub leg_stop_white_fraction: f64,
+}
+
+impl Default for ManoeuvreParams {
+    fn default() -> Self {
+        ManoeuvreParams {
+            turn_rate_rad_s: 0.5,
+            turn_s: 1.0,
+            forward_m_s: 0.4,
+            forward_s: 4.0,
+            hold_s: 1.5,
+            sidestep_m_s: 0.2,
+            leg_stop_white_fraction: 0.3,
+        }
+    }
+}
+
+/// The avoidance manoeuvres.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Manoeuvre {
+    /// Obstacle on the left: turn right, then fly forward.
+    TurnRightThenForward,
+    /// Obstacle on the right: turn left, then fly forward.
+    TurnLeftThenForward,
+    /// Obstacle ahead or too close: hold position.
+    Hold,
+    /// Obstacle ahead of a turn's forward leg: back along the leg (the way just flown,
+    /// known to be clear) for the CENTER hold's time, at the leg's speed.
+    BackOff,
+}
+
+impl Manoeuvre {
+    pub fn for_side(side: ObstacleSide) -> Option<Manoeuvre> {
+        match side {
+            ObstacleSide::Clear => None,
+            ObstacleSide::Left => Some(Manoeuvre::TurnRightThenForward),
+            ObstacleSide::Right => Some(Manoeuvre::TurnLeftThenForward),
+            ObstacleSide::Center => Some(Manoeuvre::Hold),
+        }
+    }
+
+    pub fn duration_s(&self, p: &ManoeuvreParams) -> f64 {
+        match self {
+            Manoeuvre::Hold | Manoeuvre::BackOff => p.hold_s,
+            _ => p.turn_s + p.forward_s,
+        }
+    }
+
+    /// The setpoint `elapsed_s` into the manoeuvre.
+    pub fn setpoint(&self, elapsed_s: f64, p: &ManoeuvreParams) -> BodyVelocitySetpoint {
+        let turn_sign = match self {
+            Manoeuvre::TurnRightThenForward => 1.0,
+            Manoeuvre::TurnLeftThenForward => -1.0,
+            Manoeuvre::Hold => return BodyVelocitySetpoint::HOLD,
+            Manoeuvre::BackOff => {
+                return BodyVelocitySetpoint { forward_m_s: -p.forward_m_s, ..BodyVelocitySetpoint::HOLD };
+            }
+        };
+        if elapsed_s < p.turn_s {
+            BodyVelocitySetpoint { yaw_rate_rad_s: turn_sign * p.turn_rate_rad_s, ..BodyVelocitySetpoint::HOLD }
+        } else {
+            BodyVelocitySetpoint { forward_m_s: p.forward_m_s, ..BodyVelocitySetpoint::HOLD }
+        }
+    }
+}
+
+/// LOCKED while a manoeuvre runs; UNLOCKED otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum LockState {
+    Unlocked,
+    Locked { manoeuvre: Manoeuvre, since_s: f64 },
+}
+
+impl LockState {
+    pub fn is_locked(&self) -> bool {
+        matches!(self, LockState::Locked { .. })
+    }
+}
+
+/// What the policy wants this control step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AvoidanceCommand {
+    /// No manoeuvre: the mission flies.
+    Free,
+    /// A manoeuvre is running: fly this.
+    Manoeuvre { manoeuvre: Manoeuvre, setpoint: BodyVelocitySetpoint },
+    /// The manoeuvre ended this step: UNLOCKED, the mission resumes.
+    Completed { manoeuvre: Manoeuvre },
+}
+
+/// The LOCK/UNLOCK rule: a filtered decision starts a manoeuvre, and no decision is taken
+/// until it has run to completion. One guard rides on the lock: a turn's forward leg flies
+/// where the camera looks, so an obstacle reported in the CENTER there (as many times in a
+/// row as a decision needs, with at least `leg_stop_white_fraction` of the mask) is
+/// straight ahead of it and near; the leg then stops and the
+/// vehicle backs off along it (the way it came) before the mission decides afresh: a hold
+/// where it stopped would leave it beside an obstacle the next turn takes out of view.
+/// A side report in the leg decides nothing either: the leg only drifts sideways away from
+/// it (`sidestep_m_s`) until a report shows that side clear.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AvoidancePolicy {
+    decision: DecisionParams,
+    manoeuvre: ManoeuvreParams,
+    filter: PersistenceFilter,
+    lock: LockState,
+    /// Reports that arrived while locked (and were ignored).
+    pub ignored_while_locked: u64,
+    /// Reports dropped because they were too old.
+    pub stale_reports: u64,
+    /// CENTER reports in a row during the current forward leg.
+    ahead_in_leg: u32,
+    /// Forward legs stopped by an obstacle ahead.
+    pub legs_stopped: u64,
+    /// The turn whose forward leg the current back-off stopped.
+    stopped_turn: Option<Manoeuvre>,
+    /// The side of the obstacle the current forward leg last saw beside it.
+    leg_side: Option<ObstacleSide>,
+    /// CENTER holds since the last turn or CLEAR view: a second CENTER in a row turns
+    /// away instead of holding again (an obstacle between the vehicle and the tag stays
+    /// there however long the vehicle holds).
+    centre_holds: u32,
+    /// CENTER decisions turned into an escape turn.
+    pub centre_escapes: u64,
+}
+
+impl AvoidancePolicy {
+    pub fn new(decision: DecisionParams, manoeuvre: ManoeuvreParams) -> AvoidancePolicy {
+        AvoidancePolicy {
+            filter: PersistenceFilter::new(decision.persistence),
+            decision,
+            manoeuvre,
+            lock: LockState::Unlocked,
+            ignored_while_locked: 0,
+            stale_reports: 0,
+            ahead_in_leg: 0,
+            legs_stopped: 0,
+            stopped_turn: None,
+            leg_side: None,
+            centre_holds: 0,
+            centre_escapes: 0,
+        }
+    }
+
+    pub fn lock_state(&self) -> LockState {
+        self.lock
+    }
+
+    /// The turn whose forward leg the last back-off stopped (the way the vehicle faces
+    /// after it, with the tag on the other side).
+    pub fn stopped_turn(&self) -> Option<Manoeuvre> {
+        self.stopped_turn
+    }
+
+    /// Feeds one depth result. Returns the manoeuvre it locked, if any (a back-off when
+    /// it stopped a forward leg).
+    pub fn on_report(&mut self, now_s: f64, report: &ObstacleReport) -> Option<Manoeuvre> {
+        let fresh = now_s - report.frame_time_s <= self.decision.max_age_s;
+        if let LockState::Locked { manoeuvre, since_s } = self.lock {
+            let turning = matches!(manoeuvre, Manoeuvre::TurnLeftThenForward | Manoeuvre::TurnRightThenForward);
+            let in_leg = turning && now_s - since_s >= self.manoeuvre.turn_s;
+            // Only frames taken in the leg show what is ahead of it.
+            let of_leg = report.frame_time_s >= since_s + self.manoeuvre.turn_s;
+            if in_leg && of_leg && fresh {
+                self.leg_side = matches!(report.side, ObstacleSide::Left | ObstacleSide::Right).then_some(report.side);
+            }
+            let near = report.analysis.white_fraction >= self.manoeuvre.leg_stop_white_fraction;
+            if in_leg && of_leg && fresh && report.side == ObstacleSide::Center && near {
+                self.ahead_in_leg += 1;
+                if self.ahead_in_leg >= self.decision.persistence.max(1) {
+                    self.legs_stopped += 1;
+                    self.ahead_in_leg = 0;
+                    self.lock = LockState::Locked { manoeuvre: Manoeuvre::BackOff, since_s: now_s };
+                    self.stopped_turn = Some(manoeuvre);
+                    return Some(Manoeuvre::BackOff);
+                }
+            } else {
+                self.ahead_in_leg = 0;
+            }
+            self.ignored_while_locked += 1;
+            return None;
+        }
+        if !fresh {
+            self.stale_reports += 1;
+            return None;
+        }
+        // A view seen CLEAR ends the run of CENTER holds (the filter's own CLEAR only means
+        // it has not decided yet).
+        if report.side == ObstacleSide::Clear {
+            self.centre_holds = 0;
+        }
+        let decided = self.filter.update(report.side);
+        let mut manoeuvre = Manoeuvre::for_side(decided)?;
+        match manoeuvre {
+            Manoeuvre::Hold if self.centre_holds >= 1 => {
+                // The escape from CENTER: turn away from the side that holds more of the
+                // obstacle (the mask's left and right thirds).
+                let [left, _, right] = report.analysis.thirds;
+                manoeuvre = if left > right { Manoeuvre::TurnRightThenForward } else { Manoeuvre::TurnLeftThenForward };
+                self.centre_escapes += 1;
+                self.centre_holds = 0;
+            }
+            Manoeuvre::Hold => self.centre_holds += 1,
+            _ => self.centre_holds = 0,
+        }
+        self.lock = LockState::Locked { manoeuvre, since_s: now_s };
+        self.ahead_in_leg = 0;
+        self.leg_side = None;
+        Some(manoeuvre)
+    }
+
+    /// The command for this control step; unlocks when the manoeuvre has finished.
+    pub fn command(&mut self, now_s: f64) -> AvoidanceCommand {
+        let LockState::Locked { manoeuvre, since_s } = self.lock else {
+            return AvoidanceCommand::Free;
+        };
+        let elapsed = now_s - since_s;
+        if elapsed >= manoeuvre.duration_s(&self.manoeuvre) {
+            self.lock = LockState::Unlocked;
+            // Decisions seen before and during the manoeuvre describe a view that is gone.
+            self.filter.reset();
+            AvoidanceCommand::Completed { manoeuvre }
+        } else {
+            let mut setpoint = manoeuvre.setpoint(elapsed, &self.manoeuvre);
+            let in_leg = setpoint.forward_m_s > 0.0;
+            match self.leg_side {
+                Some(ObstacleSide::Left) if in_leg => setpoint.right_m_s = self.manoeuvre.sidestep_m_s,
+                Some(ObstacleSide::Right) if in_leg => setpoint.right_m_s = -self.manoeuvre.sidestep_m_s,
+                _ => {}
+            }
+            AvoidanceCommand::Manoeuvre { manoeuvre, setpoint }
+        }
+    }
+
+    /// Drops any manoeuvre and history (used when the mission leaves a state that avoids).
+    pub fn reset(&mut self) {
+        self.lock = LockState::Unlocked;
+        self.filter.reset();
+        self.ahead_in_leg = 0;
+        self.leg_side = None;
+        self.centre_holds = 0;
+    }
+}

@@ -1,0 +1,223 @@
+//! Tests of the mask, the classification and the LOCK/UNLOCK policy.
+
+use super::*;
+use crate::frames::BodyVelocitySetpoint;
+
+const W: usize = 64;
+const H: usize = 48;
+
+/// A synthetic inverse-depth map: background 1.0, a near blob of 5.0 over columns
+/// `cols` and rows `rows`.
+fn blob(cols: std::ops::Range<usize>, rows: std::ops::Range<usize>) -> Vec<f32> {
+    let mut m = vec![1.0f32; W * H];
+    for v in rows {
+        for u in cols.clone() {
+            m[v * W + u] = 5.0;
+        }
+    }
+    m
+}
+
+fn normalized() -> MaskParams {
+    MaskParams { threshold: Threshold::Normalized(0.7), ..MaskParams::default() }
+}
+
+fn side_of(map: &[f32]) -> ObstacleSide {
+    classify(&analyze(map, W, H, &normalized()), &DecisionParams::default())
+}
+
+#[test]
+fn classification_table() {
+    let cases: &[(&str, Vec<f32>, ObstacleSide)] = &[
+        ("empty", vec![1.0; W * H], ObstacleSide::Clear),
+        ("tiny speck", blob(30..32, 10..12), ObstacleSide::Clear),
+        ("left post", blob(4..16, 0..38), ObstacleSide::Left),
+        ("right post", blob(48..60, 0..38), ObstacleSide::Right),
+        ("centre post", blob(26..38, 0..38), ObstacleSide::Center),
+        ("wall filling the view", blob(0..60, 0..38), ObstacleSide::Center),
+        ("only in the ignored floor band", blob(0..64, 40..48), ObstacleSide::Clear),
+    ];
+    for (name, map, want) in cases {
+        assert_eq!(side_of(map), *want, "{name}");
+    }
+}
+
+#[test]
+fn analysis_measures_fraction_centroid_and_thirds() {
+    let map = blob(4..16, 0..38);
+    let a = analyze(&map, W, H, &normalized());
+    let analysed = (W * 39) as f64; // rows 0..ceil(0.8 * 48) = 39
+    assert!((a.white_fraction - (12.0 * 38.0) / analysed).abs() < 1e-12);
+    let (cu, cv) = a.centroid_px.expect("set");
+    assert!((cu - 9.5).abs() < 1e-12 && (cv - 18.5).abs() < 1e-12);
+    assert_eq!(a.thirds, [1.0, 0.0, 0.0]);
+    // The one-pass analysis agrees with the explicit mask.
+    let mask = obstacle_mask(&map, W, H, &normalized());
+    assert_eq!(mask.iter().filter(|m| **m).count(), 12 * 38);
+}
+
+#[test]
+fn raw_threshold_is_the_papers_tau() {
+    let mut map = vec![500.0f32; W * H];
+    for v in 0..30 {
+        for u in 0..10 {
+            map[v * W + u] = 950.0;
+        }
+    }
+    let p = MaskParams::default();
+    assert_eq!(p.threshold, Threshold::Raw(900.0), "the paper's tau is the default");
+    let a = analyze(&map, W, H, &p);
+    assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Left);
+    map.iter_mut().for_each(|v| *v = v.min(899.0));
+    assert_eq!(analyze(&map, W, H, &p).centroid_px, None);
+}
+
+#[test]
+fn persistence_needs_consecutive_agreement() {
+    let mut f = PersistenceFilter::new(3);
+    let seq = [
+        (ObstacleSide::Left, ObstacleSide::Clear),
+        (ObstacleSide::Left, ObstacleSide::Clear),
+        (ObstacleSide::Right, ObstacleSide::Clear),
+        (ObstacleSide::Left, ObstacleSide::Clear),
+        (ObstacleSide::Left, ObstacleSide::Clear),
+        (ObstacleSide::Left, ObstacleSide::Left),
+        (ObstacleSide::Clear, ObstacleSide::Left),
+    ];
+    for (i, (input, want)) in seq.iter().enumerate() {
+        assert_eq!(f.update(*input), *want, "frame {i}");
+    }
+}
+
+fn report(t: f64, side: ObstacleSide) -> ObstacleReport {
+    ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() }
+}
+
+#[test]
+fn lock_holds_off_new_decisions_until_the_manoeuvre_ends() {
+    let mp = ManoeuvreParams::default();
+    let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, mp);
+    assert_eq!(p.on_report(0.0, &report(0.0, ObstacleSide::Left)), None, "one frame is not enough");
+    assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
+    assert!(p.lock_state().is_locked());
+    // Turning right first.
+    match p.command(0.2) {
+        AvoidanceCommand::Manoeuvre { setpoint, .. } => {
+            assert!(setpoint.yaw_rate_rad_s > 0.0 && setpoint.forward_m_s == 0.0)
+        }
+        other => panic!("expected a manoeuvre, got {other:?}"),
+    }
+    // A RIGHT obstacle while locked is ignored, however persistent.
+    for k in 0..10 {
+        let t = 0.3 + 0.1 * k as f64;
+        assert_eq!(p.on_report(t, &report(t, ObstacleSide::Right)), None);
+    }
+    assert_eq!(p.ignored_while_locked, 10);
+    // Then forward.
+    match p.command(0.1 + mp.turn_s + 0.5) {
+        AvoidanceCommand::Manoeuvre { setpoint, .. } => {
+            assert!(setpoint.forward_m_s > 0.0 && setpoint.yaw_rate_rad_s == 0.0)
+        }
+        other => panic!("expected a manoeuvre, got {other:?}"),
+    }
+    let end = 0.1 + mp.turn_s + mp.forward_s;
+    assert_eq!(p.command(end), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::TurnRightThenForward });
+    assert_eq!(p.lock_state(), LockState::Unlocked);
+    assert_eq!(p.command(end + 0.1), AvoidanceCommand::Free);
+    // After UNLOCK a new decision needs its own persistence again.
+    assert_eq!(p.on_report(end + 0.1, &report(end + 0.1, ObstacleSide::Right)), None);
+    assert_eq!(p.on_report(end + 0.2, &report(end + 0.2, ObstacleSide::Right)), Some(Manoeuvre::TurnLeftThenForward));
+}
+
+#[test]
+fn an_obstacle_ahead_of_the_forward_leg_stops_it() {
+    let mp = ManoeuvreParams::default();
+    let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, mp);
+    // A near obstacle fills much of the mask; a far one in the centre band does not stop the leg.
+    let report = |t: f64, side: ObstacleSide| ObstacleReport {
+        frame_time_s: t,
+        side,
+        analysis: MaskAnalysis { white_fraction: 0.4, ..MaskAnalysis::default() },
+    };
+    let far = ObstacleReport {
+        analysis: MaskAnalysis { white_fraction: 0.1, ..MaskAnalysis::default() },
+        ..report(0.0, ObstacleSide::Center)
+    };
+    p.on_report(0.0, &report(0.0, ObstacleSide::Left));
+    assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
+    // CENTER during the turn (the view sweeps) is ignored, as is a frame of the turn
+    // reported in the leg and a single CENTER in the leg.
+    assert_eq!(p.on_report(0.5, &report(0.5, ObstacleSide::Center)), None);
+    assert_eq!(p.on_report(0.6, &report(0.6, ObstacleSide::Center)), None);
+    let leg = 0.1 + mp.turn_s;
+    assert_eq!(p.on_report(leg + 0.1, &report(leg - 0.1, ObstacleSide::Center)), None, "a frame of the turn");
+    let far_in_leg = |t: f64| ObstacleReport { frame_time_s: t, ..far };
+    assert_eq!(p.on_report(leg + 0.15, &far_in_leg(leg + 0.1)), None, "far");
+    assert_eq!(p.on_report(leg + 0.2, &far_in_leg(leg + 0.15)), None, "far, twice");
+    assert_eq!(p.on_report(leg + 0.3, &report(leg + 0.2, ObstacleSide::Center)), None, "one is not enough");
+    assert_eq!(p.on_report(leg + 0.5, &report(leg + 0.4, ObstacleSide::Right)), None, "a side resets the count");
+    // An obstacle on the right of the leg: the leg drifts left, until the right is clear.
+    let drift = |p: &mut AvoidancePolicy, t: f64| match p.command(t) {
+        AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint.right_m_s,
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(drift(&mut p, leg + 0.55), -mp.sidestep_m_s);
+    assert_eq!(p.on_report(leg + 0.6, &report(leg + 0.55, ObstacleSide::Clear)), None);
+    assert_eq!(drift(&mut p, leg + 0.62), 0.0);
+    assert_eq!(p.on_report(leg + 0.7, &report(leg + 0.6, ObstacleSide::Center)), None);
+    assert_eq!(p.legs_stopped, 0);
+    // Twice in a row: the leg stops and the vehicle backs off along it, still LOCKED.
+    let t = leg + 0.9;
+    assert_eq!(p.on_report(t, &report(leg + 0.8, ObstacleSide::Center)), Some(Manoeuvre::BackOff));
+    assert_eq!(p.legs_stopped, 1);
+    assert_eq!(p.lock_state(), LockState::Locked { manoeuvre: Manoeuvre::BackOff, since_s: t });
+    let back = BodyVelocitySetpoint { forward_m_s: -mp.forward_m_s, ..BodyVelocitySetpoint::HOLD };
+    assert_eq!(p.command(t + 0.1), AvoidanceCommand::Manoeuvre { manoeuvre: Manoeuvre::BackOff, setpoint: back });
+    // The back-off is not stopped again, and it runs to its end.
+    assert_eq!(p.on_report(t + 0.3, &report(t + 0.2, ObstacleSide::Center)), None);
+    assert_eq!(p.on_report(t + 0.5, &report(t + 0.4, ObstacleSide::Center)), None);
+    assert_eq!(p.command(t + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::BackOff });
+}
+
+#[test]
+fn a_second_centre_in_a_row_turns_away_from_the_heavier_side() {
+    let mp = ManoeuvreParams::default();
+    let mut p = AvoidancePolicy::new(DecisionParams { persistence: 1, ..DecisionParams::default() }, mp);
+    let centre = |t: f64, thirds: [f64; 3]| ObstacleReport {
+        frame_time_s: t,
+        side: ObstacleSide::Center,
+        analysis: MaskAnalysis { thirds, ..MaskAnalysis::default() },
+    };
+    assert_eq!(p.on_report(0.0, &centre(0.0, [0.3, 0.5, 0.2])), Some(Manoeuvre::Hold));
+    assert_eq!(p.command(mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
+    // Still CENTER, more of it on the left: turn right.
+    let t = mp.hold_s + 0.1;
+    assert_eq!(p.on_report(t, &centre(t, [0.3, 0.5, 0.2])), Some(Manoeuvre::TurnRightThenForward));
+    assert_eq!(p.centre_escapes, 1);
+    let end = t + mp.turn_s + mp.forward_s;
+    assert!(matches!(p.command(end), AvoidanceCommand::Completed { .. }));
+    // After the turn a CENTER holds first again; a CLEAR between resets the count too.
+    assert_eq!(p.on_report(end + 0.1, &centre(end + 0.1, [0.1, 0.5, 0.4])), Some(Manoeuvre::Hold));
+    let t2 = end + 0.1 + mp.hold_s;
+    assert!(matches!(p.command(t2), AvoidanceCommand::Completed { .. }));
+    assert_eq!(p.on_report(t2 + 0.1, &report(t2 + 0.1, ObstacleSide::Clear)), None);
+    assert_eq!(p.on_report(t2 + 0.2, &centre(t2 + 0.2, [0.1, 0.5, 0.4])), Some(Manoeuvre::Hold));
+    let t3 = t2 + 0.2 + mp.hold_s;
+    assert!(matches!(p.command(t3), AvoidanceCommand::Completed { .. }));
+    // More on the right: turn left.
+    assert_eq!(p.on_report(t3 + 0.1, &centre(t3 + 0.1, [0.1, 0.5, 0.4])), Some(Manoeuvre::TurnLeftThenForward));
+}
+
+#[test]
+fn centre_holds_and_stale_reports_are_dropped() {
+    let mp = ManoeuvreParams::default();
+    let mut p = AvoidancePolicy::new(DecisionParams { persistence: 1, ..DecisionParams::default() }, mp);
+    assert_eq!(p.on_report(5.0, &report(1.0, ObstacleSide::Center)), None, "4 s old");
+    assert_eq!(p.stale_reports, 1);
+    assert_eq!(p.on_report(5.0, &report(4.9, ObstacleSide::Center)), Some(Manoeuvre::Hold));
+    assert_eq!(
+        p.command(5.5),
+        AvoidanceCommand::Manoeuvre { manoeuvre: Manoeuvre::Hold, setpoint: BodyVelocitySetpoint::HOLD }
+    );
+    assert_eq!(p.command(5.0 + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
+}
