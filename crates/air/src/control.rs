@@ -90,9 +90,6 @@ pub struct Perception {
     plan_ids: Vec<u32>,
     /// The tracked tag's detection in the last frame that was looked at.
     last_target: Option<Detection>,
-    /// Frames searched in a window, and those of them the window missed.
-    pub windowed: u64,
-    pub window_misses: u64,
 }
 
 impl Perception {
@@ -103,8 +100,6 @@ impl Perception {
             mount: cfg.camera.mount(),
             plan_ids: cfg.mission.gates.iter().map(|g| g.tag_id).collect(),
             last_target: None,
-            windowed: 0,
-            window_misses: 0,
         })
     }
 
@@ -147,10 +142,8 @@ impl Perception {
         let mut detections = Vec::new();
         let mut found = false;
         if let Some(w) = self.window(target, width, height) {
-            self.windowed += 1;
             detections = self.detector.detect_in(frame.rows(w.v0, w.v1), width, height, w, &self.plan_ids);
             found = detections.iter().any(|d| Some(d.id) == target);
-            self.window_misses += u64::from(!found);
         }
         if !found {
             detections = self.detector.detect(frame.rows(0, height), width, height, &self.plan_ids);
