@@ -56,7 +56,7 @@ if [ ! -x "$venv/bin/python" ]; then
   mkdir -p "$local_dir"
   "$py" -m venv "$venv"
 fi
-want_py=(onnx pymavlink numpy)
+want_py=(onnx pymavlink numpy mavsdk)
 need_py=()
 for m in "${want_py[@]}"; do
   "$venv/bin/python" -c "import $m" >/dev/null 2>&1 || need_py+=("$m")

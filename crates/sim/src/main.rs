@@ -75,6 +75,11 @@ enum Command {
         /// COM_OF_LOSS_T, seconds.
         #[arg(long, default_value_t = 1.0)]
         com_of_loss_t: f64,
+        /// Seconds of setpoint stream before OFFBOARD is accepted. 0, as PX4: a live
+        /// stream is enough (MAVSDK sets one setpoint, then starts offboard). More makes
+        /// the simulated autopilot stricter than PX4.
+        #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+        offboard_min_stream_s: f64,
     },
 }
 
@@ -90,7 +95,11 @@ fn px4(
     duration_s: Option<f64>,
     loss: LossAction,
     com_of_loss_t: f64,
+    offboard_min_stream_s: f64,
 ) -> Result<()> {
+    if !(0.0..=60.0).contains(&offboard_min_stream_s) {
+        bail!("--offboard-min-stream-s = {offboard_min_stream_s} must lie in [0, 60] s (0 is PX4's rule)");
+    }
     let address: LinkAddress = address.parse()?;
     let arena = load_arena(arena)?;
     if let Some(d) = duration_s
@@ -103,6 +112,7 @@ fn px4(
     }
     let params = Px4Params {
         com_of_loss_t_s: com_of_loss_t,
+        offboard_min_stream_s,
         offboard_loss_action: match loss {
             LossAction::Hold => OffboardLossAction::Hold,
             LossAction::Land => OffboardLossAction::Land,
@@ -215,8 +225,8 @@ fn main() -> ExitCode {
         Command::Render { arena, pose, intrinsics, out, depth_out, noise, exposure, seed } => {
             render(arena.as_deref(), pose, intrinsics.as_deref(), out, depth_out.as_deref(), *noise, *exposure, *seed)
         }
-        Command::Px4 { mavlink, arena, duration_s, offboard_loss, com_of_loss_t } => {
-            px4(mavlink, arena.as_deref(), *duration_s, *offboard_loss, *com_of_loss_t)
+        Command::Px4 { mavlink, arena, duration_s, offboard_loss, com_of_loss_t, offboard_min_stream_s } => {
+            px4(mavlink, arena.as_deref(), *duration_s, *offboard_loss, *com_of_loss_t, *offboard_min_stream_s)
         }
     };
     match result {

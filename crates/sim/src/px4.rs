@@ -13,9 +13,13 @@
 //!   command is answered with a COMMAND_ACK.
 //! - SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED and BODY_NED (velocity rotated by yaw
 //!   only), with type_mask selecting position, velocity, yaw or yaw rate.
-//! - OFFBOARD is refused unless setpoints have been streaming (gaps under 0.5 s) for at
-//!   least 1 s — stricter than PX4, which only needs a live stream, so that a companion
-//!   which passes here also passes on PX4. In OFFBOARD, setpoints missing for
+//! - OFFBOARD is accepted as soon as setpoints arrive (a live stream: gaps under 0.5 s),
+//!   as PX4's commander marks offboard available on the first setpoint and applies its
+//!   hysteresis only to the loss. So a MAVSDK client that sets one setpoint and then calls
+//!   `offboard.start()` gets in, as on PX4. `Px4Params::offboard_min_stream_s` (`sim px4
+//!   --offboard-min-stream-s 1`) asks for a longer stream first, for tests that want to
+//!   see a companion wait; the companion's own habit (1.2 s of setpoints before asking) is
+//!   checked on its wire, not enforced here. In OFFBOARD, setpoints missing for
 //!   `COM_OF_LOSS_T` trigger the failsafe (hold, or land).
 //! - Arming is refused while the estimator warms up and in OFFBOARD without a stream;
 //!   PX4 disarms on its own after landing and when armed on the ground without taking off.
@@ -78,7 +82,8 @@ pub struct Px4Params {
     pub component_id: u8,
     /// COM_OF_LOSS_T: offboard setpoints missing this long trigger the failsafe, s.
     pub com_of_loss_t_s: f64,
-    /// How long a setpoint stream must have run before OFFBOARD is accepted, s.
+    /// How long a setpoint stream must have run before OFFBOARD is accepted, s: 0 as on
+    /// PX4 (a live stream is enough); more to be stricter than PX4.
     pub offboard_min_stream_s: f64,
     /// Largest gap between setpoints that still counts as one stream, s.
     pub stream_gap_s: f64,
@@ -101,7 +106,7 @@ impl Default for Px4Params {
             system_id: 1,
             component_id: 1,
             com_of_loss_t_s: 1.0,
-            offboard_min_stream_s: 1.0,
+            offboard_min_stream_s: 0.0,
             stream_gap_s: 0.5,
             offboard_loss_action: OffboardLossAction::Hold,
             estimator_warmup_s: 2.0,
@@ -377,11 +382,10 @@ impl Px4Sim {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
-    fn try_arm(&mut self) -> MavResult {
-        if self.armed {
-            return MavResult::MAV_RESULT_ACCEPTED;
-        }
-        let refusal = if self.vehicle.crashed {
+    /// Why arming would be refused now, if it would (PX4's pre-arm checks, the subset
+    /// simulated); also the PREARM_CHECK health bit of SYS_STATUS.
+    pub fn arming_refusal(&self) -> Option<&'static str> {
+        if self.vehicle.crashed {
             Some("Arming denied: vehicle crashed")
         } else if self.now_s < self.params.estimator_warmup_s {
             Some("Arming denied: estimator not ready")
@@ -393,7 +397,14 @@ impl Px4Sim {
             Some("Arming denied: switch out of Land first")
         } else {
             None
-        };
+        }
+    }
+
+    fn try_arm(&mut self) -> MavResult {
+        if self.armed {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        let refusal = self.arming_refusal();
         if let Some(why) = refusal {
             self.status_text(MavSeverity::MAV_SEVERITY_CRITICAL, why);
             return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;

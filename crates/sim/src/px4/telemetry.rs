@@ -86,11 +86,18 @@ impl Px4Sim {
                 let sensors = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_GYRO
                     | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_ACCEL
                     | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                    | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_OPTICAL_FLOW;
+                    | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_OPTICAL_FLOW
+                    | MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+                // As PX4: the pre-arm bit is healthy while arming would be accepted
+                // (MAVSDK's `health().is_armable`); armed, it stays as it was.
+                let mut health = sensors;
+                if !self.armed && self.arming_refusal().is_some() {
+                    health.remove(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK);
+                }
                 MavMessage::SYS_STATUS(SYS_STATUS_DATA {
                     onboard_control_sensors_present: sensors,
                     onboard_control_sensors_enabled: sensors,
-                    onboard_control_sensors_health: sensors,
+                    onboard_control_sensors_health: health,
                     load: 350,
                     voltage_battery: (self.battery_voltage() * 1000.0) as u16,
                     current_battery: (self.battery_current_a() * 100.0) as i16,

@@ -2,7 +2,7 @@
 
 use super::*;
 use mavlink::Message as _;
-use mavlink::dialects::common::{MavAutopilot, MavModeFlag, MavType};
+use mavlink::dialects::common::{MavAutopilot, MavModeFlag, MavSysStatusSensor, MavType};
 
 const DT: f64 = 0.002;
 
@@ -98,11 +98,24 @@ fn arming_is_refused_until_the_estimator_is_ready() {
 }
 
 #[test]
-fn offboard_needs_more_than_a_second_of_setpoints() {
+fn offboard_is_accepted_as_soon_as_setpoints_arrive_as_on_px4() {
     let mut b = Bench::new();
     b.run(2.5, None);
     b.offboard();
     assert_eq!(b.last_ack(), MavResult::MAV_RESULT_TEMPORARILY_REJECTED, "no stream");
+    assert!(b.texts.iter().any(|t| t.contains("Switching to Offboard is currently not available")), "{:?}", b.texts);
+    // One setpoint, as MAVSDK sends before offboard.start(): PX4 accepts.
+    b.send(body_velocity_setpoint(1, 0.0, 0.0, 0.0, 0.0));
+    b.offboard();
+    assert_eq!(b.last_ack(), MavResult::MAV_RESULT_ACCEPTED);
+    assert_eq!(b.px4.mode, FlightMode::Offboard);
+}
+
+#[test]
+fn a_stricter_autopilot_wants_a_second_of_setpoints_first() {
+    let mut b = Bench::new();
+    b.px4.params.offboard_min_stream_s = 1.0;
+    b.run(2.5, None);
     b.run(0.6, Some((0.0, 0.0, 0.0, 0.0)));
     b.offboard();
     assert_eq!(b.last_ack(), MavResult::MAV_RESULT_TEMPORARILY_REJECTED, "0.6 s of stream");
@@ -110,6 +123,19 @@ fn offboard_needs_more_than_a_second_of_setpoints() {
     b.offboard();
     assert_eq!(b.last_ack(), MavResult::MAV_RESULT_ACCEPTED);
     assert_eq!(b.px4.mode, FlightMode::Offboard);
+}
+
+#[test]
+fn sys_status_reports_armable_once_the_estimator_is_ready() {
+    let mut b = Bench::new();
+    let prearm = |b: &Bench| {
+        let MavMessage::SYS_STATUS(s) = b.px4.telemetry("SYS_STATUS") else { panic!("SYS_STATUS") };
+        assert!(s.onboard_control_sensors_present.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK));
+        s.onboard_control_sensors_health.contains(MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK)
+    };
+    assert!(!prearm(&b), "estimator warming up");
+    b.run(2.1, None);
+    assert!(prearm(&b));
 }
 
 #[test]
