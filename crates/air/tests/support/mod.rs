@@ -1,36 +1,54 @@
 //! What the ground-link tests share: a ground station driven by `gcs_tui`'s own state
-//! machine and link code, the terminal left out.
+//! machine and link session (`gcs_tui::net::Session`), on a plain non-blocking socket
+//! instead of the binary's tokio one, the terminal left out.
 
-use std::net::SocketAddr;
+use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use gcs_tui::app::{App, Key};
-use gcs_tui::net::Link;
+use gcs_tui::net::{Session, bind_address};
 use groundlink::dialect::ibvs_drone::IbvsMissionState;
 use tests::{Killed, free_udp_port};
 
 pub struct Client {
     pub app: App,
-    pub link: Link,
+    pub session: Session,
+    socket: UdpSocket,
 }
 
 impl Client {
     pub fn new(addr: SocketAddr, key: [u8; 32]) -> Client {
-        Client { app: App::new(&format!("udp:{addr}"), true), link: Link::open(addr, Some(key)).expect("socket") }
+        let socket = UdpSocket::bind(bind_address(addr)).expect("socket");
+        socket.set_nonblocking(true).expect("non-blocking");
+        Client { app: App::new(&format!("udp:{addr}"), true), session: Session::new(addr, Some(key)), socket }
     }
 
+    fn send(&self, bytes: &[u8]) {
+        let _ = self.socket.send_to(bytes, self.session.target());
+    }
+
+    /// What the binary's event loop does, once: everything received, the heartbeat when
+    /// due, the retries, the tick.
     pub fn pump(&mut self, now: f64) {
-        self.link.poll(now, &mut self.app);
+        let mut buf = [0u8; 2048];
+        while let Ok((n, from)) = self.socket.recv_from(&mut buf) {
+            self.session.on_datagram(&buf[..n], from, now, &mut self.app);
+        }
+        if let Some(hb) = self.session.heartbeat_due(now) {
+            self.send(&hb);
+        }
         for (c, attempt) in self.app.due_retries(now) {
-            self.link.send_command(c, attempt);
+            let bytes = self.session.command(c, attempt);
+            self.send(&bytes);
         }
         self.app.tick(now);
     }
 
     pub fn key(&mut self, k: char, now: f64) {
         if let Some(c) = self.app.on_key(Key::Char(k), now) {
-            self.link.send_command(c, 0);
+            let bytes = self.session.command(c, 0);
+            self.send(&bytes);
         }
     }
 
