@@ -4,8 +4,10 @@
 //!   wrapper at `air sim`'s decimation 2 on one and two threads;
 //! - depth pre-processing (640x480 RGB → 256x256 normalized NCHW) and post-processing
 //!   (256x256 map → mask analysis → report, plus the resize aligned with the frame);
-//! - inference on 2 threads with a network of MiDaS small's shape and cost (about 21 M
-//!   parameters, 256x256 input; random weights, built by tests/py/make_models.py).
+//! - depth inference on 2 threads with MiDaS v2.1 small's published layers (random
+//!   weights, built by tests/py/make_models.py --midas-small: 16.6 M parameters in the
+//!   graph, 4.6 G multiply-accumulates at 256x256): bare ONNX Runtime beside `air`'s
+//!   depth path, in one run.
 
 #![allow(unsafe_code)] // the bare C detector is called through apriltag-sys
 
@@ -120,27 +122,72 @@ fn depth_processing(c: &mut Criterion) {
     g.finish();
 }
 
-fn inference(c: &mut Criterion) {
-    let dir = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../target/bench-models"));
-    let model = dir.join("midas_small_like.onnx");
+/// MiDaS v2.1 small's architecture with random weights (tests/py/make_models.py
+/// --midas-small), built once into target/bench-models/.
+fn midas_small_model() -> PathBuf {
+    let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
+    let dir = root.join("target/bench-models");
+    let model = dir.join("midas_v21_small_arch.onnx");
     if !model.exists() {
-        let root = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."));
         let python =
             std::env::var_os("IBVS_PYTHON").map(PathBuf::from).unwrap_or_else(|| root.join(".local/venv/bin/python"));
         let ok = std::process::Command::new(python)
             .arg(root.join("tests/py/make_models.py"))
             .arg(&dir)
-            .arg("--midas-like")
+            .arg("--midas-small")
             .status()
             .is_ok_and(|s| s.success());
         assert!(ok, "could not build the benchmark model: run scripts/setup.sh first");
     }
-    let mut net = DepthNet::load(&DepthConfig { model, threads: 2, ..DepthConfig::default() }).expect("model loads");
+    if let Ok(counts) = std::fs::read_to_string(dir.join("midas_v21_small_arch.json")) {
+        eprintln!("benchmark network: {counts}");
+    }
+    model
+}
+
+/// Depth inference, 2 threads, on MiDaS v2.1 small's layers: ONNX Runtime called bare
+/// (its own session, a ready input tensor, `Session::run`) beside `air`'s depth path (the
+/// depth thread's work per frame: `DepthEngine::infer` on a 640x480 RGB frame, i.e.
+/// pre-processing, inference and the map copied out, then the obstacle report).
+fn inference(c: &mut Criterion) {
+    let model = midas_small_model();
+    let config = DepthConfig { model: model.clone(), threads: 2, ..DepthConfig::default() };
+    let env = vision::onnx::environment(&config.library).expect("ONNX Runtime: run scripts/setup.sh");
+    let builder = ort::session::Session::builder(env).expect("session builder");
+    let mut bare = builder
+        .with_intra_threads(2)
+        .map_err(|e| e.to_string())
+        .expect("threads")
+        .commit_from_file(&model)
+        .expect("bare session");
+    let mut net = DepthNet::load(&config).expect("model loads");
     let f = frame();
     let input = preprocess(&f.data, f.width, f.height, 256, 256);
-    let mut g = c.benchmark_group("inference_midas_small_like_256");
-    g.sample_size(10);
-    g.bench_function("two_threads", |b| b.iter(|| net.infer_tensor(black_box(input.clone())).expect("runs")));
+    let tensor = ort::value::Tensor::from_array(([1usize, 3, 256, 256], input)).expect("tensor");
+    let camera = vision::camera::Frame {
+        sequence: 0,
+        time_s: 0.0,
+        width: f.width,
+        height: f.height,
+        rgb: f.data.clone(),
+        luma: None,
+        depth_m: None,
+    };
+    let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
+    let mut g = c.benchmark_group("depth_midas_v21_small_256");
+    g.sample_size(20);
+    g.bench_function("bare_onnxruntime_two_threads", |b| {
+        b.iter(|| {
+            let out = bare.run(ort::inputs!["image" => tensor.view()]).expect("runs");
+            black_box(out.len())
+        })
+    });
+    g.bench_function("air_depth_path_two_threads", |b| {
+        b.iter(|| {
+            let map = air::depth::DepthEngine::infer(&mut net, black_box(&camera)).expect("runs").expect("a map");
+            black_box(det.report(&map, 0.0).is_ok())
+        })
+    });
     g.finish();
 }
 

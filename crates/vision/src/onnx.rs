@@ -47,8 +47,9 @@ pub fn resolve_library(configured: &Path) -> Result<PathBuf> {
 static ORT_ENV: std::sync::OnceLock<std::result::Result<ort::environment::Environment, String>> =
     std::sync::OnceLock::new();
 
-/// The process-wide ONNX Runtime environment, loading the library once.
-fn environment(library: &Path) -> Result<&'static ort::environment::Environment> {
+/// The process-wide ONNX Runtime environment, loading the library once (ONNX Runtime
+/// allows one per process; a benchmark that builds its own session takes this one).
+pub fn environment(library: &Path) -> Result<&'static ort::environment::Environment> {
     let env = ORT_ENV.get_or_init(|| {
         let lib = resolve_library(library).map_err(|e| format!("{e:#}"))?;
         let builder =
