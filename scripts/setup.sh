@@ -56,10 +56,12 @@ if [ ! -x "$venv/bin/python" ]; then
   mkdir -p "$local_dir"
   "$py" -m venv "$venv"
 fi
-want_py=(onnx pymavlink numpy mavsdk)
+# module:package. onnx builds the test models, pymavlink and mavsdk are the MAVLink peers
+# the interop tests fly `sim px4` with, OpenCV (cv2) draws boards as other users print them.
+want_py=(onnx:onnx pymavlink:pymavlink numpy:numpy mavsdk:mavsdk cv2:opencv-python-headless)
 need_py=()
-for m in "${want_py[@]}"; do
-  "$venv/bin/python" -c "import $m" >/dev/null 2>&1 || need_py+=("$m")
+for mp in "${want_py[@]}"; do
+  "$venv/bin/python" -c "import ${mp%%:*}" >/dev/null 2>&1 || need_py+=("${mp#*:}")
 done
 if [ ${#need_py[@]} -gt 0 ]; then
   say "installing Python packages into the venv: ${need_py[*]}"

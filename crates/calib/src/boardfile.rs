@@ -1,9 +1,14 @@
 //! The board file (YAML) and printable boards (PNG, SVG, PDF).
 //!
-//! Our keys: `rows`, `cols`, `tag_size_m`, `spacing`, `first_id`, `family`.
-//! Kalibr's aprilgrid keys are accepted as input: `tagRows`, `tagCols`, `tagSize`,
-//! `tagSpacing` (`target_type: aprilgrid`). Kalibr's printed grids use a 2-bit border that
-//! the AprilTag 3 detector does not find: print our boards instead (`calib board`).
+//! Our keys: `rows`, `cols`, `tag_size_m`, `spacing`, `first_id`, `family`, and the
+//! layout, optional: `numbering` (top-left, bottom-left, top-right, bottom-right: the
+//! corner of the first id) and `tag_turn_deg` (0, 90, 180, 270: how each printed tag is
+//! turned clockwise against the AprilTag library's image of it; OpenCV's aruco draws
+//! tag36h11 turned 180°). Without them `calib intrinsics` finds the layout from the views
+//! (`crate::layout`). Kalibr's aprilgrid keys are accepted as input: `tagRows`,
+//! `tagCols`, `tagSize`, `tagSpacing` (`target_type: aprilgrid`). Kalibr's own printed
+//! grids use a 2-bit border that the AprilTag 3 detector does not find; the same grid
+//! drawn with a 1-bit border (OpenCV's aruco, `calib board`) is found.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -11,7 +16,15 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use yaml_rust2::{Yaml, YamlLoader};
 
-use vision::board::Board;
+use vision::board::{Board, Layout, Numbering};
+
+/// A board file: the board, and its layout when the file names it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoardFile {
+    pub board: Board,
+    /// `numbering` and `tag_turn_deg`, when both are given; `None`: find it from the views.
+    pub layout: Option<Layout>,
+}
 
 fn number(y: &Yaml) -> Option<f64> {
     match y {
@@ -22,7 +35,7 @@ fn number(y: &Yaml) -> Option<f64> {
 }
 
 /// Parses a board file; errors name the file and the field.
-pub fn parse(text: &str, file: &str) -> Result<Board> {
+pub fn parse(text: &str, file: &str) -> Result<BoardFile> {
     let docs = YamlLoader::load_from_str(text).map_err(|e| anyhow::anyhow!("{file}: not valid YAML: {e}"))?;
     let d = docs.first().with_context(|| format!("{file}: empty board file"))?;
     let get = |ours: &str, kalibr: &str| -> Option<f64> {
@@ -79,11 +92,31 @@ pub fn parse(text: &str, file: &str) -> Result<Board> {
             board.first_id + board.rows * board.cols - 1
         );
     }
-    Ok(board)
+    let numbering = match &d["numbering"] {
+        Yaml::BadValue => None,
+        y => Some(y.as_str().and_then(Numbering::parse).with_context(|| {
+            format!("{file}: `numbering` must be one of top-left, bottom-left, top-right, bottom-right (the corner of the first id)")
+        })?),
+    };
+    let turn = match &d["tag_turn_deg"] {
+        Yaml::BadValue => None,
+        y => Some(
+            number(y)
+                .filter(|t| [0.0, 90.0, 180.0, 270.0].contains(t))
+                .map(|t| (t / 90.0) as u8)
+                .with_context(|| format!("{file}: `tag_turn_deg` must be 0, 90, 180 or 270"))?,
+        ),
+    };
+    let layout = match (numbering, turn) {
+        (Some(numbering), Some(quarter_turns_cw)) => Some(Layout { numbering, quarter_turns_cw }),
+        (None, None) => None,
+        _ => bail!("{file}: give both `numbering` and `tag_turn_deg`, or neither (then the views decide)"),
+    };
+    Ok(BoardFile { board, layout })
 }
 
 /// Reads a board file.
-pub fn load(path: &Path) -> Result<Board> {
+pub fn load(path: &Path) -> Result<BoardFile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read board file {}", path.display()))?;
     parse(&text, &path.display().to_string())
 }
@@ -91,7 +124,7 @@ pub fn load(path: &Path) -> Result<Board> {
 /// The board file text.
 pub fn to_yaml(b: &Board) -> String {
     format!(
-        "# AprilTag grid board for `calib intrinsics`. Measure the printed black squares and\n# correct tag_size_m if the print is not to scale.\nfamily: tag36h11\nrows: {}\ncols: {}\ntag_size_m: {}\nspacing: {}\nfirst_id: {}\n",
+        "# AprilTag grid board for `calib intrinsics`. Measure the printed black squares and\n# correct tag_size_m if the print is not to scale.\nfamily: tag36h11\nrows: {}\ncols: {}\ntag_size_m: {}\nspacing: {}\nfirst_id: {}\n# As `calib board` prints it: the first id top-left, tags as the AprilTag library draws them.\nnumbering: top-left\ntag_turn_deg: 0\n",
         b.rows, b.cols, b.tag_size_m, b.spacing, b.first_id
     )
 }

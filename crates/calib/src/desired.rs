@@ -10,7 +10,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 
 use common::camera::CameraIntrinsics;
-use common::ibvs::{DesiredFeatures, features};
+use common::ibvs::{DesiredFeatures, features, upright};
 use common::moments::Moments;
 use vision::capture::read_image;
 use vision::detect::{DetectorConfig, TagDetector};
@@ -27,6 +27,9 @@ pub struct Desired {
     /// q* = [xn, yn, an, yaw] at the goal.
     pub q_star: [f64; 4],
     pub distance_m: f64,
+    /// Quarter turns clockwise of the printed tag against the AprilTag library's image of
+    /// it (2 for OpenCV's aruco), found from the capture with the camera held level.
+    pub turned_quarters: u8,
 }
 
 /// Measures the goal of tag `id` (or the only tag) in `image`.
@@ -60,7 +63,9 @@ pub fn measure(image: &Path, cam: &CameraIntrinsics, tag_size_m: f64, id: Option
     let n = [pose.rotation[0][2], pose.rotation[1][2], pose.rotation[2][2]];
     let t = pose.translation_m;
     let z_star = (n[0] * t[0] + n[1] * t[1] + n[2] * t[2]).abs();
-    let corners = d.corners_px.map(|c| cam.pixel_to_normalized(c[0], c[1]));
+    // In the upright order, as `air` reads gate tags: a tag printed turned (OpenCV's aruco
+    // draws tag36h11 turned 180°) gives the same goal as one printed the AprilTag way.
+    let (corners, turned_quarters) = upright(&d.corners_px.map(|c| cam.pixel_to_normalized(c[0], c[1])));
     let m = Moments::of_polygon(&corners);
     let (xg, yg) = m.centroid().context("degenerate tag")?;
     let goal = DesiredFeatures { z_star_m: z_star, a_star: m.m00, xg_star: xg, yg_star: yg };
@@ -73,14 +78,23 @@ pub fn measure(image: &Path, cam: &CameraIntrinsics, tag_size_m: f64, id: Option
         yg_star: yg,
         q_star: [s.q[0], s.q[1], s.q[2], s.q[3]],
         distance_m: pose.distance_m,
+        turned_quarters,
     })
 }
 
 impl Desired {
     /// A snippet for `[[mission.gates]]`.
     pub fn toml(&self, tag_size_m: f64) -> String {
+        let turn = match self.turned_quarters {
+            0 => String::new(),
+            q => format!(
+                "# the tag is printed turned {}° against the AprilTag library's image of it{}; read upright, as air reads it\n",
+                90 * u32::from(q),
+                if q == 2 { " (as OpenCV's aruco draws tag36h11)" } else { "" }
+            ),
+        };
         format!(
-            "# tag {} seen {:.3} m away; q* = [xn {:+.5}, yn {:+.5}, an {:.5}, yaw {:+.5}]\ntag_id = {}\ntag_size_m = {}\nz_star_m = {:.4}\na_star = {:.6}\nxg_star = {:.5}\nyg_star = {:.5}\n",
+            "{turn}# tag {} seen {:.3} m away; q* = [xn {:+.5}, yn {:+.5}, an {:.5}, yaw {:+.5}]\ntag_id = {}\ntag_size_m = {}\nz_star_m = {:.4}\na_star = {:.6}\nxg_star = {:.5}\nyg_star = {:.5}\n",
             self.tag_id,
             self.distance_m,
             self.q_star[0],

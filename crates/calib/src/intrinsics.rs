@@ -7,8 +7,9 @@ use anyhow::{Context, Result, bail};
 use opencv::core::{Mat, Point2f, Point3f, Size, TermCriteria, TermCriteria_Type, Vector};
 use opencv::prelude::*;
 
+use crate::layout::{self, Choice, Detections};
 use common::camera::{CameraIntrinsics, Distortion};
-use vision::board::Board;
+use vision::board::{Board, Layout};
 use vision::camera::list_images;
 use vision::capture::read_image;
 use vision::detect::{DetectorConfig, TagDetector};
@@ -38,22 +39,36 @@ pub struct Calibration {
     pub image_size: (u32, u32),
 }
 
-/// Detects the board in every image of `dir`. `progress(done, total)` is called per image;
-/// unreadable images are reported in `warnings` and skipped.
+/// What [`collect_views`] found: the usable views, the image size and the board's layout.
+#[derive(Debug, Clone)]
+pub struct Collected {
+    pub views: Vec<View>,
+    pub size: (u32, u32),
+    pub layout: Choice,
+    /// Tags left out because the image edge cut them.
+    pub cut_tags: usize,
+}
+
+/// Detects the board in every image of `dir`, finds how the board was printed (or takes
+/// `layout` from the board file, see [`crate::layout`]) and pairs each corner seen with
+/// its board point. `progress(done, total)` is called per image; unreadable images are
+/// reported in `warnings` and skipped.
 pub fn collect_views(
     dir: &Path,
     board: &Board,
+    layout: Option<Layout>,
     progress: &mut dyn FnMut(usize, usize),
     warnings: &mut Vec<String>,
-) -> Result<(Vec<View>, (u32, u32))> {
+) -> Result<Collected> {
     let files = list_images(dir)?;
     if files.is_empty() {
         bail!("{}: no images (png, jpg, bmp, pgm, ppm, tif): capture some with `calib capture`", dir.display());
     }
     let mut det = TagDetector::new(DetectorConfig { min_decision_margin: 30.0, ..DetectorConfig::full_resolution() })?;
     let mut size: Option<(u32, u32)> = None;
-    let mut views = Vec::new();
+    let mut seen = Vec::new();
     let mut foreign_ids = std::collections::BTreeSet::new();
+    let mut cut_tags = 0;
     for (i, f) in files.iter().enumerate() {
         progress(i + 1, files.len());
         let img = match read_image(f) {
@@ -80,32 +95,29 @@ pub fn collect_views(
             _ => {}
         }
         let gray: Vec<u8> = common::camera::rgb_to_luma(&img.rgb);
-        let mut view = View { name: f.display().to_string(), object: vec![], image: vec![] };
+        let mut view = Detections { name: f.display().to_string(), tags: vec![] };
         for d in det.detect(&gray, img.width, img.height, &[]) {
-            match board.tag_corners(d.id) {
-                Some(obj) => {
-                    for k in 0..4 {
-                        view.object.push([obj[k].x, obj[k].y, obj[k].z]);
-                        view.image.push(d.corners_px[k]);
-                    }
-                }
-                None => {
-                    foreign_ids.insert(d.id);
-                }
+            if !inside(&d.corners_px, img.width, img.height) {
+                // A tag the image edge cuts is found with the edge for its corner.
+                cut_tags += 1;
+            } else if board.ids().contains(&d.id) {
+                view.tags.push((d.id, d.corners_px));
+            } else {
+                foreign_ids.insert(d.id);
             }
         }
         // Four tags per view, or every tag of a smaller board (a single tag gives 4 points).
-        if view.object.len() >= 16.min(4 * (board.rows * board.cols) as usize) {
-            views.push(view);
-        } else if !view.object.is_empty() {
+        if view.tags.len() >= 4.min((board.rows * board.cols) as usize) {
+            seen.push(view);
+        } else if !view.tags.is_empty() {
             warnings.push(format!(
                 "{}: only {} board tags seen; skipped (4 or more are needed)",
                 f.display(),
-                view.object.len() / 4
+                view.tags.len()
             ));
         }
     }
-    if views.is_empty() && !foreign_ids.is_empty() {
+    if seen.is_empty() && !foreign_ids.is_empty() {
         let ids = board.ids();
         bail!(
             "the board file does not match the images: it has ids {}..={}, the images show {:?}; check rows, cols and first_id",
@@ -119,8 +131,36 @@ pub fn collect_views(
             "tags not on the board were ignored: ids {foreign_ids:?} (is the board file's rows/cols right?)"
         ));
     }
-    Ok((views, size.unwrap_or((0, 0))))
+    let size = size.unwrap_or((0, 0));
+    let diagonal = f64::from(size.0).hypot(f64::from(size.1));
+    let layout = layout::choose(board, &seen, layout, diagonal, warnings)?;
+    let views = seen
+        .iter()
+        .map(|d| {
+            let mut view = View { name: d.name.clone(), object: vec![], image: vec![] };
+            for (id, corners) in &d.tags {
+                if let Some(obj) = board.tag_corners_in(*id, layout.layout) {
+                    for k in 0..4 {
+                        view.object.push([obj[k].x, obj[k].y, obj[k].z]);
+                        view.image.push(corners[k]);
+                    }
+                }
+            }
+            view
+        })
+        .collect();
+    Ok(Collected { views, size, layout, cut_tags })
 }
+
+/// Whether every corner lies at least [`EDGE_MARGIN_PX`] inside the image: the detector
+/// also finds tags the image edge cuts, with a corner on the edge pixels away from the
+/// true one, and one such corner spoils a view.
+fn inside(corners: &[[f64; 2]; 4], width: usize, height: usize) -> bool {
+    let m = EDGE_MARGIN_PX;
+    corners.iter().all(|c| c[0] >= m && c[1] >= m && c[0] <= width as f64 - 1.0 - m && c[1] <= height as f64 - 1.0 - m)
+}
+
+const EDGE_MARGIN_PX: f64 = 2.0;
 
 fn to_cv(views: &[View]) -> (Vector<Vector<Point3f>>, Vector<Vector<Point2f>>) {
     let obj = views

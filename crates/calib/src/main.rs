@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+use calib::boardfile::BoardFile;
 use calib::{boardfile, desired, intrinsics};
 use vision::board::Board;
 use vision::camera::CameraSource;
@@ -103,7 +104,7 @@ enum LensModel {
 
 fn board_cmd(rows: u32, cols: u32, tag_size: f64, spacing: f64, first_id: u32, dpi: f64, out: &Path) -> Result<()> {
     let yaml = boardfile::to_yaml(&Board { rows, cols, tag_size_m: tag_size, spacing, first_id });
-    let board = boardfile::parse(&yaml, "--rows/--cols/--tag-size/--spacing")?;
+    let board = boardfile::parse(&yaml, "--rows/--cols/--tag-size/--spacing")?.board;
     if !(50.0..=2400.0).contains(&dpi) {
         bail!("--dpi = {dpi} must be in [50, 2400]");
     }
@@ -120,7 +121,7 @@ fn board_cmd(rows: u32, cols: u32, tag_size: f64, spacing: f64, first_id: u32, d
 }
 
 fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize, model: LensModel) -> Result<()> {
-    let board = boardfile::load(board)?;
+    let BoardFile { board, layout } = boardfile::load(board)?;
     let mut warnings = Vec::new();
     let mut progress = |done: usize, total: usize| {
         let w = 30;
@@ -128,11 +129,16 @@ fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize, model:
         eprint!("\rdetecting [{}{}] {done}/{total}", "#".repeat(filled), ".".repeat(w - filled));
         let _ = std::io::stderr().flush();
     };
-    let (views, size) = intrinsics::collect_views(dir, &board, &mut progress, &mut warnings)?;
+    let collected = intrinsics::collect_views(dir, &board, layout, &mut progress, &mut warnings)?;
     eprintln!();
     for w in &warnings {
         eprintln!("calib: warning: {w}");
     }
+    println!("board layout: {}", collected.layout.describe());
+    if collected.cut_tags > 0 {
+        println!("{} tags cut by the image edge left out", collected.cut_tags);
+    }
+    let (views, size) = (collected.views, collected.size);
     eprintln!("calibrating with {} views…", views.len());
     if board.rows * board.cols == 1 {
         eprintln!(
@@ -183,7 +189,7 @@ fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize, model:
 }
 
 fn capture_cmd(device: &str, board: &Path, out: &Path, max_frames: usize) -> Result<()> {
-    let board = boardfile::load(board)?;
+    let board = boardfile::load(board)?.board;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut src: Box<dyn CameraSource> = if Path::new(device).is_dir() {
         Box::new(FolderSource::new(Path::new(device)))

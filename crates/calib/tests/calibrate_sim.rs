@@ -2,56 +2,22 @@
 //! on: the recovered intrinsics, the refusal of a wrong board, `calib desired` at a known
 //! distance, and the written YAML read back by `air` and by OpenCV.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use nalgebra::{Matrix3, Vector3};
 
 use calib::{boardfile, desired, intrinsics};
 use common::camera::CameraIntrinsics;
-use common::rng::SplitMix64;
 use vision::board::{Board, render_view};
 
-fn board() -> Board {
-    Board { rows: 6, cols: 6, tag_size_m: 0.04, spacing: 0.3, first_id: 0 }
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ibvs-calib-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).expect("tmp");
-    d
-}
-
-/// A camera `dist` from the board centre, swung by (ax, ay), looking at a point offset
-/// from the centre, rolled by `roll`.
-fn pose(b: &Board, dist: f64, ax: f64, ay: f64, look: (f64, f64), roll: f64) -> (Matrix3<f64>, Vector3<f64>) {
-    let (w, h) = b.extent_m();
-    let c = Vector3::new(w / 2.0 - b.tag_size_m / 8.0, h / 2.0 - b.tag_size_m / 8.0, 0.0);
-    let dir = Vector3::new(ax.sin() * ay.cos(), ay.sin(), -ax.cos() * ay.cos());
-    let p = c + dir * dist;
-    let target = c + Vector3::new(look.0, look.1, 0.0);
-    let z = (target - p).normalize();
-    let x = Vector3::new(0.0, 1.0, 0.0).cross(&z).normalize();
-    let y = z.cross(&x);
-    let r_board_cam =
-        Matrix3::from_columns(&[x, y, z]) * nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), roll).into_inner();
-    let r_cam_board = r_board_cam.transpose();
-    (r_cam_board, -(r_cam_board * p))
-}
+mod support;
+use support::{board, capture_poses, tmp};
 
 fn render_captures(dir: &Path, b: &Board, cam: &CameraIntrinsics, n: usize) {
     let patterns = b.patterns().expect("patterns");
-    let mut rng = SplitMix64::new(11);
-    for k in 0..n {
-        let (r, t) = pose(
-            b,
-            rng.uniform(0.32, 0.55),
-            rng.uniform(-0.6, 0.6),
-            rng.uniform(-0.45, 0.45),
-            (rng.uniform(-0.09, 0.09), rng.uniform(-0.07, 0.07)),
-            rng.uniform(-0.3, 0.3),
-        );
-        let img = render_view(b, &patterns, cam, &r, &t, 2.0, k as u64);
+    for (k, (r, t)) in capture_poses(b, n).iter().enumerate() {
+        let img = render_view(b, &patterns, cam, r, t, 2.0, k as u64);
         img.write_png(&dir.join(format!("view_{k:02}.png"))).expect("write");
     }
 }
@@ -63,7 +29,9 @@ fn intrinsics_from_rendered_board_views() {
     let dir = tmp("views");
     render_captures(&dir, &b, &truth, 24);
     let mut warnings = vec![];
-    let (views, size) = intrinsics::collect_views(&dir, &b, &mut |_, _| {}, &mut warnings).expect("views");
+    let collected = intrinsics::collect_views(&dir, &b, None, &mut |_, _| {}, &mut warnings).expect("views");
+    assert_eq!(collected.layout.layout, vision::board::Layout::OURS, "our own board, found as ours");
+    let (views, size) = (collected.views, collected.size);
     assert!(views.len() >= 20, "{} usable views; {warnings:?}", views.len());
     let c = intrinsics::calibrate(&views, size, 6).expect("calibrates");
     let k = &c.camera;
@@ -125,8 +93,8 @@ fn a_board_file_that_does_not_match_is_refused() {
     render_captures(&dir, &board(), &truth, 10);
     for wrong in [Board { cols: 5, rows: 5, ..board() }, Board { spacing: 0.5, ..board() }] {
         let mut warnings = vec![];
-        let result = intrinsics::collect_views(&dir, &wrong, &mut |_, _| {}, &mut warnings)
-            .and_then(|(v, s)| intrinsics::calibrate(&v, s, 6));
+        let result = intrinsics::collect_views(&dir, &wrong, None, &mut |_, _| {}, &mut warnings)
+            .and_then(|c| intrinsics::calibrate(&c.views, c.size, 6));
         let e = match result {
             Ok(c) => panic!("a wrong board must be refused; got RMS {}", c.rms_px),
             Err(e) => format!("{e:#}"),
@@ -135,7 +103,7 @@ fn a_board_file_that_does_not_match_is_refused() {
     }
     let e = format!(
         "{:#}",
-        intrinsics::collect_views(&tmp("empty"), &board(), &mut |_, _| {}, &mut vec![]).expect_err("empty")
+        intrinsics::collect_views(&tmp("empty"), &board(), None, &mut |_, _| {}, &mut vec![]).expect_err("empty")
     );
     assert!(e.contains("no images"), "{e}");
     let e =
@@ -145,7 +113,8 @@ fn a_board_file_that_does_not_match_is_refused() {
         "target_type: 'aprilgrid'\ntagCols: 6\ntagRows: 6\ntagSize: 0.088\ntagSpacing: 0.3\n",
         "april.yaml",
     )
-    .expect("Kalibr keys");
+    .expect("Kalibr keys")
+    .board;
     assert_eq!((kalibr.rows, kalibr.cols, kalibr.tag_size_m), (6, 6, 0.088));
 }
 
@@ -212,7 +181,8 @@ fn a_single_tag_also_calibrates_roughly() {
     let b = Board { rows: 1, cols: 1, tag_size_m: 0.12, spacing: 0.3, first_id: 0 };
     let dir = tmp("single");
     render_captures(&dir, &b, &truth, 20);
-    let (views, size) = intrinsics::collect_views(&dir, &b, &mut |_, _| {}, &mut vec![]).expect("views");
+    let c = intrinsics::collect_views(&dir, &b, None, &mut |_, _| {}, &mut vec![]).expect("views");
+    let (views, size) = (c.views, c.size);
     assert!(views.len() >= 15, "{} views", views.len());
     let c = intrinsics::calibrate(&views, size, 6).expect("calibrates");
     eprintln!(

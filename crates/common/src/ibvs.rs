@@ -25,6 +25,25 @@ use crate::moments::{Moments, polygon_moment_jacobian};
 /// Four tag corners in normalized virtual-camera coordinates, AprilTag order.
 pub type Corners = [(f64, f64); 4];
 
+/// The corners in the upright order of an unturned tag (bottom-left, bottom-right,
+/// top-right, top-left as seen, so the edge 3→2 points along +x), and how many quarter
+/// turns clockwise the printed tag was turned against the AprilTag library's image of it.
+///
+/// The detector reports corners in the tag's own order, which turns with the print: OpenCV's
+/// aruco module draws tag36h11 turned 180°, and the yaw feature (built on the 0→1 and 3→2
+/// edges) would change sign with it. Gate tags hang upright and the virtual camera is level,
+/// so the corners are put back in the upright order; a tag drawn the AprilTag library's way
+/// is left as it is (0 turns).
+pub fn upright(c: &Corners) -> (Corners, u8) {
+    let along_x = |s: usize| {
+        let (tl, tr) = (c[(3 + s) % 4], c[(2 + s) % 4]);
+        let (dx, dy) = (tr.0 - tl.0, tr.1 - tl.1);
+        dx / dx.hypot(dy).max(1e-300)
+    };
+    let s = (0..4).max_by(|a, b| along_x(*a).total_cmp(&along_x(*b))).unwrap_or(0);
+    (std::array::from_fn(|k| c[(k + s) % 4]), s as u8)
+}
+
 /// The 4x6 interaction matrix: rows `[xn yn an yaw]`, columns `[vx vy vz ωx ωy ωz]`.
 pub type InteractionMatrix = SMatrix<f64, 4, 6>;
 
@@ -358,6 +377,40 @@ impl ConvergenceMonitor {
     pub fn reset(&mut self) {
         self.since_s = None;
         self.window.clear();
+    }
+}
+
+#[cfg(test)]
+mod upright_tests {
+    use super::*;
+
+    const SQUARE: Corners = [(-0.1, 0.1), (0.1, 0.1), (0.1, -0.1), (-0.1, -0.1)];
+
+    #[test]
+    fn an_upright_tag_is_left_as_it_is() {
+        assert_eq!(upright(&SQUARE), (SQUARE, 0));
+    }
+
+    #[test]
+    fn a_turned_print_is_put_back_and_its_turn_named() {
+        for turns in 0..4u8 {
+            // A tag turned a quarter clockwise reports its own bottom-left corner where an
+            // upright tag's top-left is, and so on round.
+            let seen: Corners = std::array::from_fn(|k| SQUARE[(k + 4 - usize::from(turns)) % 4]);
+            assert_eq!(upright(&seen), (SQUARE, turns), "turned {turns} quarter(s)");
+        }
+    }
+
+    #[test]
+    fn the_yaw_feature_of_a_turned_print_is_the_upright_one() {
+        let goal = DesiredFeatures { z_star_m: 1.0, a_star: 0.04, xg_star: 0.0, yg_star: 0.0 };
+        let skewed: Corners = [(-0.1, 0.12), (0.1, 0.1), (0.1, -0.1), (-0.1, -0.12)];
+        let turned: Corners = std::array::from_fn(|k| skewed[(k + 2) % 4]);
+        let a = features(&upright(&skewed).0, &goal).expect("features");
+        let b = features(&upright(&turned).0, &goal).expect("features");
+        assert!((a.q[3] - b.q[3]).abs() < 1e-12, "{} vs {}", a.q[3], b.q[3]);
+        let raw = features(&turned, &goal).expect("features");
+        assert!(raw.q[3] * a.q[3] < 0.0, "unturned, the yaw feature flips sign: {} vs {}", raw.q[3], a.q[3]);
     }
 }
 
