@@ -5,7 +5,7 @@
 
 use anyhow::Result;
 
-use common::avoidance::ObstacleReport;
+use common::avoidance::{ObstacleReport, Region};
 use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::frames::{CameraMount, Derotation, Tilt};
@@ -115,7 +115,22 @@ impl Perception {
             let (x, y) = self.intrinsics.pixel_to_normalized(c[0], c[1]);
             corners[k] = derot.apply(x, y)?;
         }
+        // Upright in the level virtual camera, whichever way the tag was printed.
+        let (corners, _) = common::ibvs::upright(&corners);
         Some(TagObservation { id: d.id, corners })
+    }
+
+    /// Where the tracked tag was last seen, as fractions of a `width` x `height` frame: the
+    /// depth map's gate plane (`ObstacleDetector::report_toward`); `None` while no tag is
+    /// tracked.
+    pub fn gate_region(&self, width: usize, height: usize) -> Option<Region> {
+        let d = self.last_target.as_ref()?;
+        let (w, h) = (width.max(1) as f64, height.max(1) as f64);
+        let us = d.corners_px.map(|c| c[0] / w);
+        let vs = d.corners_px.map(|c| c[1] / h);
+        let min = |a: [f64; 4]| a.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = |a: [f64; 4]| a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        Some(Region { u0: min(us), v0: min(vs), u1: max(us), v1: max(vs) })
     }
 
     /// Where tag `target` will be looked for first in the next `width` x `height` frame:

@@ -36,16 +36,60 @@ pub struct MaskParams {
     /// bottom of the image keeps the floor just ahead from counting as an obstacle.
     #[serde(default = "default_roi_bottom")]
     pub roi_bottom: f64,
+    /// Mask only what is nearer than the gate being flown to: pixels whose inverse depth is
+    /// not above the target tag's by this fraction are not obstacles, [0, 2]. The gate's
+    /// own frame stands in the tag's plane and is what the vehicle flies to, not around;
+    /// a cylinder beyond the gate is not in the way. Negative: off.
+    #[serde(default = "default_gate_margin")]
+    pub gate_margin: f64,
 }
 
 fn default_roi_bottom() -> f64 {
     0.8
 }
 
+fn default_gate_margin() -> f64 {
+    0.15
+}
+
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { threshold: Threshold::Raw(900.0), roi_top: 0.0, roi_bottom: default_roi_bottom() }
+        MaskParams {
+            threshold: Threshold::Raw(900.0),
+            roi_top: 0.0,
+            roi_bottom: default_roi_bottom(),
+            gate_margin: default_gate_margin(),
+        }
     }
+}
+
+/// Part of an image, as fractions of its width and height, `[u0, u1) x [v0, v1)`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Region {
+    pub u0: f64,
+    pub v0: f64,
+    pub u1: f64,
+    pub v1: f64,
+}
+
+/// The inverse depth of the target gate's plane: the median of the map over the middle of
+/// `tag` (the tag's box shrunk by a quarter on each side, so its edges' background stays
+/// out); `None` when the box holds no map pixel or a value is not a number.
+pub fn gate_inverse_depth(map: &[f32], width: usize, height: usize, tag: Region) -> Option<f32> {
+    let (du, dv) = ((tag.u1 - tag.u0) / 4.0, (tag.v1 - tag.v0) / 4.0);
+    let px = |f: f64, n: usize| ((f * n as f64).floor().max(0.0) as usize).min(n);
+    let (u0, u1) = (px(tag.u0 + du, width), px(tag.u1 - du, width).max(px(tag.u0 + du, width) + 1).min(width));
+    let (v0, v1) = (px(tag.v0 + dv, height), px(tag.v1 - dv, height).max(px(tag.v0 + dv, height) + 1).min(height));
+    if u0 >= u1 || v0 >= v1 || map.len() < width * height {
+        return None;
+    }
+    let mut values: Vec<f32> = (v0..v1).flat_map(|v| map[v * width + u0..v * width + u1].iter().copied()).collect();
+    if values.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let mid = values.len() / 2;
+    let (_, median, _) = values.select_nth_unstable_by(mid, f32::total_cmp);
+    Some(*median)
 }
 
 /// What the mask looks like.
@@ -92,12 +136,23 @@ pub fn obstacle_mask(map: &[f32], width: usize, height: usize, p: &MaskParams) -
 
 /// Thresholds and measures the map in one pass, without building the mask.
 pub fn analyze(map: &[f32], width: usize, height: usize, p: &MaskParams) -> MaskAnalysis {
+    analyze_toward(map, width, height, p, None)
+}
+
+/// [`analyze`] while flying to the gate whose tag fills `tag` in the image: only what is
+/// nearer than the gate's plane, by `p.gate_margin`, is masked.
+pub fn analyze_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag: Option<Region>) -> MaskAnalysis {
     let mut out = MaskAnalysis { width, height, ..MaskAnalysis::default() };
     if width == 0 || height == 0 || map.len() < width * height {
         return out;
     }
     let rows = roi_rows(height, p);
-    let cut = raw_cut(map, width, rows, p.threshold);
+    let mut cut = raw_cut(map, width, rows, p.threshold);
+    if p.gate_margin >= 0.0
+        && let Some(gate) = tag.and_then(|t| gate_inverse_depth(map, width, height, t))
+    {
+        cut = cut.max(gate + p.gate_margin as f32 * gate.abs());
+    }
     let (third1, third2) = (width / 3, 2 * width / 3);
     let (mut n, mut su, mut sv) = (0u64, 0u64, 0u64);
     let mut thirds = [0u64; 3];

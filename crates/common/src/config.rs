@@ -413,6 +413,9 @@ impl Config {
             }
         }
         c.range(a.mask.roi_top, 0.0, 0.99, "avoidance.mask.roi_top", "(fraction of the height)")?;
+        if !(a.mask.gate_margin < 0.0) {
+            c.range(a.mask.gate_margin, 0.0, 2.0, "avoidance.mask.gate_margin", "(fraction; negative turns it off)")?;
+        }
         c.that(
             a.mask.roi_bottom > a.mask.roi_top && a.mask.roi_bottom <= 1.0,
             "avoidance.mask.roi_bottom",

@@ -1,7 +1,7 @@
 //! Depth map → obstacle report: the avoidance rule of `common` applied to a map, stamped
 //! with the capture time of the frame it came from.
 
-use common::avoidance::{DecisionParams, MaskParams, ObstacleReport, analyze, classify};
+use common::avoidance::{DecisionParams, MaskParams, ObstacleReport, Region, analyze_toward, classify};
 
 use crate::depth::DepthMap;
 
@@ -25,11 +25,23 @@ impl ObstacleDetector {
     /// value comes from a broken network or input (an infinite inverse depth would read
     /// as a wall at the lens), so it is refused whole rather than thresholded.
     pub fn report(&self, map: &DepthMap, frame_time_s: f64) -> Result<ObstacleReport, RejectedMap> {
+        self.report_toward(map, frame_time_s, None)
+    }
+
+    /// [`ObstacleDetector::report`] while flying to the gate whose tag was last seen in
+    /// `tag` (fractions of the frame): only what is nearer than the gate is an obstacle
+    /// (`common::avoidance::analyze_toward`).
+    pub fn report_toward(
+        &self,
+        map: &DepthMap,
+        frame_time_s: f64,
+        tag: Option<Region>,
+    ) -> Result<ObstacleReport, RejectedMap> {
         let non_finite = map.data.iter().filter(|v| !v.is_finite()).count();
         if non_finite > 0 {
             return Err(RejectedMap { non_finite, total: map.data.len() });
         }
-        let analysis = analyze(&map.data, map.width, map.height, &self.mask);
+        let analysis = analyze_toward(&map.data, map.width, map.height, &self.mask, tag);
         Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis })
     }
 }

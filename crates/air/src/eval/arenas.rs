@@ -256,11 +256,20 @@ fn room(c: &Course, cylinders: &[Cylinder]) -> Room {
     }
 }
 
-/// The mission a person would write for the course.
+/// The mission a person would write for the course: each gate's climb measured from its
+/// tag's centre to the middle of its opening (servoing ends with the camera level with
+/// the tag), so the vehicle passes through the opening's middle whatever the tag's height.
 fn mission(c: &Course) -> Config {
     let mut cfg = Config::default();
-    cfg.mission.gates =
-        c.gates.iter().zip(&c.hints).map(|(g, hint)| GatePlan::standard(g.tag.id, g.tag.size_m, *hint)).collect();
+    cfg.mission.gates = c
+        .gates
+        .iter()
+        .zip(&c.hints)
+        .map(|(g, hint)| GatePlan {
+            climb_m: ((g.opening_bottom_m + g.opening_height_m / 2.0 - g.tag.centre_height_m) * 100.0).round() / 100.0,
+            ..GatePlan::standard(g.tag.id, g.tag.size_m, *hint)
+        })
+        .collect();
     cfg
 }
 

@@ -100,7 +100,7 @@ struct Threads {
     link: Arc<Mutex<Px4Link>>,
     link_worker: Option<Worker>,
     camera: CameraWorker,
-    depth_in: Arc<LatestSlot<Arc<Frame>>>,
+    depth_in: Arc<LatestSlot<threads::DepthJob>>,
     reports: Arc<LatestSlot<ObstacleReport>>,
     depth_errors: Arc<Mutex<Vec<String>>>,
     depth_worker: Option<Worker>,
@@ -271,7 +271,8 @@ fn frame_step(
 ) -> Result<()> {
     st.last_frame_s = Some(frame.time_s);
     if th.depth_worker.is_some() {
-        th.depth_in.publish(Arc::clone(frame));
+        let gate = perception.gate_region(frame.width, frame.height);
+        th.depth_in.publish(threads::DepthJob { frame: Arc::clone(frame), gate });
     }
     let obstacle = th.reports.take_newer(st.seen_report).map(|(v, r)| {
         st.seen_report = v;

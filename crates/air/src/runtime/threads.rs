@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
-use common::avoidance::ObstacleReport;
+use common::avoidance::{ObstacleReport, Region};
 use common::link::LinkAddress;
 use vision::camera::Frame;
 use vision::obstacles::ObstacleDetector;
@@ -77,22 +77,30 @@ pub fn spawn_link(
     })
 }
 
+/// What the depth thread works on: a frame, and where the tag being flown to was last
+/// seen (so only what stands short of its gate is an obstacle).
+pub struct DepthJob {
+    pub frame: Arc<Frame>,
+    pub gate: Option<Region>,
+}
+
 /// The `depth` thread: newest frame in, newest report out. Errors of single frames are
 /// passed on through `errors` (bounded: the oldest are dropped).
 pub fn spawn_depth(
     mut engine: Box<dyn DepthEngine>,
     obstacles: ObstacleDetector,
-    input: Arc<LatestSlot<Arc<Frame>>>,
+    input: Arc<LatestSlot<DepthJob>>,
     output: Arc<LatestSlot<ObstacleReport>>,
     errors: Arc<Mutex<Vec<String>>>,
 ) -> Result<Worker> {
     Worker::spawn("depth", move || {
         let mut seen = 0;
         while !input.is_closed() {
-            let Some((v, frame)) = input.wait_newer(seen, Duration::from_millis(200)) else { continue };
+            let Some((v, job)) = input.wait_newer(seen, Duration::from_millis(200)) else { continue };
             seen = v;
-            let failed = match engine.infer(&frame) {
-                Ok(Some(map)) => match obstacles.report(&map, frame.time_s) {
+            let frame = &job.frame;
+            let failed = match engine.infer(frame) {
+                Ok(Some(map)) => match obstacles.report_toward(&map, frame.time_s, job.gate) {
                     Ok(report) => {
                         output.publish(report);
                         None

@@ -454,7 +454,9 @@ fn perceive(
         if world.faults.is(ctx.since_takeoff, FaultKind::DepthGarbage) {
             spoil(&mut map.data);
         }
-        match world.obstacles.report(&map, t) {
+        let cam = perception.intrinsics();
+        let gate = perception.gate_region(cam.width as usize, cam.height as usize);
+        match world.obstacles.report_toward(&map, t, gate) {
             Ok(report) => world.pending_depth.push((t + world.depth_latency_s, report)),
             Err(rejected) => {
                 world.depth_rejected += 1;

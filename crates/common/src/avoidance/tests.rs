@@ -221,3 +221,63 @@ fn centre_holds_and_stale_reports_are_dropped() {
     );
     assert_eq!(p.command(5.0 + mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
 }
+
+/// A gate 1.5 m away (inverse depth 1000: tag and frame in one plane) with its tag in the
+/// middle and its posts at the image's left and right, and a cylinder at `cylinder`'s
+/// inverse depth over the columns 40..46 (none when 0).
+fn gate_view(cylinder: f32) -> (Vec<f32>, Region) {
+    let mut m = vec![100.0f32; W * H];
+    for v in 0..H {
+        for u in (0..6).chain(W - 6..W) {
+            m[v * W + u] = 1000.0; // the posts
+        }
+        for u in 28..36 {
+            if (18..26).contains(&v) {
+                m[v * W + u] = 1000.0; // the tag's panel
+            }
+        }
+        if cylinder > 0.0 {
+            for u in 40..46 {
+                m[v * W + u] = cylinder;
+            }
+        }
+    }
+    let tag = Region { u0: 28.0 / W as f64, v0: 18.0 / H as f64, u1: 36.0 / W as f64, v1: 26.0 / H as f64 };
+    (m, tag)
+}
+
+#[test]
+fn the_gate_flown_to_is_not_an_obstacle() {
+    let p = MaskParams { threshold: Threshold::Raw(900.0), ..MaskParams::default() };
+    let (m, tag) = gate_view(0.0);
+    assert!(analyze(&m, W, H, &p).white_fraction > 0.1, "without the tag, its posts are near");
+    let a = analyze_toward(&m, W, H, &p, Some(tag));
+    assert_eq!(a.white_fraction, 0.0, "in the gate's plane: not in the way");
+    assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Clear);
+}
+
+#[test]
+fn a_cylinder_short_of_the_gate_still_is() {
+    let p = MaskParams { threshold: Threshold::Raw(900.0), ..MaskParams::default() };
+    let (m, tag) = gate_view(2500.0);
+    let a = analyze_toward(&m, W, H, &p, Some(tag));
+    assert!(a.white_fraction > 0.05, "{a:?}");
+    assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Right);
+    // Beyond the gate (farther than the tag): not in the way either.
+    let (m, tag) = gate_view(950.0);
+    assert_eq!(analyze_toward(&m, W, H, &p, Some(tag)).white_fraction, 0.0);
+    // Turned off, the posts count again.
+    let off = MaskParams { gate_margin: -1.0, ..p };
+    assert!(analyze_toward(&m, W, H, &off, Some(tag)).white_fraction > 0.1);
+}
+
+#[test]
+fn the_gate_depth_is_the_median_of_the_tag_s_middle() {
+    let (m, tag) = gate_view(0.0);
+    assert_eq!(gate_inverse_depth(&m, W, H, tag), Some(1000.0));
+    let off_map = Region { u0: 1.2, v0: 1.2, u1: 1.5, v1: 1.5 };
+    assert_eq!(gate_inverse_depth(&m, W, H, off_map), None);
+    let mut nan = m.clone();
+    nan[22 * W + 32] = f32::NAN;
+    assert_eq!(gate_inverse_depth(&nan, W, H, tag), None);
+}
