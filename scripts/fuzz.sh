@@ -42,12 +42,14 @@ echo "[fuzz] building the targets (libFuzzer, debug assertions on)"
 cargo fuzz build "${build[@]}"
 for t in "${targets[@]}"; do
   corpus="$root/.local/fuzz-corpus/$t"
-  mkdir -p "$corpus"
+  mkdir -p "$corpus" "fuzz/artifacts/$t"
   log="$root/.local/fuzz-corpus/$t.log"
   echo "[fuzz] $t for $seconds s"
   status=0
-  cargo fuzz run "${build[@]}" "$t" "$corpus" "fuzz/corpus/$t" -- \
-    -max_total_time="$seconds" -print_final_stats=1 -max_len=8192 >"$log" 2>&1 || status=$?
+  # The binary built above, run directly: sources edited meanwhile do not rebuild it.
+  "$CARGO_TARGET_DIR/x86_64-unknown-linux-gnu/release/$t" "$corpus" "fuzz/corpus/$t" \
+    -artifact_prefix="fuzz/artifacts/$t/" -max_total_time="$seconds" -print_final_stats=1 -max_len=8192 \
+    >"$log" 2>&1 || status=$?
   grep -E "^#[0-9]+" "$log" | tail -1 || true
   grep -E "^stat::(number_of_executed_units|peak_rss_mb)|^Done " "$log" || true
   if [ $status -ne 0 ]; then
