@@ -413,7 +413,7 @@ impl Config {
             }
         }
         c.range(a.mask.roi_top, 0.0, 0.99, "avoidance.mask.roi_top", "(fraction of the height)")?;
-        if !(a.mask.gate_margin < 0.0) {
+        if a.mask.gate_margin.is_nan() || a.mask.gate_margin >= 0.0 {
             c.range(a.mask.gate_margin, 0.0, 2.0, "avoidance.mask.gate_margin", "(fraction; negative turns it off)")?;
         }
         c.that(
