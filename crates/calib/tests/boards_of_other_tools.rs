@@ -53,33 +53,31 @@ fn opencv_board_views(dir: &Path, kalibr_numbering: bool, cam: &CameraIntrinsics
     }
 }
 
+/// Where `calib` writes the camera of the views in `views`.
+fn camera_file(views: &Path) -> std::path::PathBuf {
+    views.with_file_name(format!("{}-camera.yaml", views.file_name().and_then(|n| n.to_str()).unwrap_or("c")))
+}
+
+/// Runs `calib intrinsics` on `views` with `board_yaml`: (success, stdout, stderr).
 fn calib(board_yaml: &str, views: &Path) -> (bool, String, String) {
     let board_file = views.with_extension("yaml");
     std::fs::write(&board_file, board_yaml).expect("board file");
-    let out =
-        views.with_file_name(format!("{}-camera.yaml", views.file_name().and_then(|n| n.to_str()).unwrap_or("c")));
     let run = Command::new(env!("CARGO_BIN_EXE_calib"))
         .args(["intrinsics", "--board"])
         .arg(&board_file)
         .arg(views)
         .arg("--out")
-        .arg(&out)
+        .arg(camera_file(views))
         .output()
         .expect("calib intrinsics");
-    let stdout = String::from_utf8_lossy(&run.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
-    if run.status.success() {
-        let yaml = std::fs::read_to_string(&out).expect("camera.yaml");
-        let k = CameraIntrinsics::from_yaml_str(&yaml).expect("air reads it");
-        return (true, format!("{stdout}\nfx {} fy {} cx {} cy {}", k.fx, k.fy, k.cx, k.cy), stderr);
-    }
-    (false, stdout, stderr)
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (run.status.success(), text(&run.stdout), text(&run.stderr))
 }
 
+/// The camera `calib` wrote, as `air` reads it.
 fn read_back(views: &Path) -> CameraIntrinsics {
-    let out =
-        views.with_file_name(format!("{}-camera.yaml", views.file_name().and_then(|n| n.to_str()).unwrap_or("c")));
-    CameraIntrinsics::from_yaml_str(&std::fs::read_to_string(out).expect("camera.yaml")).expect("air reads it")
+    let yaml = std::fs::read_to_string(camera_file(views)).expect("camera.yaml");
+    CameraIntrinsics::from_yaml_str(&yaml).expect("air reads it")
 }
 
 const KALIBR_APRILGRID: &str =
