@@ -58,13 +58,14 @@ pub struct GrayView<'a> {
     pub height: usize,
 }
 
-/// A grey frame whose rows are asked for before they are read: a camera's frame has them
-/// all; a simulated one draws the rows when they are first asked for, so a detection in a
-/// window costs the simulator only the window's rows.
+/// A grey frame whose pixels are asked for before they are read: a camera's frame has
+/// them all; a simulated one draws them when they are first asked for, so a detection in a
+/// window costs the simulator only the window's pixels.
 pub trait GrayFrame {
     fn size(&self) -> (usize, usize);
-    /// The frame with at least rows `v0..v1` in place (others may be blank), row-major.
-    fn rows(&mut self, v0: usize, v1: usize) -> &[u8];
+    /// The whole frame, row-major, with at least the pixels of `win` in place (others may
+    /// be blank).
+    fn window(&mut self, win: Window) -> &[u8];
 }
 
 impl GrayFrame for GrayView<'_> {
@@ -72,7 +73,7 @@ impl GrayFrame for GrayView<'_> {
         (self.width, self.height)
     }
 
-    fn rows(&mut self, _v0: usize, _v1: usize) -> &[u8] {
+    fn window(&mut self, _win: Window) -> &[u8] {
         self.data
     }
 }
@@ -157,11 +158,12 @@ impl Perception {
         let mut detections = Vec::new();
         let mut found = false;
         if let Some(w) = self.window(target, width, height) {
-            detections = self.detector.detect_in(frame.rows(w.v0, w.v1), width, height, w, &self.plan_ids);
+            detections = self.detector.detect_in(frame.window(w), width, height, w, &self.plan_ids);
             found = detections.iter().any(|d| Some(d.id) == target);
         }
         if !found {
-            detections = self.detector.detect(frame.rows(0, height), width, height, &self.plan_ids);
+            detections =
+                self.detector.detect(frame.window(Window::whole(width, height)), width, height, &self.plan_ids);
         }
         self.last_target = detections.iter().find(|d| Some(d.id) == target).cloned();
         let tags = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();

@@ -141,6 +141,23 @@ impl CameraIntrinsics {
         Ok(())
     }
 
+    /// The same camera's image resized to `width` x `height` (what a network that takes a
+    /// resized frame sees): pixel centres map as image resizing maps them, `(u + 0.5) * s - 0.5`
+    /// per axis, and the lens is unchanged (distortion acts on normalized coordinates).
+    pub fn resized(&self, width: u32, height: u32) -> CameraIntrinsics {
+        let sx = f64::from(width) / f64::from(self.width);
+        let sy = f64::from(height) / f64::from(self.height);
+        CameraIntrinsics {
+            width,
+            height,
+            fx: self.fx * sx,
+            fy: self.fy * sy,
+            cx: (self.cx + 0.5) * sx - 0.5,
+            cy: (self.cy + 0.5) * sy - 0.5,
+            distortion: self.distortion,
+        }
+    }
+
     /// Row-major 3x3 camera matrix K.
     pub fn k_matrix(&self) -> [f64; 9] {
         [self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0]
@@ -276,6 +293,19 @@ fn read_matrix(doc: &Yaml, names: &[&str], field: &'static str) -> Result<Vec<f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A pixel of the resized image sees the ray the original sees where resizing samples.
+    #[test]
+    fn resized_pixels_see_the_rays_resizing_samples() {
+        let k = CameraIntrinsics::d435i_640x480();
+        let small = k.resized(256, 256);
+        for (u, v) in [(0.0, 0.0), (17.0, 203.0), (255.0, 255.0), (128.3, 40.9)] {
+            let (su, sv) = ((u + 0.5) * 640.0 / 256.0 - 0.5, (v + 0.5) * 480.0 / 256.0 - 0.5);
+            let (a, b) = (small.pixel_to_normalized(u, v), k.pixel_to_normalized(su, sv));
+            assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "({u}, {v}): {a:?} vs {b:?}");
+        }
+        assert_eq!(k.resized(640, 480), k);
+    }
 
     #[test]
     fn undistort_inverts_distort_across_the_image() {

@@ -1,5 +1,6 @@
 //! Simulator benchmarks: rendered 640x480 frames per second (one core, with and without
-//! adaptive sampling, and all cores), and
+//! adaptive sampling, and all cores; the depth buffer alone, at full size and at the depth
+//! network's; a detection window), and
 //! lockstep simulated seconds per wall second with rendering at 30 Hz.
 //!
 //! Run with `cargo bench -p sim --bench sim`. Frames per second = 1 / (time per frame);
@@ -15,7 +16,8 @@ use common::frames::CameraMount;
 use sim::arena::Arena;
 use sim::lockstep::{Lockstep, LockstepOptions, SimCamera};
 use sim::px4::{body_velocity_setpoint, command_long};
-use sim::render::{CameraPose, Effects, Renderer};
+use sim::render::{CameraPose, Canvas, Effects, Renderer};
+use vision::detect::Window;
 
 fn render(c: &mut Criterion) {
     let arena = Arena::paper_default();
@@ -31,6 +33,27 @@ fn render(c: &mut Criterion) {
     r.adaptive = false;
     g.bench_function("one_core_every_pixel", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     r.adaptive = true;
+    // What a depth network's frame costs when no decision reads its pixels: the frame's
+    // depth buffer alone, and the same at MiDaS small's input size (what lockstep draws);
+    // and what tracking costs: a window around the tag.
+    let depth_only = |r: &Renderer, b: &mut criterion::Bencher| {
+        b.iter(|| {
+            let mut canvas = Canvas::new(r.intrinsics(), false);
+            r.draw_rows(black_box(&pose), &fx, 0, 0, true, &mut canvas);
+            canvas
+        })
+    };
+    g.bench_function("one_core_depth_only", |b| depth_only(&r, b));
+    let mut small = Renderer::new(r.intrinsics().resized(256, 256), &arena);
+    small.parallel = false;
+    g.bench_function("one_core_depth_only_256x256", |b| depth_only(&small, b));
+    g.bench_function("one_core_window_tag", |b| {
+        b.iter(|| {
+            let mut canvas = Canvas::new(r.intrinsics(), true);
+            r.draw_window(black_box(&pose), &fx, Window { u0: 176, v0: 96, u1: 464, v1: 384 }, false, &mut canvas);
+            canvas
+        })
+    });
     r.parallel = true;
     g.bench_function("all_cores", |b| b.iter(|| r.render(black_box(&pose), &fx)));
     g.finish();

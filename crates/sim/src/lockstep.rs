@@ -16,6 +16,8 @@ use crate::arena::Arena;
 use crate::px4::{Px4Params, Px4Sim};
 use crate::render::{CameraPose, Canvas, Effects, Renderer};
 use crate::vehicle::{Vehicle, VehicleParams, Wind};
+use vision::detect::Window;
+use vision::image::DepthImage;
 
 /// Physics step, s.
 pub const PHYSICS_DT_S: f64 = 0.002;
@@ -24,6 +26,9 @@ pub const PHYSICS_DT_S: f64 = 0.002;
 #[derive(Debug, Clone)]
 pub struct SimCamera {
     pub renderer: Renderer,
+    /// The renderer of the depth a network is given, at its input size (see
+    /// [`SimCamera::set_depth_size`]); without one, the frame's own depth buffer.
+    depth_renderer: Option<Renderer>,
     pub mount: CameraMount,
     /// Sensor noise, grey levels.
     pub noise_sigma: f64,
@@ -44,6 +49,9 @@ pub struct Frame {
     /// The RGB image, its luma and the depth buffer, as far as they are drawn (see
     /// [`SimCamera::expose_at`] and [`SimCamera::develop_rows`]).
     pub canvas: Canvas,
+    /// The depth buffer at the depth network's input size, once drawn (see
+    /// [`SimCamera::develop_network_depth`]).
+    pub network_depth: Option<DepthImage>,
     /// Ground-truth camera pose at capture.
     pub pose: CameraPose,
     /// The sensor's state at capture (noise seed, exposure, blur), so that a frame exposed
@@ -57,12 +65,36 @@ impl Frame {
     pub fn is_latent(&self) -> bool {
         self.canvas.is_blank()
     }
+
+    /// The depth buffer the depth network's frame has, once drawn: at the network's size
+    /// when the camera has one, otherwise the frame's own.
+    pub fn network_depth(&self) -> Option<&DepthImage> {
+        self.network_depth.as_ref().or(self.canvas.has_depth().then_some(&self.canvas.depth))
+    }
+
+    /// Fills the frame with one grey level and one depth, both its own buffers and the
+    /// network's (a camera that delivers black frames); a latent frame gets a canvas first.
+    pub fn fill(&mut self, camera: &SimCamera, grey: u8, depth: f32) {
+        if self.canvas.luma.is_empty() {
+            self.canvas = Canvas::new(camera.renderer.intrinsics(), true);
+        }
+        self.canvas.fill(grey, depth);
+        self.network_depth = camera.depth_renderer.as_ref().map(|r| {
+            let k = r.intrinsics();
+            DepthImage {
+                width: k.width as usize,
+                height: k.height as usize,
+                data: vec![depth; (k.width * k.height) as usize],
+            }
+        });
+    }
 }
 
 impl SimCamera {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena, mount: CameraMount, seed: u64) -> SimCamera {
         SimCamera {
             renderer: Renderer::new(intrinsics, arena),
+            depth_renderer: None,
             mount,
             noise_sigma: 2.0,
             exposure_time_s: 0.008,
@@ -70,6 +102,40 @@ impl SimCamera {
             exposure: 1.0,
             rng: SplitMix64::new(seed),
         }
+    }
+
+    /// Draws the depth network's frames at its input size, `width` x `height` (MiDaS small:
+    /// 256x256): one ray per pixel of the resized image, through the camera's own lens
+    /// ([`CameraIntrinsics::resized`]), instead of the full frame's depth buffer resampled.
+    /// Both are the scene's depth where the resized image's pixels look; the full frame
+    /// costs six times the rays.
+    pub fn set_depth_size(&mut self, width: u32, height: u32, arena: &Arena) {
+        let k = self.renderer.intrinsics().resized(width, height);
+        let mut r = Renderer::new(k, arena);
+        r.parallel = self.renderer.parallel;
+        self.depth_renderer = Some(r);
+    }
+
+    /// Shows or hides tag `id` in the frames drawn from now on (see [`Renderer::show_tag`]).
+    pub fn show_tag(&mut self, id: u32, shown: bool) {
+        self.renderer.show_tag(id, shown);
+        if let Some(r) = &mut self.depth_renderer {
+            r.show_tag(id, shown);
+        }
+    }
+
+    /// The depth buffer the depth network's frame needs, drawn once (see
+    /// [`Frame::network_depth`]).
+    pub fn develop_network_depth<'f>(&self, frame: &'f mut Frame) -> &'f DepthImage {
+        let Some(r) = &self.depth_renderer else {
+            self.draw(frame, Window { u0: 0, v0: 0, u1: 0, v1: 0 }, true);
+            return &frame.canvas.depth;
+        };
+        frame.network_depth.get_or_insert_with(|| {
+            let mut canvas = Canvas::new(r.intrinsics(), false);
+            r.draw_rows(&frame.pose, &frame.effects, 0, 0, true, &mut canvas);
+            canvas.depth
+        })
     }
 
     /// Renders what the camera on `vehicle` sees now.
@@ -118,7 +184,7 @@ impl SimCamera {
             seed: self.rng.next_u64(),
         };
         let canvas = Canvas::empty();
-        Frame { time_s, sequence, canvas, pose, effects: fx }
+        Frame { time_s, sequence, canvas, network_depth: None, pose, effects: fx }
     }
 
     /// Draws the rest of a frame's pixels (what is already drawn is left as it is).
@@ -130,20 +196,33 @@ impl SimCamera {
     /// Draws rows `v0..v1` of a frame (and the rest of their bands of
     /// [`crate::render::BAND_ROWS`] rows), as they are in the whole frame, bit for bit.
     pub fn develop_rows(&self, frame: &mut Frame, v0: usize, v1: usize) {
-        self.draw(frame, v0, v1, false);
+        let w = self.renderer.intrinsics().width as usize;
+        self.draw(frame, Window { u0: 0, v0, u1: w, v1 }, false);
     }
 
-    /// Draws a frame's whole depth buffer and its rows `v0..v1` (none when `v0 == v1`):
-    /// what a depth network's frame needs, the sensor exposing only what is asked.
-    pub fn develop_depth(&self, frame: &mut Frame, v0: usize, v1: usize) {
-        self.draw(frame, v0, v1, true);
+    /// Draws the pixels of `win` of a frame (and the rest of their tiles, see
+    /// [`Renderer::draw_window`]), as they are in the whole frame, bit for bit.
+    pub fn develop_window(&self, frame: &mut Frame, win: Window) {
+        self.draw(frame, win, false);
     }
 
-    fn draw(&self, frame: &mut Frame, v0: usize, v1: usize, all_depth: bool) {
+    /// Draws the depth network's buffer of a frame (see [`SimCamera::develop_network_depth`])
+    /// and the pixels of `win` (none when it is empty), the sensor exposing only what is asked.
+    pub fn develop_depth(&self, frame: &mut Frame, win: Window) {
+        if self.depth_renderer.is_none() {
+            return self.draw(frame, win, true);
+        }
+        self.develop_network_depth(frame);
+        if win.u0 < win.u1 && win.v0 < win.v1 {
+            self.draw(frame, win, false);
+        }
+    }
+
+    fn draw(&self, frame: &mut Frame, win: Window, all_depth: bool) {
         if frame.canvas.luma.is_empty() {
             frame.canvas = Canvas::new(self.renderer.intrinsics(), true);
         }
-        self.renderer.draw_rows(&frame.pose, &frame.effects, v0, v1, all_depth, &mut frame.canvas);
+        self.renderer.draw_window(&frame.pose, &frame.effects, win, all_depth, &mut frame.canvas);
     }
 }
 

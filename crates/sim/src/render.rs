@@ -18,6 +18,7 @@ use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
 
 use crate::arena::{Arena, Cylinder, Gate};
+use vision::detect::Window;
 use vision::image::{DepthImage, RgbImage};
 use vision::tags::TagPattern;
 
@@ -248,12 +249,8 @@ impl Renderer {
         (canvas.rgb, canvas.depth, luma)
     }
 
-    /// Draws rows `v0..v1` of the frame seen from `pose` into `canvas` (and the rest of
-    /// the bands of [`BAND_ROWS`] they touch), leaving the bands already drawn as they are;
-    /// with `all_depth`, the depth buffer of every band too (the sensor exposes only the
-    /// rows asked for). A row comes out the same, bit for bit, whatever else of the frame
-    /// is drawn and in whatever order: noise is seeded per row and adaptive sampling works
-    /// on fixed blocks.
+    /// Draws rows `v0..v1` of the frame seen from `pose` into `canvas`: see
+    /// [`Renderer::draw_window`], over the whole width.
     pub fn draw_rows(
         &self,
         pose: &CameraPose,
@@ -263,15 +260,39 @@ impl Renderer {
         all_depth: bool,
         canvas: &mut Canvas,
     ) {
+        let w = self.intrinsics.width as usize;
+        self.draw_window(pose, fx, Window { u0: 0, v0, u1: w, v1 }, all_depth, canvas);
+    }
+
+    /// Draws the pixels of `win` of the frame seen from `pose` into `canvas` (and the rest
+    /// of the tiles of [`BAND_ROWS`] rows by [`TILE_COLS`] columns they touch), leaving the
+    /// tiles already drawn as they are; with `all_depth`, the depth buffer of every band
+    /// too (the sensor exposes only the pixels asked for). A pixel comes out the same, bit
+    /// for bit, whatever else of the frame is drawn and in whatever order: noise is seeded
+    /// per row and indexed by column, adaptive sampling works on fixed blocks, and the
+    /// pixels that motion blur reads are traced with the ones it writes.
+    pub fn draw_window(&self, pose: &CameraPose, fx: &Effects, win: Window, all_depth: bool, canvas: &mut Canvas) {
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
-        let n_bands = h.div_ceil(BAND_ROWS);
-        if canvas.depth.width != w || canvas.depth.height != h || canvas.drawn.len() != n_bands {
+        let (n_bands, n_tiles) = (h.div_ceil(BAND_ROWS), w.div_ceil(TILE_COLS));
+        if canvas.depth.width != w || canvas.depth.height != h || canvas.drawn.len() != n_bands * n_tiles {
             *canvas = Canvas::new(&self.intrinsics, !canvas.luma.is_empty());
         }
-        let want: Vec<bool> =
-            (0..n_bands).map(|k| !canvas.drawn[k] && k * BAND_ROWS < v1.min(h) && (k + 1) * BAND_ROWS > v0).collect();
+        let win = win.clamped(w, h);
+        // Per band, the span of tiles to expose: from the first to the last one in the
+        // window not drawn yet (those between are drawn again, to the same bytes).
+        let want: Vec<Span> = (0..n_bands)
+            .map(|k| {
+                let rows = k * BAND_ROWS < win.v1 && (k + 1) * BAND_ROWS > win.v0;
+                let mut fresh =
+                    (win.u0 / TILE_COLS..win.u1.div_ceil(TILE_COLS)).filter(|&t| !canvas.drawn[k * n_tiles + t]);
+                match (rows, fresh.next()) {
+                    (true, Some(first)) => (first, fresh.next_back().unwrap_or(first) + 1),
+                    _ => (0, 0),
+                }
+            })
+            .collect();
         let depth_wanted = |k: usize| all_depth && !canvas.depth_done[k];
-        if !want.contains(&true) && !(0..n_bands).any(depth_wanted) {
+        if want.iter().all(|s| s.0 == s.1) && !(0..n_bands).any(depth_wanted) {
             return;
         }
         let pose = *pose;
@@ -281,36 +302,59 @@ impl Renderer {
         // rows are still in cache); otherwise once every band the blur reaches is.
         let fused = sensor.offsets.iter().all(|&(_, ov)| ov == 0);
         let reach = sensor.offsets.iter().map(|&(_, ov)| ov.unsigned_abs()).max().unwrap_or(0).div_ceil(BAND_ROWS);
-        let traced: Vec<bool> = (0..n_bands)
-            .map(|k| depth_wanted(k) || want[k.saturating_sub(reach)..(k + reach + 1).min(n_bands)].contains(&true))
+        let reach_tiles =
+            sensor.offsets.iter().map(|&(ou, _)| ou.unsigned_abs()).max().unwrap_or(0).div_ceil(TILE_COLS);
+        // Per band, the span of tiles to trace: the whole band for its depth, otherwise
+        // every tile that the exposure of the bands within the blur's reach reads.
+        let traced: Vec<Span> = (0..n_bands)
+            .map(|k| {
+                if depth_wanted(k) {
+                    return (0, n_tiles);
+                }
+                want[k.saturating_sub(reach)..(k + reach + 1).min(n_bands)]
+                    .iter()
+                    .filter(|s| s.0 < s.1)
+                    .map(|s| (s.0.saturating_sub(reach_tiles), (s.1 + reach_tiles).min(n_tiles)))
+                    .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
+                    .unwrap_or((0, 0))
+            })
             .collect();
         let mut coarse = Vec::new();
         if self.adaptive && [w, h].iter().all(|n| n.is_multiple_of(2 * BLOCK)) {
-            // The corners of the coarse blocks of the bands to trace, traced once (bands
+            // The corners of the coarse blocks of the tiles to trace, traced once (bands
             // share their edges); band k's blocks have their corners on rows k and k + 1.
             let (gw, cw) = (w / BLOCK + 1, w / (2 * BLOCK) + 1);
             coarse = vec![MISS; cw * (h / (2 * BLOCK) + 1)];
             let rows_per_band = BAND_ROWS / (2 * BLOCK);
-            let needed = |j: usize| {
-                let k = j / rows_per_band;
-                traced.get(k).copied().unwrap_or(false) || (j > 0 && traced.get((j - 1) / rows_per_band) == Some(&true))
+            let span_of = |k: usize| traced.get(k).copied().unwrap_or((0, 0));
+            // The corner columns of corner row j: those of the spans of the bands above and
+            // below it, corner i lying at pixel column 2 * BLOCK * i.
+            let columns = |j: usize| {
+                let spans = [Some(span_of(j / rows_per_band)), (j > 0).then(|| span_of((j - 1) / rows_per_band))];
+                spans
+                    .into_iter()
+                    .flatten()
+                    .filter(|s| s.0 < s.1)
+                    .map(|s| (s.0 * TILE_COLS / (2 * BLOCK), s.1 * TILE_COLS / (2 * BLOCK) + 1))
+                    .reduce(|a, b| (a.0.min(b.0), a.1.max(b.1)))
             };
-            let rows: Vec<(usize, &mut [Hit])> =
-                coarse.chunks_mut(cw).enumerate().filter(|(j, _)| needed(*j)).collect();
-            self.in_bands(rows, |_, (j, row): (usize, &mut [Hit])| {
+            let rows: Vec<(usize, (usize, usize), &mut [Hit])> =
+                coarse.chunks_mut(cw).enumerate().filter_map(|(j, row)| columns(j).map(|c| (j, c, row))).collect();
+            self.in_bands(rows, |_, (j, (i0, i1), row): (usize, (usize, usize), &mut [Hit])| {
                 let mut cands = Vec::new();
-                for (i, hit) in row.iter_mut().enumerate() {
+                for (i, hit) in row.iter_mut().enumerate().take(i1.min(cw)).skip(i0) {
                     let (x, y) = self.grid_rays[2 * j * gw + 2 * i];
                     *hit = self.trace_ray(&pose, &vis, &vis.order, x, y, &mut cands);
                 }
             });
         }
         // Linear colour in [0..3] and z-depth in [3], one pixel per element. Every pixel of
-        // a traced band is written, so last frame's buffer serves as it is.
+        // a traced span is written before it is read, so last frame's buffer serves as it is.
         let mut lin = self.scratch.take(w * h);
         let table = &self.sensor_noise[..];
         let Canvas { rgb, depth, luma, drawn, depth_done } = canvas;
         let with_luma = !luma.is_empty();
+        let px = |s: Span| (s.0 * TILE_COLS, (s.1 * TILE_COLS).min(w));
         type Band<'a> = (usize, &'a mut [[f32; 4]], &'a mut [u8], &'a mut [f32], Option<&'a mut [u8]>);
         let mut luma_bands = optional_chunks(with_luma.then_some(&mut *luma), BAND_ROWS * w, n_bands).into_iter();
         let bands: Vec<Band> = lin
@@ -319,19 +363,23 @@ impl Renderer {
             .zip(depth.data.chunks_mut(BAND_ROWS * w))
             .enumerate()
             .map(|(k, ((l, c), d))| (k, l, c, d, luma_bands.next().flatten()))
-            .filter(|(k, ..)| traced[*k])
+            .filter(|(k, ..)| traced[*k].0 < traced[*k].1)
             .collect();
         self.in_bands(bands, |_, (k, lin_band, rgb_band, depth_band, mut luma_band): Band| {
             let v0 = k * BAND_ROWS;
-            self.render_rows(&pose, &vis, &coarse, v0, lin_band);
-            for (z, p) in depth_band.iter_mut().zip(lin_band.iter()) {
-                *z = p[3];
+            let (u0, u1) = px(traced[k]);
+            self.render_rows(&pose, &vis, &coarse, v0, (u0, u1), lin_band);
+            for (z, p) in depth_band.chunks_mut(w).zip(lin_band.chunks(w)) {
+                for (z, p) in z[u0..u1].iter_mut().zip(&p[u0..u1]) {
+                    *z = p[3];
+                }
             }
-            if fused && want[k] {
+            if fused && want[k].0 < want[k].1 {
                 let mut blurred = Vec::new();
                 for (dv, row) in rgb_band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |_| &lin_band[dv * w..(dv + 1) * w];
-                    sensor.expose_row(table, v0 + dv, &row_of, &mut blurred, row, band_row(&mut luma_band, dv, w));
+                    let luma = band_row(&mut luma_band, dv, w);
+                    sensor.expose_row(table, v0 + dv, px(want[k]), &row_of, &mut blurred, row, luma);
                 }
             }
         });
@@ -342,36 +390,48 @@ impl Renderer {
                 .chunks_mut(BAND_ROWS * w * 3)
                 .enumerate()
                 .map(|(k, band)| (k, band, luma_bands.next().flatten()))
-                .filter(|(k, ..)| want[*k])
+                .filter(|(k, ..)| want[*k].0 < want[*k].1)
                 .collect();
             self.in_bands(bands, |_, (k, band, mut luma_band): (usize, &mut [u8], Option<&mut [u8]>)| {
                 let mut blurred = Vec::new();
                 for (dv, row) in band.chunks_exact_mut(w * 3).enumerate() {
                     let row_of = |sv: usize| &lin[sv * w..(sv + 1) * w];
                     let v = k * BAND_ROWS + dv;
-                    sensor.expose_row(table, v, &row_of, &mut blurred, row, band_row(&mut luma_band, dv, w));
+                    sensor.expose_row(
+                        table,
+                        v,
+                        px(want[k]),
+                        &row_of,
+                        &mut blurred,
+                        row,
+                        band_row(&mut luma_band, dv, w),
+                    );
                 }
             });
         }
         self.scratch.put(lin);
-        for (d, want) in drawn.iter_mut().zip(&want) {
-            *d |= *want;
+        for (k, s) in want.iter().enumerate() {
+            drawn[k * n_tiles + s.0..k * n_tiles + s.1].fill(true);
         }
-        for (d, traced) in depth_done.iter_mut().zip(&traced) {
-            *d |= *traced;
+        for (d, s) in depth_done.iter_mut().zip(&traced) {
+            *d |= *s == (0, n_tiles);
         }
     }
 }
 
-/// A frame being drawn: its images, which bands of [`BAND_ROWS`] rows are drawn (exposed
-/// by the sensor: RGB and luma), and which have their depth (the rest are blank). See
-/// [`Renderer::draw_rows`].
+/// A span of tiles (or pixels) `start..end` of a band.
+type Span = (usize, usize);
+
+/// A frame being drawn: its images, which tiles of [`BAND_ROWS`] rows by [`TILE_COLS`]
+/// columns are drawn (exposed by the sensor: RGB and luma), and which bands have their
+/// depth (the rest are blank). See [`Renderer::draw_window`].
 #[derive(Debug, Clone)]
 pub struct Canvas {
     pub rgb: RgbImage,
     pub depth: DepthImage,
     /// The luma of `rgb`, as [`common::camera::rgb_to_luma`] gives it (empty when not asked for).
     pub luma: Vec<u8>,
+    /// Band by band, tile by tile.
     drawn: Vec<bool>,
     depth_done: Vec<bool>,
 }
@@ -384,7 +444,7 @@ impl Canvas {
             rgb: RgbImage::new(w, h),
             depth: DepthImage { width: w, height: h, data: vec![0.0; w * h] },
             luma: if with_luma { vec![0; w * h] } else { Vec::new() },
-            drawn: vec![false; h.div_ceil(BAND_ROWS)],
+            drawn: vec![false; h.div_ceil(BAND_ROWS) * w.div_ceil(TILE_COLS)],
             depth_done: vec![false; h.div_ceil(BAND_ROWS)],
         }
     }
@@ -427,8 +487,17 @@ impl Canvas {
 
     /// Whether rows `v0..v1` are all drawn.
     pub fn has_rows(&self, v0: usize, v1: usize) -> bool {
-        let last = v1.div_ceil(BAND_ROWS).min(self.drawn.len());
-        self.drawn[(v0 / BAND_ROWS).min(last)..last].iter().all(|d| *d)
+        self.has_window(Window { u0: 0, v0, u1: self.depth.width, v1 })
+    }
+
+    /// Whether every pixel of `win` is drawn.
+    pub fn has_window(&self, win: Window) -> bool {
+        let (w, h) = (self.depth.width, self.depth.height);
+        let win = win.clamped(w, h);
+        let n_tiles = w.div_ceil(TILE_COLS);
+        let (t0, t1) = (win.u0 / TILE_COLS, win.u1.div_ceil(TILE_COLS));
+        (win.v0 / BAND_ROWS..win.v1.div_ceil(BAND_ROWS))
+            .all(|k| self.drawn[k * n_tiles + t0..k * n_tiles + t1].iter().all(|d| *d))
     }
 }
 
@@ -441,8 +510,8 @@ mod visibility;
 pub use blocks::BLOCK;
 use blocks::*;
 use scene::*;
-pub use sensor::BAND_ROWS;
 use sensor::*;
+pub use sensor::{BAND_ROWS, TILE_COLS};
 use tag_face::*;
 use visibility::*;
 
@@ -475,6 +544,26 @@ mod tests {
             assert_eq!(rows(&canvas.luma, 1), rows(&luma, 1), "rates {rates:?}");
             assert_eq!(rows(&canvas.rgb.data, 3), rows(&rgb.data, 3), "rates {rates:?}");
             assert!(canvas.luma[..100 * w].iter().all(|&g| g == 0), "rows not asked for stay blank");
+            // A window of a few tiles, with rows and columns that cut tiles, and one beside
+            // it: the same pixels as the whole frame's, and nothing else drawn in its rows.
+            let win = Window { u0: 100, v0: 290, u1: 237, v1: 333 };
+            let mut part = Canvas::new(r.intrinsics(), true);
+            r.draw_window(&pose, &fx, win, false, &mut part);
+            r.draw_window(&pose, &fx, Window { u0: 240, v0: 300, u1: 300, v1: 320 }, false, &mut part);
+            assert!(
+                part.has_window(win)
+                    && !part.has_rows(290, 333)
+                    && !part.has_window(Window { u0: 0, v0: 290, u1: 90, v1: 333 })
+            );
+            for v in 290..333 {
+                let (a, b) = (v * w + 96, v * w + 240);
+                assert_eq!(part.luma[a..b], luma[a..b], "rates {rates:?} row {v}");
+                assert_eq!(part.rgb.data[3 * a..3 * b], rgb.data[3 * a..3 * b], "rates {rates:?} row {v}");
+                assert!(part.luma[v * w..v * w + 96].iter().all(|&g| g == 0), "pixels left of the window stay blank");
+            }
+            // The rest drawn over it: the whole frame.
+            r.draw_window(&pose, &fx, Window::whole(w, 480), false, &mut part);
+            assert_eq!((&part.rgb, &part.luma), (&rgb, &luma), "rates {rates:?}");
             // The depth buffer alone, then the rest of the rows: the whole frame, bit for bit.
             r.draw_rows(&pose, &fx, 0, 0, true, &mut canvas);
             assert!(canvas.has_depth() && canvas.depth == depth && !canvas.is_complete());

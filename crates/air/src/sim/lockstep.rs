@@ -27,6 +27,7 @@ use sim::arena::Arena;
 use sim::faults::{FaultKind, FaultPlan};
 use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
 use sim::vehicle::Vehicle;
+use vision::detect::Window;
 use vision::obstacles::ObstacleDetector;
 
 use crate::control::{self, GrayFrame, Perception};
@@ -160,7 +161,7 @@ impl World {
         for fault in &f.faults {
             if let FaultKind::TagOcclusion { id } = fault.kind {
                 let covered = f.faults.iter().any(|g| g.kind == fault.kind && g.active(since_takeoff));
-                camera.renderer.show_tag(id, !covered);
+                camera.show_tag(id, !covered);
             }
         }
     }
@@ -252,10 +253,10 @@ impl CaptureJob {
 enum Draw {
     /// Nothing: no decision will read it, as far as is known now.
     Latent,
-    /// The rows of the window its detection will look in first.
-    Rows(usize, usize),
-    /// The whole depth buffer, for the depth network, and these rows of the image.
-    Depth(usize, usize),
+    /// The window its detection will look in first.
+    Window(Window),
+    /// The depth network's depth buffer, and this window of the image (maybe empty).
+    Depth(Window),
     /// All of it: tags are looked for in the whole frame, or every frame is drawn.
     Whole,
 }
@@ -264,8 +265,8 @@ impl Draw {
     fn apply(self, camera: &SimCamera, frame: &mut Frame) {
         match self {
             Draw::Latent => {}
-            Draw::Rows(v0, v1) => camera.develop_rows(frame, v0, v1),
-            Draw::Depth(v0, v1) => camera.develop_depth(frame, v0, v1),
+            Draw::Window(w) => camera.develop_window(frame, w),
+            Draw::Depth(w) => camera.develop_depth(frame, w),
             Draw::Whole => camera.develop(frame),
         }
     }
@@ -283,8 +284,8 @@ impl GrayFrame for Developing<'_> {
         (k.width as usize, k.height as usize)
     }
 
-    fn rows(&mut self, v0: usize, v1: usize) -> &[u8] {
-        self.camera.develop_rows(self.frame, v0, v1);
+    fn window(&mut self, win: Window) -> &[u8] {
+        self.camera.develop_window(self.frame, win);
         &self.frame.canvas.luma
     }
 }
@@ -298,6 +299,9 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let mut camera =
         SimCamera::new(opts.intrinsics.clone(), &opts.arena, cfg.camera.mount(), Stream::Camera.seed(opts.seed));
     camera.noise_sigma = opts.noise_sigma;
+    // The depth network's frames are drawn at its input size.
+    let midas = &world.midas.params;
+    camera.set_depth_size(midas.width as u32, midas.height as u32, &opts.arena);
     let mut perception = Perception::new(cfg, opts.intrinsics.clone())?;
     let params = SupervisorParams {
         runtime: cfg.runtime.clone(),
@@ -325,16 +329,16 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let depth_every = world.depth_every;
     let (width, height) = (opts.intrinsics.width as usize, opts.intrinsics.height as usize);
     let to_draw = |k: u64, sup: &Supervisor, perception: &Perception| {
-        let rows =
-            sup.mission().state().reads_tags().then(|| {
-                perception.window(sup.mission().target_id(), width, height).map_or((0, height), |w| (w.v0, w.v1))
-            });
-        match (rows, k.is_multiple_of(depth_every)) {
+        let win = sup.mission().state().reads_tags().then(|| {
+            perception.window(sup.mission().target_id(), width, height).unwrap_or_else(|| Window::whole(width, height))
+        });
+        let nothing = Window { u0: 0, v0: 0, u1: 0, v1: 0 };
+        match (win, k.is_multiple_of(depth_every)) {
             _ if !opts.lazy_frames => Draw::Whole,
-            (Some((0, h)), _) if h == height => Draw::Whole,
-            (Some((v0, v1)), true) => Draw::Depth(v0, v1),
-            (Some((v0, v1)), false) => Draw::Rows(v0, v1),
-            (None, true) => Draw::Depth(0, 0),
+            (Some(w), _) if w.is_whole(width, height) => Draw::Whole,
+            (Some(w), true) => Draw::Depth(w),
+            (Some(w), false) => Draw::Window(w),
+            (None, true) => Draw::Depth(nothing),
             (None, false) => Draw::Latent,
         }
     };
@@ -449,8 +453,7 @@ fn perceive(
     st.last_frame_s = Some(t);
     let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
     if st.frames.is_multiple_of(world.depth_every) && !depth_stalled {
-        frame.camera.develop_depth(frame.frame, 0, 0);
-        let mut map = world.midas.map(&frame.frame.canvas.depth);
+        let mut map = world.midas.map(frame.camera.develop_network_depth(frame.frame));
         if world.faults.is(ctx.since_takeoff, FaultKind::DepthGarbage) {
             spoil(&mut map.data);
         }
@@ -513,11 +516,8 @@ fn deliver(world: &mut World, camera: &SimCamera, frame: &mut Frame, since_takeo
         return false;
     }
     if f.is(since_takeoff, FaultKind::CameraBlack) {
-        if frame.is_latent() {
-            frame.canvas = sim::render::Canvas::new(camera.renderer.intrinsics(), true);
-        }
         // A black frame shows MiDaS nothing near: a flat, far map.
-        frame.canvas.fill(0, f32::INFINITY);
+        frame.fill(camera, 0, f32::INFINITY);
     }
     true
 }

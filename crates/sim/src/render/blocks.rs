@@ -66,22 +66,24 @@ impl Renderer {
         self.scene.trace(&pose.position, &(pose.r_world_cam * Vector3::new(x, y, 1.0)), cands)
     }
 
-    /// Rows `v0..` of the linear frame; `coarse` holds the hits at the corners of the coarse
-    /// blocks (`2 * BLOCK` square), row by row, when sampling is adaptive.
+    /// Columns `cols.0..cols.1` of rows `v0..` of the linear frame (`out` holds whole rows);
+    /// `coarse` holds the hits at the corners of the coarse blocks (`2 * BLOCK` square), row
+    /// by row, when sampling is adaptive (those of the columns drawn, at least).
     pub(crate) fn render_rows(
         &self,
         pose: &CameraPose,
         vis: &Visible,
         coarse: &[Hit],
         v0: usize,
+        cols: (usize, usize),
         out: &mut [[f32; 4]],
     ) {
         let (bounds, order) = (&vis.bounds[..], &vis.order[..]);
         let (w, h) = (self.intrinsics.width as usize, self.intrinsics.height as usize);
         let rows = out.len() / w.max(1);
-        let aligned = [w, h, v0, rows].iter().all(|n| n.is_multiple_of(2 * BLOCK));
+        let aligned = [w, h, v0, rows, cols.0, cols.1].iter().all(|n| n.is_multiple_of(2 * BLOCK));
         if self.adaptive && aligned && !coarse.is_empty() {
-            return self.render_blocks(pose, vis, coarse, v0, out);
+            return self.render_blocks(pose, vis, coarse, v0, cols, out);
         }
         let mut row_shapes: Vec<u32> = Vec::new();
         for (dv, row) in out.chunks_mut(w).enumerate() {
@@ -89,7 +91,7 @@ impl Renderer {
             let (fx0, fx1, fy0, fy1) = self.footprint(0, v, w, 1);
             row_shapes.clear();
             row_shapes.extend(order.iter().copied().filter(|&i| overlaps(bounds[i as usize], (fx0, fx1, fy0, fy1))));
-            for (u, px) in row.iter_mut().enumerate() {
+            for (u, px) in row.iter_mut().enumerate().take(cols.1).skip(cols.0) {
                 *px = self.pixel(pose, u, v, vis, &row_shapes);
             }
         }
@@ -106,6 +108,7 @@ impl Renderer {
         vis: &Visible,
         coarse_hits: &[Hit],
         v0: usize,
+        cols: (usize, usize),
         out: &mut [[f32; 4]],
     ) {
         let w = self.intrinsics.width as usize;
@@ -144,7 +147,7 @@ impl Renderer {
                     self.trace_ray(pose, vis, order, x, y, cands)
                 })
             };
-            for ic in 0..w / coarse {
+            for ic in cols.0 / coarse..cols.1 / coarse {
                 let (uc, i0) = (ic * coarse, 2 * ic);
                 let corners = [i0, i0 + 2].map(|i| grid[0][i].unwrap_or(MISS));
                 let corners = [corners[0], corners[1], grid[2][i0].unwrap_or(MISS), grid[2][i0 + 2].unwrap_or(MISS)];

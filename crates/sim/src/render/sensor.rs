@@ -25,6 +25,10 @@ impl Renderer {
 /// Rows per band of [`Renderer::in_bands`]; a multiple of [`BLOCK`].
 pub const BAND_ROWS: usize = 2 * BLOCK;
 
+/// Columns per tile of what a [`Canvas`] records as drawn; a multiple of `2 * BLOCK` (the
+/// coarse blocks), and of the detector windows' alignment in `air`.
+pub const TILE_COLS: usize = 16;
+
 /// Motion blur, exposure and noise, then quantization to 8 bits, row by row. The response
 /// is linear (as machine-vision cameras are), so a half-covered pixel is half-way grey and
 /// edges are where the geometry puts them. Noise is seeded per row, so any thread count
@@ -66,13 +70,15 @@ impl Sensor {
         }
     }
 
-    /// Row `v` of the 8-bit image into `out` (RGB) and, if given, its luma into `luma`,
-    /// from the linear rows `row_of(sv)` (asked only for the rows the blur reaches) and the
-    /// noise `table`.
+    /// Pixels `span.0..span.1` of row `v` of the 8-bit image into `out` (RGB, the whole
+    /// row) and, if given, their luma into `luma`, from the linear rows `row_of(sv)` (asked
+    /// only for the rows the blur reaches, read only where it reaches) and the noise `table`.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn expose_row<'a>(
         &self,
         table: &[f32],
         v: usize,
+        span: (usize, usize),
         row_of: &dyn Fn(usize) -> &'a [[f32; 4]],
         blurred: &mut Vec<[f32; 4]>,
         out: &mut [u8],
@@ -93,12 +99,13 @@ impl Sensor {
             px.copy_from_slice(&g[..3]);
             g
         };
-        // The row's pixels from their linear values.
+        let (a, b) = (span.0.min(w), span.1.min(w));
+        // The span's pixels from their linear values.
         let write = |src: &[[f32; 4]], out: &mut [u8], luma: Option<&mut [u8]>| {
-            let pixels = out.chunks_exact_mut(3).zip(noise).zip(src);
+            let pixels = out[3 * a..3 * b].chunks_exact_mut(3).zip(&noise[a..b]).zip(&src[a..b]);
             match luma {
                 Some(luma) => {
-                    for (((px, n), q), y) in pixels.zip(luma.iter_mut()) {
+                    for (((px, n), q), y) in pixels.zip(luma[a..b].iter_mut()) {
                         let g = expose(px, q, *n);
                         *y = common::camera::luma(g[0], g[1], g[2]);
                     }
@@ -125,17 +132,17 @@ impl Sensor {
         for &(ou, ov) in &self.offsets {
             let src = row_of((v as isize + ov).clamp(0, h as isize - 1) as usize);
             // Pixel u reads u + ou, clamped into the row: the pixels in `lo..hi` need no
-            // clamping (and their loop vectorizes).
-            let lo = (-ou).clamp(0, w as isize) as usize;
-            let hi = (w as isize - ou).clamp(lo as isize, w as isize) as usize;
-            for acc in &mut blurred[..lo] {
+            // clamping (and their loop vectorizes); only the span is summed.
+            let lo = ((-ou).clamp(0, w as isize) as usize).clamp(a, b);
+            let hi = ((w as isize - ou).clamp(0, w as isize) as usize).clamp(lo, b);
+            for acc in &mut blurred[a..lo] {
                 add(acc, &src[0]);
             }
             let from = (lo as isize + ou).max(0) as usize;
             for (acc, q) in blurred[lo..hi].iter_mut().zip(&src[from..]) {
                 add(acc, q);
             }
-            for acc in &mut blurred[hi..] {
+            for acc in &mut blurred[hi..b] {
                 add(acc, &src[w - 1]);
             }
         }
