@@ -29,6 +29,8 @@ pub struct SimCamera {
     /// The renderer of the depth a network is given, at its input size (see
     /// [`SimCamera::set_depth_size`]); without one, the frame's own depth buffer.
     depth_renderer: Option<Renderer>,
+    /// A finished frame's canvas, drawn over by the next frame instead of a new one.
+    spare: Option<Canvas>,
     pub mount: CameraMount,
     /// Sensor noise, grey levels.
     pub noise_sigma: f64,
@@ -95,6 +97,7 @@ impl SimCamera {
         SimCamera {
             renderer: Renderer::new(intrinsics, arena),
             depth_renderer: None,
+            spare: None,
             mount,
             noise_sigma: 2.0,
             exposure_time_s: 0.008,
@@ -183,8 +186,17 @@ impl SimCamera {
             exposure_time_s: self.exposure_time_s,
             seed: self.rng.next_u64(),
         };
-        let canvas = Canvas::empty();
+        let canvas = self.spare.take().map_or_else(Canvas::empty, |mut c| {
+            c.reset();
+            c
+        });
         Frame { time_s, sequence, canvas, network_depth: None, pose, effects: fx }
+    }
+
+    /// Takes back a frame no one reads any more: the next frame is drawn into its buffers
+    /// (a frame's pixels are only read where they are drawn, so what it held is never seen).
+    pub fn recycle(&mut self, frame: Frame) {
+        self.spare = Some(frame.canvas);
     }
 
     /// Draws the rest of a frame's pixels (what is already drawn is left as it is).

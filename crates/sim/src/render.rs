@@ -460,6 +460,13 @@ impl Canvas {
         }
     }
 
+    /// Counts nothing drawn, keeping the buffers for the next frame (what is not drawn
+    /// again holds this frame's pixels: read only what [`Canvas::has_window`] says is drawn).
+    pub fn reset(&mut self) {
+        self.drawn.fill(false);
+        self.depth_done.fill(false);
+    }
+
     /// Fills the whole canvas with one grey level and one depth, and counts it drawn (a
     /// camera that delivers black frames).
     pub fn fill(&mut self, grey: u8, depth: f32) {

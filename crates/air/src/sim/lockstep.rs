@@ -403,7 +403,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
             out.row(&row, sup.mission(), &o)?;
         }
-        frame = next_frame;
+        camera.recycle(std::mem::replace(&mut frame, next_frame));
         for (at, text) in std::mem::take(&mut world.events) {
             out.event(at, &text)?;
         }

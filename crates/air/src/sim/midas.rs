@@ -62,9 +62,14 @@ impl MidasLike {
     /// The same from a borrowed depth buffer (metres, row-major `width` x `height`).
     pub fn map_raw(&mut self, depth_m: &[f32], width: usize, height: usize) -> DepthMap {
         let p = &self.params;
-        // Inverse depth, resized: computed at the samples only.
+        // Inverse depth, resized: computed at the samples only (a buffer drawn at the
+        // network's size, as lockstep draws it, needs no resizing).
         let inv = |k: usize| 1.0 / depth_m[k].clamp(0.1, 100.0);
-        let small = resize_bilinear_with(width, height, 1, p.width, p.height, inv);
+        let small = if (width, height) == (p.width, p.height) {
+            (0..width * height).map(inv).collect()
+        } else {
+            resize_bilinear_with(width, height, 1, p.width, p.height, inv)
+        };
         let blurred = box_blur(&small, p.width, p.height, p.blur_radius);
         let scale = p.nominal_scale * (1.0 + self.rng.uniform(-p.scale_jitter, p.scale_jitter));
         let shift = self.rng.uniform(-p.shift_jitter, p.shift_jitter);
@@ -76,8 +81,6 @@ impl MidasLike {
     }
 }
 
-/// Separable box blur with clamped borders: a running sum along each row, then each
-/// column, so the cost does not grow with the radius.
 impl crate::depth::DepthEngine for MidasLike {
     fn describe(&self) -> String {
         "MiDaS-like depth from the simulator's depth buffer".into()
@@ -88,27 +91,29 @@ impl crate::depth::DepthEngine for MidasLike {
     }
 }
 
+/// Separable box blur with clamped borders: a running sum along each row, then each
+/// column, so the cost does not grow with the radius.
 fn box_blur(src: &[f32], w: usize, h: usize, r: usize) -> Vec<f32> {
     if r == 0 || w == 0 || h == 0 {
         return src.to_vec();
     }
     let n = (2 * r + 1) as f64;
-    // One line of `len` samples, `at(i)` the i-th, written through `put(i, mean)`.
-    let line = |len: usize, at: &dyn Fn(usize) -> f32, put: &mut dyn FnMut(usize, f32)| {
-        let clamped = |k: isize| f64::from(at(k.clamp(0, len as isize - 1) as usize));
-        let mut sum: f64 = (-(r as isize)..=r as isize).map(clamped).sum();
+    // One line of `len` samples `stride` apart from `first`, into `out` the same way.
+    let line = |src: &[f32], out: &mut [f32], first: usize, stride: usize, len: usize| {
+        let at = |k: isize| f64::from(src[first + k.clamp(0, len as isize - 1) as usize * stride]);
+        let mut sum: f64 = (-(r as isize)..=r as isize).map(at).sum();
         for i in 0..len {
-            put(i, (sum / n) as f32);
-            sum += clamped(i as isize + r as isize + 1) - clamped(i as isize - r as isize);
+            out[first + i * stride] = (sum / n) as f32;
+            sum += at(i as isize + r as isize + 1) - at(i as isize - r as isize);
         }
     };
     let mut rows = vec![0f32; w * h];
     for y in 0..h {
-        line(w, &|x| src[y * w + x], &mut |x, v| rows[y * w + x] = v);
+        line(src, &mut rows, y * w, 1, w);
     }
     let mut out = vec![0f32; w * h];
     for x in 0..w {
-        line(h, &|y| rows[y * w + x], &mut |y, v| out[y * w + x] = v);
+        line(&rows, &mut out, x, w, h);
     }
     out
 }
