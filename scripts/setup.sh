@@ -57,8 +57,10 @@ if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
 fi
 # module:package. onnx builds the test models, pymavlink and mavsdk are the MAVLink peers
-# the interop tests fly `sim px4` with, OpenCV (cv2) draws boards as other users print them.
-want_py=(onnx:onnx pymavlink:pymavlink numpy:numpy mavsdk:mavsdk cv2:opencv-python-headless)
+# the interop tests fly `sim px4` with, OpenCV (cv2) draws boards as other users print them,
+# and rerun-sdk (the Rerun CLI and Python SDK, the same version as air's rerun crate) checks
+# and reads back the flight recordings.
+want_py=(onnx:onnx pymavlink:pymavlink numpy:numpy mavsdk:mavsdk cv2:opencv-python-headless rerun:rerun-sdk==0.36.3)
 need_py=()
 for mp in "${want_py[@]}"; do
   "$venv/bin/python" -c "import ${mp%%:*}" >/dev/null 2>&1 || need_py+=("${mp#*:}")

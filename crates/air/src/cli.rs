@@ -173,6 +173,48 @@ pub struct RunArgs {
     pub max_time_s: f64,
     #[command(flatten)]
     pub ground: GroundArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
+}
+
+/// The flight recording (`recording.rrd` in the run folder, for the Rerun viewer).
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// Write no recording.
+    #[arg(long, conflicts_with = "record_to")]
+    pub no_record: bool,
+    /// Also stream the recording to a Rerun viewer, e.g. rerun+http://192.168.1.10:9876/proxy
+    /// (start one on the ground computer with `rerun`).
+    #[arg(long, value_name = "URL")]
+    pub record_to: Option<String>,
+    /// Camera images per second in the recording (0: none; the rest is recorded at frame rate).
+    #[arg(long, value_name = "HZ", default_value_t = 5.0)]
+    pub record_image_hz: f64,
+    /// Shrink recorded images by this factor per side (1: full size).
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    pub record_image_shrink: usize,
+}
+
+impl RecordArgs {
+    /// What to record for a run in `run_dir` (`None` with `--no-record`); refuses bad rates.
+    pub fn options(&self, run_dir: &std::path::Path) -> anyhow::Result<Option<crate::recording::RecordOptions>> {
+        if !(self.record_image_hz.is_finite() && (0.0..=120.0).contains(&self.record_image_hz)) {
+            anyhow::bail!("--record-image-hz = {} must be in [0, 120]", self.record_image_hz);
+        }
+        if !(1..=16).contains(&self.record_image_shrink) {
+            anyhow::bail!("--record-image-shrink = {} must be in 1..=16", self.record_image_shrink);
+        }
+        if self.no_record {
+            return Ok(None);
+        }
+        Ok(Some(crate::recording::RecordOptions {
+            file: Some(run_dir.join(crate::recording::FILE_NAME)),
+            stream_to: self.record_to.clone(),
+            image_hz: self.record_image_hz,
+            image_shrink: self.record_image_shrink,
+            ..crate::recording::RecordOptions::default()
+        }))
+    }
 }
 
 /// The ground link to `gcs-tui`.
@@ -240,6 +282,8 @@ pub struct SimArgs {
     pub faults: Option<PathBuf>,
     #[command(flatten)]
     pub ground: GroundArgs,
+    #[command(flatten)]
+    pub record: RecordArgs,
 }
 
 /// Corners are printed in the detector's order: bottom-left, bottom-right, top-right,

@@ -14,6 +14,7 @@
 //! | [`summary`] | the end-of-flight summary |
 //! | [`runtime`] | the threaded real-time runtime for `air run` and `air sim` |
 //! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
+//! | [`recording`] | `recording.rrd` for the Rerun viewer, written on a thread of its own |
 //! | [`ground`] | the ground link server (signed MAVLink to `gcs-tui`) |
 //! | `commands` | `air detect` and `air depth` (features `opencv` and `onnx`) |
 //! | [`demo`] | `air ibvs-demo` |
@@ -37,6 +38,7 @@ pub mod eval;
 pub mod ground;
 pub mod outputs;
 pub mod px4_link;
+pub mod recording;
 #[cfg(feature = "sim")]
 pub mod report;
 pub mod runlog;

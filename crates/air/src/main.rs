@@ -129,6 +129,8 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
         truth: None,
         mode: "real-time",
         seed: 0,
+        record: a.record.options(&run_dir)?,
+        scene: None,
     };
     let summary = air::runtime::run(rt, interrupt_flag(), |line| println!("{line}"))?;
     finish(&summary, &run_dir, None)
@@ -221,6 +223,7 @@ mod sim_wiring {
             if let Some(file) = &a.faults {
                 opts.faults.faults.extend(read_fault_list(file)?.faults);
             }
+            opts.record = a.record.options(&run_dir)?;
             let summary = run_lockstep(&opts, progress)?;
             return finish(&summary, &run_dir, a.summary_json.as_deref());
         }
@@ -269,6 +272,8 @@ mod sim_wiring {
             truth: Some(px4 as Arc<dyn air::runtime::TruthProbe>),
             mode: "real-time",
             seed: a.seed,
+            record: a.record.options(&run_dir)?,
+            scene: Some((air::sim::sketch(&arena), arena.takeoff.position_m)),
             config,
         };
         if run_dir.join("telemetry.csv").exists() {

@@ -1,5 +1,6 @@
 //! Where a flight's words and numbers go: the operator's progress lines, the run folder
-//! (events.log, telemetry.csv, summary.json) and, in real time, the ground station. Both
+//! (events.log, telemetry.csv, summary.json, recording.rrd) and, in real time, the ground
+//! station. Both
 //! flight loops hand their notes, link events and rows to one [`Outputs`], so a line looks
 //! the same whichever loop wrote it.
 
@@ -11,6 +12,7 @@ use common::supervisor::{Note, NoteSource};
 
 use crate::ground::GroundLink;
 use crate::px4_link::LinkEvent;
+use crate::recording::{Item, RecordStats, Recorder};
 use crate::runlog::{Row, RunLog};
 
 /// Seconds between two status lines.
@@ -21,12 +23,50 @@ pub struct Outputs<'a> {
     progress: Box<dyn FnMut(&str) + 'a>,
     log: Option<RunLog>,
     ground: Option<GroundLink>,
+    recorder: Option<Recorder>,
     next_status_s: f64,
 }
 
 impl<'a> Outputs<'a> {
     pub fn new(progress: impl FnMut(&str) + 'a, log: Option<RunLog>, ground: Option<GroundLink>) -> Outputs<'a> {
-        Outputs { progress: Box::new(progress), log, ground, next_status_s: 0.0 }
+        Outputs { progress: Box::new(progress), log, ground, recorder: None, next_status_s: 0.0 }
+    }
+
+    /// Records the flight for the Rerun viewer too (see [`crate::recording`]).
+    pub fn with_recorder(mut self, recorder: Option<Recorder>) -> Self {
+        self.recorder = recorder;
+        self
+    }
+
+    /// Whether the recording takes a camera image captured at `t` (its image rate).
+    pub fn wants_image(&self, t: f64) -> bool {
+        self.recorder.as_ref().is_some_and(|r| r.wants_image(t))
+    }
+
+    /// Whether there is a recording.
+    pub fn is_recording(&self) -> bool {
+        self.recorder.is_some()
+    }
+
+    /// An item for the recording, if there is one (never waits).
+    pub fn record(&mut self, item: Item) {
+        if let Some(r) = self.recorder.as_mut() {
+            r.send(item);
+        }
+    }
+
+    /// Closes the recording and notes what it holds.
+    pub fn finish_recording(&mut self, t: f64) -> Result<Option<RecordStats>> {
+        let Some(r) = self.recorder.take() else { return Ok(None) };
+        let stats = r.finish()?;
+        self.event(
+            t,
+            &format!(
+                "recording: {} camera images, {} dropped while the recorder was behind, {} other items dropped",
+                stats.images_recorded, stats.images_dropped, stats.items_dropped
+            ),
+        )?;
+        Ok(Some(stats))
     }
 
     pub fn ground(&self) -> Option<&GroundLink> {
@@ -53,6 +93,7 @@ impl<'a> Outputs<'a> {
     /// A timed line to the operator and the event log.
     pub fn event(&mut self, t: f64, text: &str) -> Result<()> {
         (self.progress)(&format!("[{t:7.2} s] {text}"));
+        self.record(Item::Event { t, text: text.to_string() });
         if let Some(l) = self.log.as_mut() {
             l.event(t, text)?;
         }
@@ -87,9 +128,11 @@ impl<'a> Outputs<'a> {
                 }
                 other => (self.progress)(&format!("[{t:7.2} s] link: {other:?}")),
             }
+            let line = format!("link: {ev:?}");
             if let Some(l) = self.log.as_mut() {
-                l.event(t, &format!("link: {ev:?}"))?;
+                l.event(t, &line)?;
             }
+            self.record(Item::Event { t, text: line });
         }
         Ok(())
     }

@@ -129,8 +129,27 @@ fn raw_cut(map: &[f32], width: usize, rows: (usize, usize), t: Threshold) -> f32
 
 /// The obstacle mask over the whole map (rows outside the region of interest are unset).
 pub fn obstacle_mask(map: &[f32], width: usize, height: usize, p: &MaskParams) -> Vec<bool> {
+    mask_toward(map, width, height, p, None)
+}
+
+/// The value a pixel of the region of interest must exceed to be masked: the threshold,
+/// raised to the gate's plane (by `p.gate_margin`) while flying to the gate in `tag`.
+fn cut_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag: Option<Region>) -> f32 {
+    let cut = raw_cut(map, width, roi_rows(height, p), p.threshold);
+    match tag.filter(|_| p.gate_margin >= 0.0).and_then(|t| gate_inverse_depth(map, width, height, t)) {
+        Some(gate) => cut.max(gate + p.gate_margin as f32 * gate.abs()),
+        None => cut,
+    }
+}
+
+/// The mask [`analyze_toward`] measures (rows outside the region of interest unset), for
+/// pictures of it: the recording, `air depth --mask-out`.
+pub fn mask_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag: Option<Region>) -> Vec<bool> {
+    if width == 0 || height == 0 || map.len() < width * height {
+        return vec![false; map.len()];
+    }
     let rows = roi_rows(height, p);
-    let cut = raw_cut(map, width, rows, p.threshold);
+    let cut = cut_toward(map, width, height, p, tag);
     map.iter().enumerate().map(|(i, &v)| (rows.0..rows.1).contains(&(i / width)) && v > cut).collect()
 }
 
@@ -147,12 +166,7 @@ pub fn analyze_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, 
         return out;
     }
     let rows = roi_rows(height, p);
-    let mut cut = raw_cut(map, width, rows, p.threshold);
-    if p.gate_margin >= 0.0
-        && let Some(gate) = tag.and_then(|t| gate_inverse_depth(map, width, height, t))
-    {
-        cut = cut.max(gate + p.gate_margin as f32 * gate.abs());
-    }
+    let cut = cut_toward(map, width, height, p, tag);
     let (third1, third2) = (width / 3, 2 * width / 3);
     let (mut n, mut su, mut sv) = (0u64, 0u64, 0u64);
     let mut thirds = [0u64; 3];

@@ -97,6 +97,25 @@ impl Gate {
         self.local_to_world(-self.frame_thickness_m / 2.0, self.tag.offset_m, self.tag.centre_height_m)
     }
 
+    /// The five boxes of the gate, each as its centre in the world and its half extents
+    /// along the gate's axes (n, u, up): the left and right posts, the top bar, the bottom
+    /// bar, and the panel below the opening that carries the tag.
+    pub fn frame_parts(&self) -> [(Vector3<f64>, [f64; 3]); 5] {
+        let t = self.frame_thickness_m;
+        let w = self.opening_width_m;
+        let top = self.opening_bottom_m + self.opening_height_m;
+        let post = (top + t) / 2.0;
+        let panel_top = self.opening_bottom_m - t;
+        let part = |u: f64, up: f64, hu: f64, hup: f64| (self.local_to_world(0.0, u, up), [t / 2.0, hu, hup]);
+        [
+            part(-(w + t) / 2.0, post, t / 2.0, post),
+            part((w + t) / 2.0, post, t / 2.0, post),
+            part(0.0, top + t / 2.0, w / 2.0, t / 2.0),
+            part(0.0, self.opening_bottom_m - t / 2.0, w / 2.0, t / 2.0),
+            part(0.0, panel_top / 2.0, w / 2.0, panel_top / 2.0),
+        ]
+    }
+
     /// The tag's black-square corners in the world, in the AprilTag detector's order as an
     /// approaching drone sees it: bottom-left, bottom-right, top-right, top-left.
     pub fn tag_corners_world(&self) -> [Vector3<f64>; 4] {

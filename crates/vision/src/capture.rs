@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use opencv::core::{Mat, MatTraitConst, MatTraitConstManual};
+use opencv::core::{Mat, MatTraitConst, MatTraitConstManual, VectorToVec};
 use opencv::videoio::{VideoCaptureTrait, VideoCaptureTraitConst};
 use opencv::{imgcodecs, imgproc, videoio};
 
@@ -39,6 +39,52 @@ pub fn mat_to_rgb(mat: &Mat) -> Result<RawImage> {
         });
     }
     Ok(RawImage { width: w, height: h, rgb: bytes, time_s: None, luma: None, depth_m: None })
+}
+
+/// Encodes an RGB8 image (`w` x `h`, row-major) as JPEG at `quality` (1-100), through
+/// OpenCV's encoder.
+pub fn encode_jpeg(rgb: &[u8], w: usize, h: usize, quality: u8) -> Result<Vec<u8>> {
+    if rgb.len() != w * h * 3 || w == 0 || h == 0 {
+        return Err(Error::Camera {
+            camera: "jpeg".into(),
+            reason: format!("{} bytes is not a {w}x{h} RGB image", rgb.len()),
+        });
+    }
+    let flat = Mat::from_slice(rgb).map_err(Error::opencv("wrapping an image"))?;
+    let rgb_mat = flat.reshape(3, h as i32).map_err(Error::opencv("shaping an image"))?;
+    let mut bgr = Mat::default();
+    imgproc::cvt_color(&rgb_mat, &mut bgr, imgproc::COLOR_RGB2BGR, 0).map_err(Error::opencv("converting to BGR"))?;
+    let mut out = opencv::core::Vector::<u8>::new();
+    let params =
+        opencv::core::Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, i32::from(quality.clamp(1, 100))]);
+    imgcodecs::imencode(".jpg", &bgr, &mut out, &params).map_err(Error::opencv("encoding a JPEG"))?;
+    Ok(out.to_vec())
+}
+
+/// Encodes a one-channel image (`w` x `h`, row-major, 8 or 16 bits) as PNG, through
+/// OpenCV's encoder.
+pub fn encode_png_gray8(pixels: &[u8], w: usize, h: usize) -> Result<Vec<u8>> {
+    encode_png_gray(pixels, w, h)
+}
+
+/// [`encode_png_gray8`] for 16-bit pixels.
+pub fn encode_png_gray16(pixels: &[u16], w: usize, h: usize) -> Result<Vec<u8>> {
+    encode_png_gray(pixels, w, h)
+}
+
+fn encode_png_gray<T: opencv::core::DataType>(pixels: &[T], w: usize, h: usize) -> Result<Vec<u8>> {
+    if pixels.len() != w * h || w == 0 || h == 0 {
+        return Err(Error::Camera {
+            camera: "png".into(),
+            reason: format!("{} pixels is not a {w}x{h} image", pixels.len()),
+        });
+    }
+    let flat = Mat::from_slice(pixels).map_err(Error::opencv("wrapping an image"))?;
+    let mat = flat.reshape(1, h as i32).map_err(Error::opencv("shaping an image"))?;
+    let mut out = opencv::core::Vector::<u8>::new();
+    imgcodecs::imencode(".png", &mat, &mut out, &opencv::core::Vector::new())
+        .map_err(Error::opencv("encoding a PNG"))?;
+    Ok(out.to_vec())
 }
 
 /// Reads one image file (PNG, JPEG, ...) as RGB8; the error names the file.

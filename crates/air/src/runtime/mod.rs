@@ -42,6 +42,7 @@ use crate::depth::DepthEngine;
 use crate::ground::{GroundLink, GroundOptions, Outgoing, Snapshot};
 use crate::outputs::Outputs;
 use crate::px4_link::Px4Link;
+use crate::recording::{Item, RecordOptions, Recorder, SceneSketch, desired_square};
 use crate::runlog::RunLog;
 use crate::slot::LatestSlot;
 use crate::summary::{LoopFigures, Summary, Truth};
@@ -85,6 +86,10 @@ pub struct Realtime {
     /// "real-time" or "real-time (simulated)"; and the simulator's seed.
     pub mode: &'static str,
     pub seed: u64,
+    /// The flight recording (`None`: none), and in simulation the world for its 3D view
+    /// and where PX4's local frame starts in it.
+    pub record: Option<RecordOptions>,
+    pub scene: Option<(SceneSketch, [f64; 2])>,
 }
 
 impl Realtime {
@@ -101,7 +106,7 @@ struct Threads {
     link_worker: Option<Worker>,
     camera: CameraWorker,
     depth_in: Arc<LatestSlot<threads::DepthJob>>,
-    reports: Arc<LatestSlot<ObstacleReport>>,
+    reports: Arc<LatestSlot<threads::DepthResult>>,
     depth_errors: Arc<Mutex<Vec<String>>>,
     depth_worker: Option<Worker>,
 }
@@ -201,7 +206,13 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
         Some(g) => Some(GroundLink::spawn(g, Arc::clone(&clock), Arc::clone(&th.stop))?),
         None => None,
     };
-    let mut out = Outputs::new(progress, Some(RunLog::create(&rt.run_dir, &rt.config.to_toml())?), ground);
+    let recorder = rt.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
+    let log = RunLog::create(&rt.run_dir, &rt.config.to_toml())?;
+    let mut out = Outputs::new(progress, Some(log), ground).with_recorder(recorder);
+    out.record(Item::Camera { intrinsics: rt.intrinsics.clone(), mount: rt.config.camera.mount() });
+    if let Some((scene, _)) = &rt.scene {
+        out.record(Item::Scene(scene.clone()));
+    }
     if let Some(g) = out.ground() {
         let (addr, signed) = (g.local_addr(), g.is_signed());
         out.say(&format!(
@@ -245,7 +256,9 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
             continue;
         };
         st.seen_frame = v;
-        frame_step(&mut sup, &mut perception, &th, &mut st, &mut out, &frame, &*clock)?;
+        let ctx =
+            FrameContext { config: &rt.config, intrinsics: &rt.intrinsics, origin: rt.scene.as_ref().map(|s| s.1) };
+        frame_step(&mut sup, &mut perception, &th, &mut st, &mut out, &frame, &*clock, &ctx)?;
     }
     finish(rt, th, sup, st, out, &*clock)
 }
@@ -259,7 +272,16 @@ fn observe(th: &Threads, st: &LoopState, rt: &Realtime, out: &Outputs, interrupt
     seen
 }
 
+/// What a frame's step reads besides the loop's state.
+struct FrameContext<'a> {
+    config: &'a Config,
+    intrinsics: &'a CameraIntrinsics,
+    /// Where PX4's local frame starts in the simulated world (`None`: a real flight).
+    origin: Option<[f64; 2]>,
+}
+
 /// One frame: depth hand-off, the control step, the setpoint, the logs.
+#[allow(clippy::too_many_arguments)]
 fn frame_step(
     sup: &mut Supervisor,
     perception: &mut Perception,
@@ -268,24 +290,41 @@ fn frame_step(
     out: &mut Outputs,
     frame: &Arc<Frame>,
     clock: &dyn Clock,
+    ctx: &FrameContext,
 ) -> Result<()> {
     st.last_frame_s = Some(frame.time_s);
     if th.depth_worker.is_some() {
         let gate = perception.gate_region(frame.width, frame.height);
         th.depth_in.publish(threads::DepthJob { frame: Arc::clone(frame), gate });
     }
+    let t = frame.time_s - sup.start_s();
     let obstacle = th.reports.take_newer(st.seen_report).map(|(v, r)| {
         st.seen_report = v;
         st.last_depth_s = Some(clock.now_s());
-        *r
+        if out.is_recording() {
+            out.record(Item::Depth {
+                t: r.report.frame_time_s - sup.start_s(),
+                frame: r.frame_sequence,
+                map: Arc::clone(&r.map),
+                params: ctx.config.avoidance.mask,
+                gate: r.gate,
+                centroid: r.report.analysis.centroid_px,
+                side: r.report.side.to_string(),
+            });
+        }
+        r.report
     });
+    if out.wants_image(t) {
+        let rgb = Arc::new(frame.rgb.clone());
+        out.record(Item::Image { t, frame: frame.sequence, width: frame.width, height: frame.height, rgb });
+    }
     st.rates.frame(clock.now_s(), obstacle.is_some());
     if obstacle.is_some() {
         st.last_obstacle = obstacle;
     }
-    let (vehicle, tilt, measured) = {
+    let (vehicle, tilt, measured, position) = {
         let l = lock(&th.link);
-        (l.vehicle_state(), l.tilt(), control::measured(&l))
+        (l.vehicle_state(), l.tilt(), control::measured(&l), l.autopilot.position_ned)
     };
     let gray = frame.gray();
     let mut view = GrayView { data: &gray, width: frame.width, height: frame.height };
@@ -296,13 +335,29 @@ fn frame_step(
         l.take_events()
     };
     st.latencies_ms.push((clock.now_s() - frame.time_s) * 1000.0);
-    let t = frame.time_s - sup.start_s();
     out.link_events(t, events)?;
     out.notes(sup.take_notes())?;
     publish_snapshot(sup, th, st, out, &step.output, clock);
     let mut row = step.row(t, sup.mission(), obstacle.as_ref(), vehicle);
     row.measured = Some(measured);
     out.row(&row, sup.mission(), &step.output)?;
+    if out.is_recording() {
+        let desired = row
+            .gate
+            .filter(|_| row.q.is_some())
+            .and_then(|g| ctx.config.mission.gates.get(g))
+            .map(|g| desired_square(g, ctx.intrinsics));
+        let p = position;
+        let [x0, y0] = ctx.origin.unwrap_or_default();
+        let position_ned = Some([x0 + p[0], y0 + p[1], p[2]]);
+        out.record(Item::Step {
+            frame: frame.sequence,
+            detections: step.detections,
+            desired,
+            row: Box::new(row),
+            position_ned,
+        });
+    }
     for e in lock(&th.depth_errors).drain(..) {
         if e.contains("depth map rejected") {
             st.depth_rejected += 1;
@@ -418,6 +473,7 @@ fn finish(
     for report in th.stop(ground) {
         out.event(end_s - sup.start_s(), &report)?;
     }
+    out.finish_recording(end_s - sup.start_s())?;
     let truth = rt.truth.as_ref().and_then(|t| t.finish());
     let elapsed = end_s - sup.start_s();
     let figures = LoopFigures {

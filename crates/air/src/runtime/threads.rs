@@ -13,6 +13,7 @@ use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 use common::avoidance::{ObstacleReport, Region};
 use common::link::LinkAddress;
 use vision::camera::Frame;
+use vision::depth::DepthMap;
 use vision::obstacles::ObstacleDetector;
 
 use crate::clock::Clock;
@@ -84,13 +85,22 @@ pub struct DepthJob {
     pub gate: Option<Region>,
 }
 
+/// What the depth thread gives back: the report, and the map with what it was cut with
+/// (for the recording).
+pub struct DepthResult {
+    pub report: ObstacleReport,
+    pub map: Arc<DepthMap>,
+    pub gate: Option<Region>,
+    pub frame_sequence: u64,
+}
+
 /// The `depth` thread: newest frame in, newest report out. Errors of single frames are
 /// passed on through `errors` (bounded: the oldest are dropped).
 pub fn spawn_depth(
     mut engine: Box<dyn DepthEngine>,
     obstacles: ObstacleDetector,
     input: Arc<LatestSlot<DepthJob>>,
-    output: Arc<LatestSlot<ObstacleReport>>,
+    output: Arc<LatestSlot<DepthResult>>,
     errors: Arc<Mutex<Vec<String>>>,
 ) -> Result<Worker> {
     Worker::spawn("depth", move || {
@@ -102,7 +112,8 @@ pub fn spawn_depth(
             let failed = match engine.infer(frame) {
                 Ok(Some(map)) => match obstacles.report_toward(&map, frame.time_s, job.gate) {
                     Ok(report) => {
-                        output.publish(report);
+                        let (map, gate, frame_sequence) = (Arc::new(map), job.gate, frame.sequence);
+                        output.publish(DepthResult { report, map, gate, frame_sequence });
                         None
                     }
                     Err(rejected) => Some(format!("depth: {rejected}")),

@@ -12,6 +12,7 @@
 
 use std::collections::VecDeque;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Result;
@@ -33,6 +34,7 @@ use vision::obstacles::ObstacleDetector;
 use crate::control::{self, GrayFrame, Perception};
 use crate::outputs::Outputs;
 use crate::px4_link::Px4Link;
+use crate::recording::{Item, RecordOptions, Recorder, desired_square};
 use crate::runlog::RunLog;
 use crate::sim::midas::{MidasLike, MidasLikeParams};
 use crate::summary::{LoopFigures, Summary, Truth};
@@ -69,6 +71,8 @@ pub struct SimOptions {
     pub lazy_frames: bool,
     /// Replace an older run in `run_dir` (an evaluation case's folder) instead of refusing.
     pub replace_run_dir: bool,
+    /// Record the flight for the Rerun viewer (`None`: no recording, as in batches).
+    pub record: Option<RecordOptions>,
 }
 
 impl SimOptions {
@@ -91,6 +95,7 @@ impl SimOptions {
             threads: 0,
             lazy_frames: false,
             replace_run_dir: false,
+            record: None,
         }
     }
 }
@@ -120,6 +125,9 @@ struct World {
     gust_direction: Option<nalgebra::Vector3<f64>>,
     /// Which faults of the plan are active.
     faults_on: Vec<bool>,
+    /// Whether the flight is recorded, and the depth items for the recording.
+    recording: bool,
+    recorded: Vec<Item>,
 }
 
 impl World {
@@ -194,6 +202,8 @@ impl World {
             wind_mean_m_s: nalgebra::Vector3::new(opts.wind_mean_m_s[0], opts.wind_mean_m_s[1], 0.0),
             gust_direction: None,
             faults_on: Vec::new(),
+            recording: opts.record.is_some(),
+            recorded: Vec::new(),
         }
     }
 }
@@ -315,7 +325,11 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     if let Some(d) = &opts.run_dir {
         write_arena(d, &opts.arena)?;
     }
-    let mut out = Outputs::new(progress, log, None);
+    let recorder = opts.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
+    let mut out = Outputs::new(progress, log, None).with_recorder(recorder);
+    out.record(Item::Camera { intrinsics: opts.intrinsics.clone(), mount: cfg.camera.mount() });
+    out.record(Item::Scene(super::sketch(&opts.arena)));
+    let origin = opts.arena.takeoff.position_m;
     for f in &opts.faults.faults {
         out.event(0.0, &format!("fault planned: {f} (seconds after takeoff)"))?;
     }
@@ -360,6 +374,18 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         // a state since the frame was taken), whether its pixels are drawn yet or not.
         let read = sup.mission().state().reads_tags();
         let delivered = deliver(&mut world, &camera, &mut frame, since_takeoff);
+        if delivered && out.wants_image(t) {
+            pool.install(|| camera.develop(&mut frame));
+            let (w, h) = (width, height);
+            out.record(Item::Image {
+                t,
+                frame: frame.sequence,
+                width: w,
+                height: h,
+                rgb: Arc::new(frame.canvas.rgb.data.clone()),
+            });
+        }
+        let sequence = frame.sequence;
         // What the autopilot has reported by the time of this frame.
         let reported = (world.link.vehicle_state(), world.link.tilt());
         let draw = to_draw(st.frames + 1, &sup, &perception);
@@ -376,7 +402,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             (output, next)
         } else {
             let output = pool.install(|| step(&mut world, &mut frame, &mut perception, &camera));
-            if let Some((_, o)) = &output {
+            if let Some((_, o, _)) = &output {
                 world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
             }
             fly_frame(&mut world, t, period, since_takeoff);
@@ -386,7 +412,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             pool.install(|| draw.apply(&camera, &mut next));
             (output, next)
         };
-        if let Some((mut row, o)) = output {
+        if let Some((mut row, o, detections)) = output {
             if overlap {
                 world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
             }
@@ -402,6 +428,19 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             let vs = world.link.vehicle_state();
             (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
             out.row(&row, sup.mission(), &o)?;
+            if out.is_recording() {
+                let p = world.link.autopilot.position_ned;
+                let desired = row
+                    .gate
+                    .filter(|_| row.q.is_some())
+                    .and_then(|g| cfg.mission.gates.get(g))
+                    .map(|g| desired_square(g, &opts.intrinsics));
+                let position_ned = Some([origin[0] + p[0], origin[1] + p[1], p[2]]);
+                out.record(Item::Step { frame: sequence, detections, desired, row: Box::new(row), position_ned });
+            }
+        }
+        for item in world.recorded.drain(..) {
+            out.record(item);
         }
         camera.recycle(std::mem::replace(&mut frame, next_frame));
         for (at, text) in std::mem::take(&mut world.events) {
@@ -415,6 +454,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             break;
         }
     }
+    out.finish_recording(world.ls.now_s())?;
     summarize(opts, &world, &sup, &st, wall, &mut out)
 }
 
@@ -445,7 +485,7 @@ fn perceive(
     st: &mut LoopState,
     mut frame: Developing,
     ctx: &Step,
-) -> Option<(crate::runlog::Row, MissionOutput)> {
+) -> Option<(crate::runlog::Row, MissionOutput, Vec<vision::detect::Detection>)> {
     let t = ctx.t;
     if !ctx.delivered {
         return None;
@@ -460,7 +500,20 @@ fn perceive(
         let cam = perception.intrinsics();
         let gate = perception.gate_region(cam.width as usize, cam.height as usize);
         match world.obstacles.report_toward(&map, t, gate) {
-            Ok(report) => world.pending_depth.push((t + world.depth_latency_s, report)),
+            Ok(report) => {
+                world.pending_depth.push((t + world.depth_latency_s, report));
+                if world.recording {
+                    world.recorded.push(Item::Depth {
+                        t,
+                        frame: frame.frame.sequence,
+                        map: Arc::new(map),
+                        params: world.obstacles.mask,
+                        gate,
+                        centroid: report.analysis.centroid_px,
+                        side: report.side.to_string(),
+                    });
+                }
+            }
             Err(rejected) => {
                 world.depth_rejected += 1;
                 if world.depth_rejected == 1 || world.depth_rejected.is_multiple_of(50) {
@@ -481,7 +534,7 @@ fn perceive(
     let step = control::step(sup, perception, t, view, ctx.reported, obstacle.as_ref());
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
-    Some((row, step.output))
+    Some((row, step.output, step.detections))
 }
 
 /// What a broken network gives: NaN, +inf and -inf scattered through the map.

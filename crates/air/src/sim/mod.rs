@@ -8,9 +8,29 @@
 //! | [`midas`] | MiDaS-like depth from the renderer's depth buffer, as a [`crate::depth::DepthEngine`] |
 //! | [`lockstep`] | the mission in simulated time, with fault injection |
 //! | [`live_faults`] | fault injection in the real-time simulation |
+//!
+//! [`sketch`] draws an arena for the recording's 3D view.
 
 pub mod camera;
 pub mod live_faults;
 pub mod lockstep;
 pub mod midas;
 pub mod px4;
+
+use crate::recording::SceneSketch;
+
+/// The arena as the recording's 3D view draws it: room, gate frames, tags, cylinders.
+pub fn sketch(arena: &sim::arena::Arena) -> SceneSketch {
+    let r = &arena.room;
+    let v3 = |v: nalgebra::Vector3<f64>| [v.x, v.y, v.z];
+    SceneSketch {
+        room: ([r.x_m[0], r.y_m[0], 0.0], [r.x_m[1], r.y_m[1], -r.height_m]),
+        boxes: arena
+            .gates
+            .iter()
+            .flat_map(|g| g.frame_parts().map(|(centre, half)| (v3(centre), half, g.yaw_rad)))
+            .collect(),
+        tags: arena.gates.iter().map(|g| (g.tag.id, g.tag_corners_world().map(v3))).collect(),
+        cylinders: arena.obstacles.iter().map(|c| (c.position_m, c.radius_m, c.height_m)).collect(),
+    }
+}

@@ -263,6 +263,11 @@ fn a_cylinder_short_of_the_gate_still_is() {
     let a = analyze_toward(&m, W, H, &p, Some(tag));
     assert!(a.white_fraction > 0.05, "{a:?}");
     assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Right);
+    // The mask pictured (the recording's) is the one measured: the cylinder's columns only.
+    let mask = mask_toward(&m, W, H, &p, Some(tag));
+    let set: Vec<usize> = (0..W * H).filter(|&i| mask[i]).collect();
+    assert!(set.iter().all(|i| (40..46).contains(&(i % W))), "only the cylinder");
+    assert!((set.len() as f64 / (W * 39) as f64 - a.white_fraction).abs() < 1e-12);
     // Beyond the gate (farther than the tag): not in the way either.
     let (m, tag) = gate_view(950.0);
     assert_eq!(analyze_toward(&m, W, H, &p, Some(tag)).white_fraction, 0.0);

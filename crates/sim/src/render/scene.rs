@@ -367,20 +367,7 @@ impl Scene {
 
 pub(crate) fn gate_boxes(g: &Gate) -> Vec<YawBox> {
     let (cos, sin) = (g.yaw_rad.cos(), g.yaw_rad.sin());
-    let t = g.frame_thickness_m;
-    let w = g.opening_width_m;
-    let top = g.opening_bottom_m + g.opening_height_m;
-    // Local (u, up) centre and half extents (u, up) -> world box.
-    let mk = |u: f64, up: f64, hu: f64, hup: f64, material: Material, decal: Option<Decal>| YawBox {
-        centre: Vector3::new(g.position_m[0] - sin * u, g.position_m[1] + cos * u, -up),
-        cos,
-        sin,
-        half: [t / 2.0, hu, hup],
-        material,
-        decal,
-    };
-    let post_half_up = (top + t) / 2.0;
-    let panel_top = g.opening_bottom_m - t;
+    let panel_top = g.opening_bottom_m - g.frame_thickness_m;
     let decal = TagPattern::tag36h11(g.tag.id).map(|pattern| Decal {
         id: g.tag.id,
         printed_m: g.tag.size_m * pattern.cells as f64 / pattern.black_cells as f64,
@@ -388,13 +375,16 @@ pub(crate) fn gate_boxes(g: &Gate) -> Vec<YawBox> {
         centre_u: g.tag.offset_m,
         centre_up: g.tag.centre_height_m - panel_top / 2.0,
     });
-    vec![
-        mk(-(w + t) / 2.0, post_half_up, t / 2.0, post_half_up, FRAME, None),
-        mk((w + t) / 2.0, post_half_up, t / 2.0, post_half_up, FRAME, None),
-        mk(0.0, top + t / 2.0, w / 2.0, t / 2.0, FRAME, None),
-        mk(0.0, g.opening_bottom_m - t / 2.0, w / 2.0, t / 2.0, FRAME, None),
-        mk(0.0, panel_top / 2.0, w / 2.0, panel_top / 2.0, PANEL, decal),
-    ]
+    let mut decal = Some(decal);
+    g.frame_parts()
+        .into_iter()
+        .enumerate()
+        .map(|(k, (centre, half))| {
+            // The last part is the panel, which carries the tag.
+            let (material, decal) = if k == 4 { (PANEL, decal.take().flatten()) } else { (FRAME, None) };
+            YawBox { centre, cos, sin, half, material, decal }
+        })
+        .collect()
 }
 
 /// Where the ray `o + t d` enters box `b` before `t_max` (slab test in the box's frame).
