@@ -206,8 +206,9 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
         Some(g) => Some(GroundLink::spawn(g, Arc::clone(&clock), Arc::clone(&th.stop))?),
         None => None,
     };
-    let recorder = rt.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
+    // The run folder first: the recording is written into it.
     let log = RunLog::create(&rt.run_dir, &rt.config.to_toml())?;
+    let recorder = rt.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
     let mut out = Outputs::new(progress, Some(log), ground).with_recorder(recorder);
     out.record(Item::Camera { intrinsics: rt.intrinsics.clone(), mount: rt.config.camera.mount() });
     if let Some((scene, _)) = &rt.scene {
