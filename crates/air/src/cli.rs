@@ -32,6 +32,9 @@ pub enum Command {
     IbvsDemo(IbvsDemoArgs),
     /// Check a mission file and print it with every default filled in.
     CheckConfig(CheckConfigArgs),
+    /// Feed a recorded flight (--record-frames) back through detection, avoidance and the
+    /// mission, with its own config or another, and print the frames whose decision changes.
+    Replay(ReplayArgs),
     /// Evaluate the mission over many seeded arenas, in lockstep: generate them, fly them
     /// (sharded for a batch engine), and report the rates.
     #[cfg(feature = "sim")]
@@ -193,6 +196,11 @@ pub struct RecordArgs {
     /// Shrink recorded images by this factor per side (1: full size).
     #[arg(long, value_name = "N", default_value_t = 2)]
     pub record_image_shrink: usize,
+    /// Keep what `air replay` needs in RUN_DIR/replay/: every frame the detector read, full
+    /// resolution and lossless (PNG), each depth map a decision used (.npy), and the
+    /// supervisor's inputs (tape.jsonl). About 10 MB per second of flight at 30 Hz.
+    #[arg(long)]
+    pub record_frames: bool,
 }
 
 impl RecordArgs {
@@ -399,6 +407,23 @@ pub struct IbvsDemoArgs {
     /// Give up after this long, seconds.
     #[arg(long, default_value_t = 60.0)]
     pub max_s: f64,
+}
+
+/// Prints one line per frame whose decision changed (frame, time, recorded, replayed),
+/// then a summary; exits 0 either way (1 with --fail-on-difference and a difference).
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// A run folder flown with --record-frames (air run or air sim).
+    pub run_dir: PathBuf,
+    /// Mission file to replay with (default: the run's own config.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Exit with status 1 when any decision changed.
+    #[arg(long)]
+    pub fail_on_difference: bool,
+    /// Print at most this many changed frames (all are counted).
+    #[arg(long, value_name = "N", default_value_t = 50)]
+    pub max_lines: usize,
 }
 
 #[derive(Debug, Args)]

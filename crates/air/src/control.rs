@@ -170,6 +170,19 @@ impl Perception {
         (detections, tags)
     }
 
+    /// Detections found elsewhere (a replay's recorded ones), taken as [`Perception::perceive`]
+    /// takes its own.
+    pub fn accept(
+        &mut self,
+        detections: Vec<Detection>,
+        target: Option<u32>,
+        tilt: Tilt,
+    ) -> (Vec<Detection>, Vec<TagObservation>) {
+        self.last_target = detections.iter().find(|d| Some(d.id) == target).cloned();
+        let tags = detections.iter().filter_map(|d| self.observe(d, tilt)).collect();
+        (detections, tags)
+    }
+
     /// Forgets the tracked tag's last position (a frame not looked at came between).
     pub fn lose_track(&mut self) {
         self.last_target = None;
@@ -209,6 +222,30 @@ pub fn step(
             Default::default()
         }
     };
+    decide(supervisor, now_s, (detections, tags), vehicle, obstacle)
+}
+
+/// [`step`] with the detections already made (a replay whose image was not kept).
+pub fn step_detected(
+    supervisor: &mut Supervisor,
+    perception: &mut Perception,
+    now_s: f64,
+    detections: Vec<Detection>,
+    link: (VehicleState, Tilt),
+    obstacle: Option<&ObstacleReport>,
+) -> StepResult {
+    let target = supervisor.mission().target_id();
+    let seen = perception.accept(detections, target, link.1);
+    decide(supervisor, now_s, seen, link.0, obstacle)
+}
+
+fn decide(
+    supervisor: &mut Supervisor,
+    now_s: f64,
+    (detections, tags): (Vec<Detection>, Vec<TagObservation>),
+    vehicle: VehicleState,
+    obstacle: Option<&ObstacleReport>,
+) -> StepResult {
     let input = StepInput { vehicle, tags: &tags, obstacle };
     let output = supervisor.step(now_s, &input, obstacle.is_some());
     StepResult { detections, output }

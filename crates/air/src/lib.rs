@@ -14,6 +14,7 @@
 //! | [`summary`] | the end-of-flight summary |
 //! | [`runtime`] | the threaded real-time runtime for `air run` and `air sim` |
 //! | [`runlog`] | the run folder: config, telemetry.csv, events, summary |
+//! | [`replay`] | `--record-frames`' replay tape and `air replay`, which feeds it back through the stack |
 //! | [`recording`] | `recording.rrd` for the Rerun viewer, written on a thread of its own |
 //! | [`ground`] | the ground link server (signed MAVLink to `gcs-tui`) |
 //! | `commands` | `air detect` and `air depth` (features `opencv` and `onnx`) |
@@ -39,6 +40,7 @@ pub mod ground;
 pub mod outputs;
 pub mod px4_link;
 pub mod recording;
+pub mod replay;
 #[cfg(feature = "sim")]
 pub mod report;
 pub mod runlog;

@@ -131,6 +131,7 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
         seed: 0,
         record: a.record.options(&run_dir)?,
         scene: None,
+        record_frames: a.record.record_frames,
     };
     let summary = air::runtime::run(rt, interrupt_flag(), |line| println!("{line}"))?;
     finish(&summary, &run_dir, None)
@@ -224,6 +225,7 @@ mod sim_wiring {
                 opts.faults.faults.extend(read_fault_list(file)?.faults);
             }
             opts.record = a.record.options(&run_dir)?;
+            opts.record_frames = a.record.record_frames;
             let summary = run_lockstep(&opts, progress)?;
             return finish(&summary, &run_dir, a.summary_json.as_deref());
         }
@@ -274,6 +276,7 @@ mod sim_wiring {
             seed: a.seed,
             record: a.record.options(&run_dir)?,
             scene: Some((air::sim::sketch(&arena), arena.takeoff.position_m)),
+            record_frames: a.record.record_frames,
             config,
         };
         if run_dir.join("telemetry.csv").exists() {
@@ -283,6 +286,37 @@ mod sim_wiring {
         let summary = air::runtime::run(rt, interrupt_flag(), progress)?;
         finish(&summary, &run_dir, a.summary_json.as_deref())
     }
+}
+
+/// `air replay RUN_DIR [--config FILE]`.
+fn replay(a: &air::cli::ReplayArgs) -> Result<ExitCode> {
+    let own = a.run_dir.join("config.toml");
+    let path = a.config.clone().unwrap_or(own);
+    let config = load_config(Some(&path))?;
+    println!("replaying {} with {}", a.run_dir.display(), path.display());
+    let mut shown = 0;
+    let report = air::replay::replay(&a.run_dir, &config, |d| {
+        shown += 1;
+        if shown <= a.max_lines {
+            println!("frame {} at {:.2} s\n  recorded: {}\n  replayed: {}", d.frame, d.t, d.recorded, d.replayed);
+        } else if shown == a.max_lines + 1 {
+            println!("(more changed frames are counted, not shown: --max-lines)");
+        }
+    })?;
+    let first = report.differences.first().map_or(String::new(), |d| format!(", the first at frame {}", d.frame));
+    println!(
+        "{} frames replayed ({} depth maps cut again, {} frames with other detections, {} images missing from the tape): {}",
+        report.frames,
+        report.depth_maps,
+        report.detections_changed,
+        report.images_missing,
+        if report.differences.is_empty() {
+            "no decision differs".to_string()
+        } else {
+            format!("{} decisions differ{first}", report.differences.len())
+        }
+    );
+    Ok(if a.fail_on_difference && !report.differences.is_empty() { ExitCode::FAILURE } else { ExitCode::SUCCESS })
 }
 
 /// `air report RUN_DIR ... --out DIR`.
@@ -435,6 +469,10 @@ fn main() -> ExitCode {
         #[cfg(feature = "sim")]
         Command::Report(a) => report(&a),
         Command::CheckConfig(a) => check_config(&a.config),
+        Command::Replay(a) => match replay(&a) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,6 +13,7 @@ use common::supervisor::{Note, NoteSource};
 use crate::ground::GroundLink;
 use crate::px4_link::LinkEvent;
 use crate::recording::{Item, RecordStats, Recorder};
+use crate::replay::tape::{Line, Tape, TapeStep};
 use crate::runlog::{Row, RunLog};
 
 /// Seconds between two status lines.
@@ -24,18 +25,61 @@ pub struct Outputs<'a> {
     log: Option<RunLog>,
     ground: Option<GroundLink>,
     recorder: Option<Recorder>,
+    tape: Option<Tape>,
     next_status_s: f64,
 }
 
 impl<'a> Outputs<'a> {
     pub fn new(progress: impl FnMut(&str) + 'a, log: Option<RunLog>, ground: Option<GroundLink>) -> Outputs<'a> {
-        Outputs { progress: Box::new(progress), log, ground, recorder: None, next_status_s: 0.0 }
+        Outputs { progress: Box::new(progress), log, ground, recorder: None, tape: None, next_status_s: 0.0 }
     }
 
     /// Records the flight for the Rerun viewer too (see [`crate::recording`]).
     pub fn with_recorder(mut self, recorder: Option<Recorder>) -> Self {
         self.recorder = recorder;
         self
+    }
+
+    /// Writes the replay tape too (`--record-frames`; see [`crate::replay::tape`]).
+    pub fn with_tape(mut self, tape: Option<Tape>) -> Self {
+        self.tape = tape;
+        self
+    }
+
+    /// Whether a replay tape is written.
+    pub fn is_taping(&self) -> bool {
+        self.tape.is_some()
+    }
+
+    /// A line for the replay tape, if there is one (never waits).
+    pub fn tape(&mut self, line: Line) {
+        if let Some(t) = self.tape.as_mut() {
+            t.line(line);
+        }
+    }
+
+    /// A control step for the replay tape, if there is one (never waits).
+    pub fn tape_step(&mut self, step: TapeStep<'_>) {
+        if let Some(t) = self.tape.as_mut() {
+            step.write(t);
+        }
+    }
+
+    /// Closes the replay tape and notes what it holds.
+    pub fn finish_tape(&mut self, t: f64) -> Result<()> {
+        let Some(tape) = self.tape.take() else { return Ok(()) };
+        let text = match tape.finish() {
+            Ok(s) => format!(
+                "replay tape: {} lines, {} frames, {} depth maps, {:.1} MB; {} frames dropped while the disk was behind",
+                s.lines,
+                s.images,
+                s.depth_maps,
+                s.bytes as f64 / 1e6,
+                s.images_dropped
+            ),
+            Err(e) => format!("replay tape: cut short: {e:#}"),
+        };
+        self.event(t, &text)
     }
 
     /// Whether the recording takes a camera image captured at `t` (its image rate).

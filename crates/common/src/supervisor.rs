@@ -45,7 +45,7 @@ pub struct SupervisorParams {
 }
 
 /// What a loop observed, all on the loop's clock.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Observed {
     /// The vehicle as the autopilot last reported it.
     pub vehicle: VehicleState,

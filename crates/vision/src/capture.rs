@@ -97,6 +97,22 @@ pub fn read_image(path: &Path) -> Result<RawImage> {
     mat_to_rgb(&mat).map_err(|e| Error::bad_file(path, e.to_string()))
 }
 
+/// Reads an 8-bit one-channel image file (a grey PNG) exactly as stored: (pixels,
+/// width, height); the error names the file.
+pub fn read_gray8(path: &Path) -> Result<(Vec<u8>, usize, usize)> {
+    let mat = imgcodecs::imread(path.as_os_str(), imgcodecs::IMREAD_UNCHANGED)
+        .map_err(Error::opencv(format!("reading image {}", path.display())))?;
+    if mat.empty() {
+        return Err(Error::bad_file(path, "missing, unreadable or not an image"));
+    }
+    if mat.typ() != opencv::core::CV_8UC1 {
+        return Err(Error::bad_file(path, "not an 8-bit grey image"));
+    }
+    let (w, h) = (mat.cols() as usize, mat.rows() as usize);
+    let bytes = mat.data_bytes().map_err(Error::opencv("reading pixels"))?.to_vec();
+    Ok((bytes, w, h))
+}
+
 /// A V4L2 device, a video file or a GStreamer pipeline, through OpenCV.
 pub struct VideoCaptureSource {
     spec: String,

@@ -35,7 +35,7 @@ fn with_min_white_black_diff(detector: apriltag::Detector, diff: u8) -> apriltag
 }
 
 /// One detected tag, in OpenCV pixel coordinates.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Detection {
     pub id: u32,
     /// Corners in the order of the module docs, pixels.

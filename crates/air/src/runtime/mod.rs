@@ -43,6 +43,7 @@ use crate::ground::{GroundLink, GroundOptions, Outgoing, Snapshot};
 use crate::outputs::Outputs;
 use crate::px4_link::Px4Link;
 use crate::recording::{Item, RecordOptions, Recorder, SceneSketch, desired_square};
+use crate::replay::tape::{self, Line, Tape, TapeStep};
 use crate::runlog::RunLog;
 use crate::slot::LatestSlot;
 use crate::summary::{LoopFigures, Summary, Truth};
@@ -59,6 +60,11 @@ pub trait TruthProbe: Send + Sync {
     /// began or ended), stamped on the runtime's clock.
     fn take_events(&self) -> Vec<(f64, String)> {
         Vec::new()
+    }
+    /// The vehicle's true pose (x, y, z, yaw) and velocity (north, east, down, yaw rate)
+    /// now, for the telemetry row and the recording's true trajectory.
+    fn state(&self) -> Option<([f64; 4], [f64; 4])> {
+        None
     }
 }
 
@@ -90,6 +96,9 @@ pub struct Realtime {
     /// and where PX4's local frame starts in it.
     pub record: Option<RecordOptions>,
     pub scene: Option<(SceneSketch, [f64; 2])>,
+    /// Write the replay tape (`--record-frames`): every frame the detector read, each depth
+    /// map a decision used, and the supervisor's inputs, for `air replay`.
+    pub record_frames: bool,
 }
 
 impl Realtime {
@@ -209,7 +218,8 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
     // The run folder first: the recording is written into it.
     let log = RunLog::create(&rt.run_dir, &rt.config.to_toml())?;
     let recorder = rt.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
-    let mut out = Outputs::new(progress, Some(log), ground).with_recorder(recorder);
+    let tape = rt.record_frames.then(|| Tape::start(&rt.run_dir)).transpose()?;
+    let mut out = Outputs::new(progress, Some(log), ground).with_recorder(recorder).with_tape(tape);
     out.record(Item::Camera { intrinsics: rt.intrinsics.clone(), mount: rt.config.camera.mount() });
     if let Some((scene, _)) = &rt.scene {
         out.record(Item::Scene(scene.clone()));
@@ -228,17 +238,29 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
         max_time_s: rt.max_time_s,
         depth_expected: th.depth_worker.is_some(),
     };
-    let mut sup = control::supervised_mission(&rt.config, params, rt.avoidance, clock.now_s())?;
+    let mut sup = control::supervised_mission(&rt.config, params.clone(), rt.avoidance, clock.now_s())?;
+    out.tape(Line::Start(tape::Header {
+        version: env!("CARGO_PKG_VERSION").into(),
+        mode: rt.mode.into(),
+        start_s: sup.start_s(),
+        intrinsics: rt.intrinsics.clone(),
+        avoidance: rt.avoidance,
+        autostart: params.autostart,
+        max_time_s: params.max_time_s,
+        depth_expected: params.depth_expected,
+    }));
     let mut st = LoopState::default();
     loop {
         let now = clock.now_s();
         let seen = observe(&th, &st, &rt, &out, &interrupt);
         ground_commands(&mut sup, &th.link, &mut out, now, &mut st.next_rejection_note_s)?;
         for report in th.failures(out.ground_mut()) {
+            out.tape(Line::WorkerFailed { t: now, report: report.clone(), vehicle: seen.vehicle });
             if let Some(o) = sup.worker_failed(now, &report, seen.vehicle) {
                 control::apply(&mut lock(&th.link), now, &o);
             }
         }
+        out.tape(Line::Tick { t: now, seen });
         if let Some(o) = sup.tick(now, &seen) {
             control::apply(&mut lock(&th.link), now, &o);
         }
@@ -257,8 +279,12 @@ pub fn run(mut rt: Realtime, interrupt: Arc<AtomicBool>, progress: impl FnMut(&s
             continue;
         };
         st.seen_frame = v;
-        let ctx =
-            FrameContext { config: &rt.config, intrinsics: &rt.intrinsics, origin: rt.scene.as_ref().map(|s| s.1) };
+        let ctx = FrameContext {
+            config: &rt.config,
+            intrinsics: &rt.intrinsics,
+            origin: rt.scene.as_ref().map(|s| s.1),
+            truth: rt.truth.as_deref(),
+        };
         frame_step(&mut sup, &mut perception, &th, &mut st, &mut out, &frame, &*clock, &ctx)?;
     }
     finish(rt, th, sup, st, out, &*clock)
@@ -279,6 +305,8 @@ struct FrameContext<'a> {
     intrinsics: &'a CameraIntrinsics,
     /// Where PX4's local frame starts in the simulated world (`None`: a real flight).
     origin: Option<[f64; 2]>,
+    /// Ground truth, in simulation.
+    truth: Option<&'a dyn TruthProbe>,
 }
 
 /// One frame: depth hand-off, the control step, the setpoint, the logs.
@@ -299,8 +327,12 @@ fn frame_step(
         th.depth_in.publish(threads::DepthJob { frame: Arc::clone(frame), gate });
     }
     let t = frame.time_s - sup.start_s();
+    let mut taped_depth = None;
     let obstacle = th.reports.take_newer(st.seen_report).map(|(v, r)| {
         st.seen_report = v;
+        if out.is_taping() {
+            taped_depth = Some((r.frame_sequence, r.report.frame_time_s, Arc::clone(&r.map)));
+        }
         st.last_depth_s = Some(clock.now_s());
         if out.is_recording() {
             out.record(Item::Depth {
@@ -340,7 +372,20 @@ fn frame_step(
     out.notes(sup.take_notes())?;
     publish_snapshot(sup, th, st, out, &step.output, clock);
     let mut row = step.row(t, sup.mission(), obstacle.as_ref(), vehicle);
+    out.tape_step(TapeStep {
+        t: frame.time_s,
+        frame: frame.sequence,
+        vehicle,
+        tilt,
+        gray: Some((&gray, frame.width, frame.height)),
+        detections: &step.detections,
+        depth: taped_depth,
+        row: &row,
+    });
     row.measured = Some(measured);
+    if let Some((pose, velocity)) = ctx.truth.and_then(TruthProbe::state) {
+        (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
+    }
     out.row(&row, sup.mission(), &step.output)?;
     if out.is_recording() {
         let desired = row
@@ -416,12 +461,13 @@ fn ground_commands(
     next_rejection_note_s: &mut f64,
 ) -> Result<()> {
     let Some(g) = out.ground() else { return Ok(()) };
-    let mut lines = Vec::new();
+    let (mut lines, mut taped) = (Vec::new(), Vec::new());
     while let Ok(cmd) = g.commands.try_recv() {
         let heard = lock(link).autopilot.heartbeat_s.is_some();
         if cmd == GroundCommand::Kill {
             lock(link).kill();
         }
+        taped.push(Line::Command { t: now, command: tape::command_name(operator_command(cmd)).into(), heard });
         let r = sup.command(now, operator_command(cmd), heard);
         let line = match &r {
             Ok(()) => format!("ground: {} accepted", cmd.name()),
@@ -443,6 +489,9 @@ fn ground_commands(
             "ground: rejected a packet from {from}: {why} (rejected so far: {} unsigned, {} bad signature, {} malformed)",
             c.rx_unsigned, c.rx_bad_signature, c.rx_malformed
         ));
+    }
+    for line in taped {
+        out.tape(line);
     }
     for line in lines {
         out.event(now - sup.start_s(), &line)?;
@@ -475,6 +524,7 @@ fn finish(
         out.event(end_s - sup.start_s(), &report)?;
     }
     out.finish_recording(end_s - sup.start_s())?;
+    out.finish_tape(end_s - sup.start_s())?;
     let truth = rt.truth.as_ref().and_then(|t| t.finish());
     let elapsed = end_s - sup.start_s();
     let figures = LoopFigures {

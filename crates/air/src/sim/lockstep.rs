@@ -35,6 +35,7 @@ use crate::control::{self, GrayFrame, Perception};
 use crate::outputs::Outputs;
 use crate::px4_link::Px4Link;
 use crate::recording::{Item, RecordOptions, Recorder, desired_square};
+use crate::replay::tape::{self, Line, Tape, TapeStep};
 use crate::runlog::RunLog;
 use crate::sim::midas::{MidasLike, MidasLikeParams};
 use crate::summary::{LoopFigures, Summary, Truth};
@@ -73,6 +74,8 @@ pub struct SimOptions {
     pub replace_run_dir: bool,
     /// Record the flight for the Rerun viewer (`None`: no recording, as in batches).
     pub record: Option<RecordOptions>,
+    /// Write the replay tape for `air replay` (`--record-frames`; needs `run_dir`).
+    pub record_frames: bool,
 }
 
 impl SimOptions {
@@ -96,12 +99,24 @@ impl SimOptions {
             lazy_frames: false,
             replace_run_dir: false,
             record: None,
+            record_frames: false,
         }
     }
 }
 
 /// A decision waiting for its departure time.
 type Queued = (f64, MissionOutput);
+
+/// A depth map's frame, capture time and values, kept for the replay tape.
+type TapedDepth = (u64, f64, Arc<vision::depth::DepthMap>);
+
+/// A depth result waiting for its arrival time.
+struct PendingDepth {
+    at: f64,
+    report: ObstacleReport,
+    /// For the replay tape, when one is written.
+    map: Option<TapedDepth>,
+}
 
 /// The simulated autopilot and the companion's view of it (the camera is apart, so that
 /// it can render on one thread while this is used on another).
@@ -111,7 +126,7 @@ struct World {
     midas: MidasLike,
     obstacles: ObstacleDetector,
     outbox: VecDeque<Queued>,
-    pending_depth: Vec<(f64, ObstacleReport)>,
+    pending_depth: Vec<PendingDepth>,
     faults: FaultPlan,
     fault_rng: SplitMix64,
     depth_every: u64,
@@ -128,6 +143,8 @@ struct World {
     /// Whether the flight is recorded, and the depth items for the recording.
     recording: bool,
     recorded: Vec<Item>,
+    /// Whether the replay tape is written (depth maps are then kept until they are used).
+    taping: bool,
 }
 
 impl World {
@@ -204,6 +221,7 @@ impl World {
             faults_on: Vec::new(),
             recording: opts.record.is_some(),
             recorded: Vec::new(),
+            taping: opts.record_frames,
         }
     }
 }
@@ -326,7 +344,22 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         write_arena(d, &opts.arena)?;
     }
     let recorder = opts.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
-    let mut out = Outputs::new(progress, log, None).with_recorder(recorder);
+    let tape = match (&opts.run_dir, opts.record_frames) {
+        (Some(d), true) => Some(Tape::start(d)?),
+        (None, true) => anyhow::bail!("--record-frames needs a run folder"),
+        (_, false) => None,
+    };
+    let mut out = Outputs::new(progress, log, None).with_recorder(recorder).with_tape(tape);
+    out.tape(Line::Start(tape::Header {
+        version: env!("CARGO_PKG_VERSION").into(),
+        mode: "lockstep".into(),
+        start_s: sup.start_s(),
+        intrinsics: opts.intrinsics.clone(),
+        avoidance: opts.avoidance,
+        autostart: sup.params().autostart,
+        max_time_s: opts.max_time_s,
+        depth_expected: sup.params().depth_expected,
+    }));
     out.record(Item::Camera { intrinsics: opts.intrinsics.clone(), mount: cfg.camera.mount() });
     out.record(Item::Scene(super::sketch(&opts.arena)));
     let origin = opts.arena.takeoff.position_m;
@@ -366,7 +399,9 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             world.ls.px4.pilot_takeover();
         }
         world.inject(&mut camera, t, since_takeoff);
-        if let Some(o) = sup.tick(t, &observe(&world, &st)) {
+        let seen = observe(&world, &st);
+        out.tape(Line::Tick { t, seen });
+        if let Some(o) = sup.tick(t, &seen) {
             world.outbox.push_back((t + opts.processing_latency_s, o));
         }
         out.notes(sup.take_notes())?;
@@ -402,8 +437,8 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             (output, next)
         } else {
             let output = pool.install(|| step(&mut world, &mut frame, &mut perception, &camera));
-            if let Some((_, o, _)) = &output {
-                world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
+            if let Some(s) = &output {
+                world.outbox.push_back((t + opts.processing_latency_s, s.output.clone()));
             }
             fly_frame(&mut world, t, period, since_takeoff);
             let mut next = CaptureJob::of(&world.ls.px4.vehicle, t + period, frame.sequence + 1).expose(&mut camera);
@@ -412,18 +447,23 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
             pool.install(|| draw.apply(&camera, &mut next));
             (output, next)
         };
-        if let Some((mut row, o, detections)) = output {
+        if let Some(Stepped { mut row, output: o, detections, depth }) = output {
             if overlap {
                 world.outbox.push_back((t + opts.processing_latency_s, o.clone()));
             }
+            out.tape_step(TapeStep {
+                t,
+                frame: sequence,
+                vehicle: reported.0,
+                tilt: reported.1,
+                gray: read.then_some((&frame.canvas.luma[..], width, height)),
+                detections: &detections,
+                depth,
+                row: &row,
+            });
             // The row's vehicle state and truth are those at the end of the frame.
-            let v = &world.ls.px4.vehicle;
-            row.truth = Some([v.body.position.x, v.body.position.y, v.body.position.z, v.euler().2]);
-            let (vel, rates) = (v.body.velocity, v.body.rates);
-            // Yaw rate from the body rates (ZYX Euler: psi' = (q sin(phi) + r cos(phi)) / cos(theta)).
-            let (roll, pitch, _) = v.euler();
-            let yaw_rate = (rates.y * roll.sin() + rates.z * roll.cos()) / pitch.cos();
-            row.truth_velocity = Some([vel.x, vel.y, vel.z, yaw_rate]);
+            let (pose, velocity) = super::truth_of(&world.ls.px4.vehicle);
+            (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
             row.measured = Some(control::measured(&world.link));
             let vs = world.link.vehicle_state();
             (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
@@ -455,6 +495,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         }
     }
     out.finish_recording(world.ls.now_s())?;
+    out.finish_tape(world.ls.now_s())?;
     summarize(opts, &world, &sup, &st, wall, &mut out)
 }
 
@@ -485,7 +526,7 @@ fn perceive(
     st: &mut LoopState,
     mut frame: Developing,
     ctx: &Step,
-) -> Option<(crate::runlog::Row, MissionOutput, Vec<vision::detect::Detection>)> {
+) -> Option<Stepped> {
     let t = ctx.t;
     if !ctx.delivered {
         return None;
@@ -501,12 +542,14 @@ fn perceive(
         let gate = perception.gate_region(cam.width as usize, cam.height as usize);
         match world.obstacles.report_toward(&map, t, gate) {
             Ok(report) => {
-                world.pending_depth.push((t + world.depth_latency_s, report));
+                let map = Arc::new(map);
+                let taped = world.taping.then(|| (frame.frame.sequence, t, Arc::clone(&map)));
+                world.pending_depth.push(PendingDepth { at: t + world.depth_latency_s, report, map: taped });
                 if world.recording {
                     world.recorded.push(Item::Depth {
                         t,
                         frame: frame.frame.sequence,
-                        map: Arc::new(map),
+                        map,
                         params: world.obstacles.mask,
                         gate,
                         centroid: report.analysis.centroid_px,
@@ -522,19 +565,30 @@ fn perceive(
             }
         }
     }
-    let ready = world.pending_depth.iter().rposition(|(at, _)| *at <= t + 1e-9);
-    let obstacle = ready.map(|i| {
-        let r = world.pending_depth[i].1;
-        world.pending_depth.drain(..=i);
-        st.last_depth_s = Some(t);
-        r
-    });
+    let ready = world.pending_depth.iter().rposition(|p| p.at <= t + 1e-9);
+    let (obstacle, depth) = match ready {
+        Some(i) => {
+            let p = world.pending_depth.drain(..=i).next_back()?;
+            st.last_depth_s = Some(t);
+            (Some(p.report), p.map)
+        }
+        None => (None, None),
+    };
     let t0 = Instant::now();
     let view: Option<&mut dyn GrayFrame> = ctx.read.then_some(&mut frame);
     let step = control::step(sup, perception, t, view, ctx.reported, obstacle.as_ref());
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
-    Some((row, step.output, step.detections))
+    Some(Stepped { row, output: step.output, detections: step.detections, depth })
+}
+
+/// What a control step in lockstep gives back.
+struct Stepped {
+    row: crate::runlog::Row,
+    output: MissionOutput,
+    detections: Vec<vision::detect::Detection>,
+    /// The depth map it decided with, for the replay tape.
+    depth: Option<TapedDepth>,
 }
 
 /// What a broken network gives: NaN, +inf and -inf scattered through the map.

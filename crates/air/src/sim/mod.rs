@@ -19,6 +19,16 @@ pub mod px4;
 
 use crate::recording::SceneSketch;
 
+/// A simulated vehicle's true pose (x, y, z, yaw; world NED, m and rad) and velocity (NED,
+/// m/s, and yaw rate, rad/s), as telemetry rows carry them.
+pub fn truth_of(v: &sim::vehicle::Vehicle) -> ([f64; 4], [f64; 4]) {
+    let (roll, pitch, yaw) = v.euler();
+    let (p, vel, rates) = (v.body.position, v.body.velocity, v.body.rates);
+    // Yaw rate from the body rates (ZYX Euler: psi' = (q sin(phi) + r cos(phi)) / cos(theta)).
+    let yaw_rate = (rates.y * roll.sin() + rates.z * roll.cos()) / pitch.cos();
+    ([p.x, p.y, p.z, yaw], [vel.x, vel.y, vel.z, yaw_rate])
+}
+
 /// The arena as the recording's 3D view draws it: room, gate frames, tags, cylinders.
 pub fn sketch(arena: &sim::arena::Arena) -> SceneSketch {
     let r = &arena.room;

@@ -33,6 +33,8 @@ pub struct TruePose {
 struct Shared {
     crashed: AtomicBool,
     pose: Mutex<Option<TruePose>>,
+    /// The true pose and velocity as telemetry rows carry them ([`super::truth_of`]).
+    state: Mutex<Option<([f64; 4], [f64; 4])>>,
     record: Mutex<Option<Truth>>,
 }
 
@@ -76,6 +78,7 @@ impl SimPx4 {
                 let (roll, pitch, yaw) = v.euler();
                 *lock(&sh.pose) =
                     Some(TruePose { position: v.body.position, rpy: [roll, pitch, yaw], rates: v.body.rates });
+                *lock(&sh.state) = Some(super::truth_of(v));
                 if v.crashed {
                     sh.crashed.store(true, Ordering::Relaxed);
                 }
@@ -132,6 +135,10 @@ fn inject(p: &mut sim::px4::Px4Sim, f: &LiveFaults, wind_mean: Vector3<f64>, gus
 impl TruthProbe for SimPx4 {
     fn crashed(&self) -> bool {
         self.shared.crashed.load(Ordering::Relaxed)
+    }
+
+    fn state(&self) -> Option<([f64; 4], [f64; 4])> {
+        *lock(&self.shared.state)
     }
 
     fn take_events(&self) -> Vec<(f64, String)> {

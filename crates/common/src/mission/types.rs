@@ -149,7 +149,7 @@ impl Default for MissionParams {
 }
 
 /// The vehicle as the autopilot reports it.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct VehicleState {
     pub armed: bool,
     /// PX4 is in OFFBOARD mode.
