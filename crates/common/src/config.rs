@@ -373,6 +373,9 @@ impl Config {
         c.range(m.avoid_beyond_tag_m, 0.0, 50.0, "mission.avoid_beyond_tag_m", "m")?;
         c.range(m.search_centre_xg, 0.0, 2.0, "mission.search_centre_xg", "(normalized)")?;
         c.range(m.motion_in_view_rad, 0.0, std::f64::consts::FRAC_PI_2, "mission.motion_in_view_rad", "rad")?;
+        c.range(m.blind_side_band, 0.0, 0.5, "mission.blind_side_band", "of the width")?;
+        c.range(m.blind_side_m, 0.0, 20.0, "mission.blind_side_m", "m")?;
+        c.range(m.search_relocate_m, 0.0, 5.0, "mission.search_relocate_m", "m")?;
         c.that(!m.gates.is_empty(), "mission.gates", "is empty", "add at least one [[mission.gates]] table")?;
         let mut seen = std::collections::BTreeSet::new();
         for (i, g) in m.gates.iter().enumerate() {

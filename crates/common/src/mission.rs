@@ -14,7 +14,7 @@
 //! frame's tag observations and the newest obstacle report; it returns a setpoint and the
 //! requests it wants the vehicle link to send.
 
-use crate::avoidance::{AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams};
+use crate::avoidance::{AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, ObstacleReport};
 use crate::frames::BodyVelocitySetpoint;
 use crate::ibvs::{ConvergenceMonitor, IbvsController, IbvsError, IbvsParams};
 
@@ -42,7 +42,35 @@ pub struct Mission {
     /// the vehicle through the gate: landing in the opening would put it on the gate's
     /// panel.
     land_after_pass: Option<Outcome>,
+    /// Obstacles last seen at an edge of the depth map, dead-reckoned (at most one a side).
+    blind_sides: Vec<BlindSide>,
+    /// The last step's setpoint (what the vehicle flies until the next).
+    last_setpoint: Option<BodyVelocitySetpoint>,
 }
+
+/// An obstacle last seen at the left or right edge of the depth map: as the vehicle flies
+/// on it passes beside it, out of the camera's (and the network's) view, where a servo
+/// sliding sideways would meet it. Its bearing and the distance still to fly are
+/// dead-reckoned from the setpoints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct BlindSide {
+    /// Bearing from the camera's axis, rad (negative: left), as last seen, less the turns since.
+    bearing_rad: f64,
+    /// Forward flight still needed before it is behind, m.
+    forward_left_m: f64,
+    seen_s: f64,
+}
+
+/// Horizontal field of view the edge bearing is estimated with, rad (a D435i's 69°; only
+/// the side and "behind" need it).
+const BLIND_SIDE_HFOV_RAD: f64 = 1.2;
+/// Set pixels (share of the analysed map) that count as a sighting at the edge.
+const BLIND_SIDE_MIN_WHITE: f64 = 0.01;
+/// A blind side is forgotten after this long whatever was flown, s (a servo that barely
+/// moves forward must not be held off its lateral error for ever).
+const BLIND_SIDE_MAX_S: f64 = 10.0;
+/// Past this bearing an obstacle is behind the vehicle, rad.
+const BLIND_SIDE_BEHIND_RAD: f64 = 2.0;
 
 impl Mission {
     /// Builds the mission. Fails only if a gate's goal is degenerate (checked config never is).
@@ -66,6 +94,8 @@ impl Mission {
             pending: MissionOutput::default(),
             last_xg: None,
             land_after_pass: None,
+            blind_sides: Vec::new(),
+            last_setpoint: None,
         })
     }
 
@@ -224,6 +254,7 @@ impl Mission {
         let dt = self.last_step_s.map_or(0.0, |t| (now_s - t).max(0.0));
         self.last_step_s = Some(now_s);
         let v = input.vehicle;
+        self.watch_blind_sides(now_s, dt, input.obstacle);
 
         if self.state.is_flying_offboard() && !v.offboard {
             self.avoidance.reset();
@@ -281,7 +312,50 @@ impl Mission {
         };
         let mut out = std::mem::take(&mut self.pending);
         out.setpoint = setpoint;
+        self.last_setpoint = setpoint;
         out
+    }
+
+    /// Moves the blind sides by the last setpoint, forgets those behind, and notes an
+    /// obstacle now seen at an edge of the depth map.
+    fn watch_blind_sides(&mut self, now_s: f64, dt: f64, obstacle: Option<&ObstacleReport>) {
+        let sp = self.last_setpoint.unwrap_or(BodyVelocitySetpoint::HOLD);
+        for b in &mut self.blind_sides {
+            b.forward_left_m -= sp.forward_m_s.max(0.0) * dt;
+            b.bearing_rad -= sp.yaw_rate_rad_s * dt;
+        }
+        self.blind_sides.retain(|b| {
+            b.forward_left_m > 0.0 && b.bearing_rad.abs() < BLIND_SIDE_BEHIND_RAD && now_s - b.seen_s < BLIND_SIDE_MAX_S
+        });
+        let (band, distance) = (self.params.blind_side_band, self.params.blind_side_m);
+        let Some(a) = obstacle.filter(|_| self.avoidance_enabled && band > 0.0 && distance > 0.0).map(|r| &r.analysis)
+        else {
+            return;
+        };
+        let Some((u, _)) = a.centroid_px.filter(|_| a.width > 0 && a.white_fraction >= BLIND_SIDE_MIN_WHITE) else {
+            return;
+        };
+        let f = u / a.width as f64;
+        if f >= band && f <= 1.0 - band {
+            return;
+        }
+        let b = BlindSide { bearing_rad: (f - 0.5) * BLIND_SIDE_HFOV_RAD, forward_left_m: distance, seen_s: now_s };
+        let left = b.bearing_rad < 0.0;
+        match self.blind_sides.iter_mut().find(|o| (o.bearing_rad < 0.0) == left) {
+            Some(old) => *old = b,
+            None => {
+                let side = if left { "left" } else { "right" };
+                self.event(now_s, format!("obstacle at the {side} edge: no sliding {side} for {distance:.1} m"));
+                self.blind_sides.push(b);
+            }
+        }
+    }
+
+    /// Keeps a servo setpoint from sliding toward an obstacle beside the vehicle.
+    fn guard_blind_sides(&self, sp: &mut BodyVelocitySetpoint) {
+        for b in &self.blind_sides {
+            sp.right_m_s = if b.bearing_rad < 0.0 { sp.right_m_s.max(0.0) } else { sp.right_m_s.min(0.0) };
+        }
     }
 }
 

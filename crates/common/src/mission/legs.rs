@@ -1,7 +1,7 @@
 //! The legs of the switching law: take off, search, track (with avoidance first), avoid,
 //! pass a gate.
 
-use crate::avoidance::{AvoidanceCommand, Manoeuvre};
+use crate::avoidance::{AvoidanceCommand, Manoeuvre, ObstacleSide};
 use crate::frames::BodyVelocitySetpoint;
 
 use super::*;
@@ -85,20 +85,41 @@ impl Mission {
             SearchPhase::Hinted(SearchHint::Down) => {
                 (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
             }
-            SearchPhase::Hinted(SearchHint::Unknown) | SearchPhase::FullTurn => {
+            SearchPhase::Hinted(SearchHint::Unknown) | SearchPhase::FullTurn | SearchPhase::SecondTurn => {
                 // Keep turning the way the hint pointed, so the full turn continues it.
                 let dir = if self.params.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
                 (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
             }
+            SearchPhase::Relocate => {
+                // The camera looks where the leg goes; anything the depth network decides
+                // on ends it where it is.
+                let blocked = input.obstacle.is_some_and(|r| r.side != ObstacleSide::Clear);
+                let sp = BodyVelocitySetpoint { forward_m_s: p.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD };
+                let step = if blocked { f64::INFINITY } else { p.pass_speed_m_s * dt };
+                (if blocked { BodyVelocitySetpoint::HOLD } else { sp }, step, p.search_relocate_m)
+            }
         };
         let progress = progress + step;
         if progress >= limit {
-            if phase == SearchPhase::FullTurn {
-                let reason = format!("tag {} not found after a full turn", self.params.gates[gate].tag_id);
-                self.failsafe(now_s, &reason);
-                return BodyVelocitySetpoint::HOLD;
-            }
-            self.transition(now_s, MissionState::Search { gate, phase: SearchPhase::FullTurn, since_s, progress: 0.0 });
+            let tag = self.params.gates[gate].tag_id;
+            let next = match phase {
+                SearchPhase::Hinted(_) => SearchPhase::FullTurn,
+                SearchPhase::FullTurn if self.params.search_relocate_m > 0.0 => {
+                    let m = self.params.search_relocate_m;
+                    self.event(
+                        now_s,
+                        format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"),
+                    );
+                    SearchPhase::Relocate
+                }
+                SearchPhase::Relocate => SearchPhase::SecondTurn,
+                SearchPhase::FullTurn | SearchPhase::SecondTurn => {
+                    let turns = if phase == SearchPhase::SecondTurn { "two full turns" } else { "a full turn" };
+                    self.failsafe(now_s, &format!("tag {tag} not found after {turns}"));
+                    return BodyVelocitySetpoint::HOLD;
+                }
+            };
+            self.transition(now_s, MissionState::Search { gate, phase: next, since_s, progress: 0.0 });
         } else {
             self.state = MissionState::Search { gate, phase, since_s, progress };
         }
@@ -155,6 +176,7 @@ impl Mission {
             // Keep the motion where the depth network looks.
             let lateral = self.params.motion_in_view_rad.tan() * sp.forward_m_s.max(0.0);
             sp.right_m_s = sp.right_m_s.clamp(-lateral, lateral);
+            self.guard_blind_sides(&mut sp);
         }
         sp
     }

@@ -154,7 +154,8 @@ fn search_turns_toward_the_hint_then_a_full_turn_then_fails_safe() {
     let mut rows = to_search();
     // Right hint at 0.4 rad/s: pi/2 takes 3.93 s, then the full turn 15.7 s.
     rows.push((3.0, step(FLY, 1.0, View::Nothing), "search"));
-    let (m, outs) = run(mission_with(params(), true), &rows);
+    let p = MissionParams { search_relocate_m: 0.0, ..params() };
+    let (m, outs) = run(mission_with(p, true), &rows);
     assert!(outs.last().and_then(|o| o.setpoint).expect("sp").yaw_rate_rad_s > 0.0, "turns right");
     let mut rows2 = vec![];
     let mut t = 3.0;
@@ -489,4 +490,127 @@ fn with_avoidance_far_servoing_moves_where_the_camera_looks() {
     assert!(a.right_m_s.abs() <= cone.tan() * a.forward_m_s + 1e-12, "inside the view: {a:?}");
     assert!(b.right_m_s.abs() > cone.tan() * b.forward_m_s, "IBVS alone slides freely: {b:?}");
     assert_eq!((a.forward_m_s, a.yaw_rate_rad_s), (b.forward_m_s, b.yaw_rate_rad_s));
+}
+
+/// A depth result with its mask centroid at `u_frac` of a 256-wide map.
+fn edge_report(t: f64, u_frac: f64) -> ObstacleReport {
+    let analysis = MaskAnalysis {
+        white_fraction: 0.05,
+        centroid_px: Some((u_frac * 256.0, 100.0)),
+        thirds: [1.0, 0.0, 0.0],
+        width: 256,
+        height: 256,
+    };
+    ObstacleReport { frame_time_s: t, side: ObstacleSide::Clear, analysis }
+}
+
+/// Tracks a tag at the left edge (the servo slides sideways) from t = 2.1, with an
+/// obstacle report at `u_frac` at t = 2.1 (none: no report), stepping every 0.1 s until
+/// `until`; the lateral setpoints.
+fn slide_with_edge_obstacle(u_frac: Option<f64>, until: f64) -> Vec<(f64, f64)> {
+    let p = MissionParams { search_centre_xg: 0.0, ..params() };
+    let (mut m, _) = run(mission_with(p, true), &to_search());
+    let tags = View::AtLeftEdge(0).tags();
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let mut out = Vec::new();
+    let mut t = 2.1;
+    while t <= until + 1e-9 {
+        let report = u_frac.filter(|_| (t - 2.1).abs() < 1e-9).map(|u| edge_report(t, u));
+        let o = m.step(t, &StepInput { vehicle, tags: &tags, obstacle: report.as_ref() });
+        assert_eq!(m.state().name(), "track", "t={t}");
+        out.push((t, o.setpoint.expect("servo").right_m_s));
+        t += 0.1;
+    }
+    out
+}
+
+#[test]
+fn an_obstacle_last_seen_at_an_edge_stops_the_servo_sliding_toward_it_until_flown_past() {
+    let free = slide_with_edge_obstacle(None, 2.5);
+    let slide = free[1].1;
+    assert!(slide.abs() > 0.01, "the servo slides sideways: {free:?}");
+    // Seen at the edge the servo slides toward (the tag's side: left): no sliding there.
+    let toward = if slide < 0.0 { 0.02 } else { 0.98 };
+    let guarded = slide_with_edge_obstacle(Some(toward), 2.5);
+    assert!(guarded.iter().all(|(_, r)| r.abs() < 1e-12), "{guarded:?}");
+    // Seen at the other edge: the slide is the servo's own.
+    let other = slide_with_edge_obstacle(Some(1.0 - toward), 2.5);
+    assert_eq!(other, free);
+    // In the middle of the map it is the depth decision's business, not this rule's.
+    assert_eq!(slide_with_edge_obstacle(Some(0.5), 2.5), free);
+    // Once the vehicle has flown blind_side_m forward (or at the latest 10 s on) the
+    // obstacle is behind it, and the servo slides again.
+    let long = slide_with_edge_obstacle(Some(toward), 14.0);
+    let (t_free, _) = long.iter().find(|(_, r)| r.abs() > 1e-6).copied().expect("the guard ends");
+    assert!(t_free > 2.5 && t_free <= 12.2, "guard ended at {t_free}: {long:?}");
+}
+
+#[test]
+fn the_blind_side_rule_is_off_without_avoidance_or_with_a_zero_band() {
+    let p = MissionParams { search_centre_xg: 0.0, blind_side_band: 0.0, ..params() };
+    let (mut m, _) = run(mission_with(p, true), &to_search());
+    let tags = View::AtLeftEdge(0).tags();
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let r = edge_report(2.1, 0.02);
+    let a = m.step(2.1, &StepInput { vehicle, tags: &tags, obstacle: Some(&r) });
+    let b = m.step(2.2, &StepInput { vehicle, tags: &tags, obstacle: None });
+    let free = slide_with_edge_obstacle(None, 2.2);
+    assert_eq!(a.setpoint.map(|s| s.right_m_s), Some(free[0].1));
+    assert_eq!(b.setpoint.map(|s| s.right_m_s), Some(free[1].1));
+    assert!(a.events.iter().all(|e| !e.message.contains("edge")), "{:?}", a.events);
+}
+
+/// Steps a mission every 0.1 s from `t` to `until` with nothing in view (and `obstacle`
+/// reported at every step); the time reached and the outputs.
+fn search_blind(m: &mut Mission, mut t: f64, until: f64, obstacle: Option<ObstacleSide>) -> (f64, Vec<MissionOutput>) {
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let mut outs = vec![];
+    while t < until - 1e-9 {
+        t += 0.1;
+        let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() });
+        outs.push(m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }));
+    }
+    (t, outs)
+}
+
+fn phase(m: &Mission) -> Option<SearchPhase> {
+    match m.state() {
+        MissionState::Search { phase, .. } => Some(*phase),
+        _ => None,
+    }
+}
+
+#[test]
+fn a_search_that_fails_moves_toward_the_hint_for_another_view_and_turns_again() {
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    // Hinted quarter turn (3.9 s) and the full turn (15.7 s): then the relocation leg.
+    let (t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate), "{:?}", m.state());
+    let (t, outs) = search_blind(&mut m, t, t + 0.5, None);
+    let sp = outs.last().and_then(|o| o.setpoint).expect("sp");
+    assert!(sp.forward_m_s > 0.0 && sp.yaw_rate_rad_s == 0.0 && sp.right_m_s == 0.0, "straight ahead: {sp:?}");
+    // 0.8 m at 0.5 m/s: 1.6 s, then the second full turn.
+    let (t, _) = search_blind(&mut m, t, t + 1.3, None);
+    assert_eq!(phase(&m), Some(SearchPhase::SecondTurn), "{:?}", m.state());
+    let (t, outs) = search_blind(&mut m, t, t + 0.3, None);
+    assert!(outs.last().and_then(|o| o.setpoint).expect("sp").yaw_rate_rad_s > 0.0, "turns the hint's way");
+    let (_, _) = search_blind(&mut m, t, t + 16.0, None);
+    assert!(
+        matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r.contains("two full turns")),
+        "{:?}",
+        m.state()
+    );
+}
+
+#[test]
+fn the_relocation_leg_stops_at_an_obstacle_and_a_tag_seen_on_the_second_turn_is_tracked() {
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    let (t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate));
+    let (t, outs) = search_blind(&mut m, t, t + 0.1, Some(ObstacleSide::Center));
+    assert_eq!(outs.last().and_then(|o| o.setpoint), Some(BodyVelocitySetpoint::HOLD), "no flying into it");
+    assert_eq!(phase(&m), Some(SearchPhase::SecondTurn), "{:?}", m.state());
+    let rows = [(t + 0.1, step(FLY, 1.0, View::FarLeft(0)), "track")];
+    let (m, _) = run(m, &rows);
+    assert!(matches!(m.state(), MissionState::Track { gate: 0, .. }));
 }

@@ -119,6 +119,18 @@ pub struct MissionParams {
     /// horizontal motion stays within this angle of the camera's axis, radians, so that the
     /// depth network sees where the vehicle goes (π/2 leaves the servo's motion alone).
     pub motion_in_view_rad: f64,
+    /// With avoidance on, an obstacle whose mask centroid was last seen within this
+    /// fraction of the depth map's width from its left or right edge is taken to be still
+    /// beside the vehicle, out of view: far servoing does not slide toward that side until
+    /// the vehicle has flown `blind_side_m` forward (0 turns the rule off).
+    pub blind_side_band: f64,
+    /// How far forward the vehicle flies before an obstacle seen at the edge is behind it,
+    /// metres.
+    pub blind_side_m: f64,
+    /// After a full turn that did not find the tag, fly this far forward (the turn ends
+    /// facing the hinted side; the leg stops early at an obstacle ahead) and turn once more
+    /// before giving up, metres (0: give up after one full turn).
+    pub search_relocate_m: f64,
     #[serde(default)]
     pub failsafe: FailsafeAction,
     /// The gates, in order.
@@ -142,6 +154,9 @@ impl Default for MissionParams {
             avoid_beyond_tag_m: 1.6,
             search_centre_xg: 0.15,
             motion_in_view_rad: 0.35,
+            blind_side_band: 0.2,
+            blind_side_m: 1.5,
+            search_relocate_m: 0.8,
             failsafe: FailsafeAction::Land,
             gates: Vec::new(),
         }
@@ -194,8 +209,15 @@ pub enum OperatorCommand {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum SearchPhase {
+    /// Turning (or climbing, descending) toward the plan's hint.
     Hinted(SearchHint),
+    /// A full turn in place (continuing the hinted turn, so it ends facing the hint).
     FullTurn,
+    /// Flying `search_relocate_m` forward, toward the hinted side, for another view (an
+    /// obstacle can hide the tag from where the first turn stood).
+    Relocate,
+    /// The full turn again, from there.
+    SecondTurn,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
