@@ -198,7 +198,8 @@ pub struct RecordArgs {
     pub record_image_shrink: usize,
     /// Keep what `air replay` needs in RUN_DIR/replay/: every frame the detector read, full
     /// resolution and lossless (PNG), each depth map a decision used (.npy), and the
-    /// supervisor's inputs (tape.jsonl). About 10 MB per second of flight at 30 Hz.
+    /// supervisor's inputs (tape.jsonl). In `air sim`: 12 MB per second of flight (30 frames
+    /// and about 28 depth maps a second), 3.7 MB/s in lockstep (10 Hz depth).
     #[arg(long)]
     pub record_frames: bool,
 }
