@@ -316,6 +316,13 @@ fn replay(a: &air::cli::ReplayArgs) -> Result<ExitCode> {
             format!("{} decisions differ{first}", report.differences.len())
         }
     );
+    match report.lines_lost {
+        Some(0) => {}
+        Some(n) => println!(
+            "warning: the flight's tape lost {n} lines while its disk was behind; the comparison is incomplete"
+        ),
+        None => println!("warning: the tape has no end line (the flight was cut short); replayed what it holds"),
+    }
     Ok(if a.fail_on_difference && !report.differences.is_empty() { ExitCode::FAILURE } else { ExitCode::SUCCESS })
 }
 

@@ -70,12 +70,13 @@ impl<'a> Outputs<'a> {
         let Some(tape) = self.tape.take() else { return Ok(()) };
         let text = match tape.finish() {
             Ok(s) => format!(
-                "replay tape: {} lines, {} frames, {} depth maps, {:.1} MB; {} frames dropped while the disk was behind",
+                "replay tape: {} lines, {} frames, {} depth maps, {:.1} MB; {} frames and {} lines dropped while the disk was behind",
                 s.lines,
                 s.images,
                 s.depth_maps,
                 s.bytes as f64 / 1e6,
-                s.images_dropped
+                s.images_dropped,
+                s.lines_dropped
             ),
             Err(e) => format!("replay tape: cut short: {e:#}"),
         };

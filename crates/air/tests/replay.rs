@@ -63,6 +63,7 @@ fn a_lockstep_flight_replays_without_differences_and_a_changed_threshold_shows()
     assert!(text.contains("no decision differs"), "{text}");
     assert!(changed_frames(&text).is_empty(), "{text}");
     assert!(text.contains(" 0 images missing"), "{text}");
+    assert!(!text.contains("warning"), "a whole tape, nothing lost: {text}");
 
     // A lower threshold puts more of every map in the mask: the avoidance decisions change.
     let config = with_threshold(&flight, 300.0);

@@ -57,6 +57,9 @@ pub struct ReplayReport {
     /// Steps whose detections differ from the recorded ones (same ids and corners within
     /// 1e-6 px count as equal).
     pub detections_changed: u64,
+    /// Lines the flight's tape dropped while its disk was behind (then the comparison is
+    /// incomplete); `None` when the tape has no end line (the flight was cut short).
+    pub lines_lost: Option<u64>,
     pub differences: Vec<Difference>,
 }
 
@@ -84,6 +87,7 @@ pub fn replay(run_dir: &Path, config: &Config, mut on_difference: impl FnMut(&Di
         let at = || format!("{}:{}", dir.join(tape::FILE).display(), k + 1);
         match line {
             Line::Start(_) => bail!("{}: a second start line", at()),
+            Line::End { lines_dropped } => report.lines_lost = Some(*lines_dropped),
             Line::Command { t, command, heard } => {
                 let cmd =
                     tape::command_of(command).with_context(|| format!("{}: unknown command {command:?}", at()))?;

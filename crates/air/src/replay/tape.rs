@@ -8,15 +8,17 @@
 //!                                     (float32, rows x columns: numpy.load reads it)
 //! ```
 //!
-//! The tape is written on a thread of its own: lines are never dropped; an image is
-//! dropped (and counted, and its line says so) while more than [`IMAGES_IN_FLIGHT`] wait,
-//! so a slow disk never stalls control. Replay then uses the detections the line recorded.
+//! The tape is written on a thread of its own behind a bounded queue, so a slow disk never
+//! stalls control: an image is dropped (and counted, and its line says so) while more than
+//! [`IMAGES_IN_FLIGHT`] wait, and replay then uses the detections the line recorded; a
+//! line is dropped only when [`QUEUE`] items wait (the disk stalled for minutes), and the
+//! tape's last line says how many were, so replay can say its comparison is incomplete.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 use anyhow::{Context, Result, bail};
@@ -35,6 +37,8 @@ pub const DIR: &str = "replay";
 pub const FILE: &str = "tape.jsonl";
 /// Images waiting to be written at most; more are dropped.
 pub const IMAGES_IN_FLIGHT: usize = 32;
+/// Items waiting to be written at most (about nine minutes of lines at 30 Hz).
+pub const QUEUE: usize = 65_536;
 
 /// One line of the tape.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,6 +57,8 @@ pub enum Line {
     Depth { frame: u64, t: f64, file: String },
     /// One control step.
     Frame(FrameLine),
+    /// The last line: how many lines (and depth maps) the queue dropped.
+    End { lines_dropped: u64 },
 }
 
 /// How the supervisor was set up (its `[runtime]` limits come from the config).
@@ -230,6 +236,7 @@ enum Job {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct TapeStats {
     pub lines: u64,
+    pub lines_dropped: u64,
     pub images: u64,
     pub images_dropped: u64,
     pub depth_maps: u64,
@@ -238,9 +245,10 @@ pub struct TapeStats {
 
 /// The tape's sending end: never blocks.
 pub struct Tape {
-    tx: Option<Sender<Job>>,
+    tx: Option<SyncSender<Job>>,
     images_queued: Arc<AtomicUsize>,
     images_dropped: u64,
+    lines_dropped: u64,
     thread: Option<JoinHandle<Result<TapeStats>>>,
 }
 
@@ -258,54 +266,71 @@ impl Tape {
         }
         let path = dir.join(FILE);
         let file = std::fs::File::create(&path).with_context(|| format!("cannot write {}", path.display()))?;
-        let (tx, rx) = channel();
+        let (tx, rx) = sync_channel(QUEUE);
         let images_queued = Arc::new(AtomicUsize::new(0));
         let queued = Arc::clone(&images_queued);
         let thread = std::thread::Builder::new()
             .name("tape".into())
             .spawn(move || write_all(&dir, BufWriter::new(file), &rx, &queued))
             .context("cannot start the tape thread")?;
-        Ok(Tape { tx: Some(tx), images_queued, images_dropped: 0, thread: Some(thread) })
+        Ok(Tape { tx: Some(tx), images_queued, images_dropped: 0, lines_dropped: 0, thread: Some(thread) })
+    }
+
+    /// Hands a job over without waiting; false (and counted) when the queue is full.
+    fn offer(&mut self, job: Job) -> bool {
+        let Some(tx) = &self.tx else { return false };
+        match tx.try_send(job) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.lines_dropped += 1;
+                false
+            }
+        }
     }
 
     /// Hands a line over.
     pub fn line(&mut self, line: Line) {
-        if let Some(tx) = &self.tx {
-            let _ = tx.send(Job::Line(Box::new(line)));
-        }
+        self.offer(Job::Line(Box::new(line)));
     }
 
     /// Hands frame `seq`'s grey image over; its name, or `None` when dropped.
     pub fn gray(&mut self, seq: u64, width: usize, height: usize, pixels: Vec<u8>) -> Option<String> {
-        let tx = self.tx.as_ref()?;
+        self.tx.as_ref()?;
         if self.images_queued.load(Ordering::Acquire) >= IMAGES_IN_FLIGHT {
             self.images_dropped += 1;
             return None;
         }
         self.images_queued.fetch_add(1, Ordering::AcqRel);
         let name = image_name(seq);
-        tx.send(Job::Gray { name: name.clone(), width, height, pixels }).ok()?;
+        let queued = self.tx.as_ref().map(|tx| tx.try_send(Job::Gray { name: name.clone(), width, height, pixels }));
+        if !matches!(queued, Some(Ok(()))) {
+            self.images_queued.fetch_sub(1, Ordering::AcqRel);
+            self.images_dropped += 1;
+            return None;
+        }
         Some(name)
     }
 
-    /// Hands frame `seq`'s depth map over (never dropped: maps are few); its name.
+    /// Hands frame `seq`'s depth map over; its name (dropped, and counted with the lines,
+    /// only when the queue is full).
     pub fn depth(&mut self, seq: u64, map: Arc<DepthMap>) -> String {
         let name = depth_name(seq);
-        if let Some(tx) = &self.tx {
-            let _ = tx.send(Job::Depth { name: name.clone(), map });
-        }
+        self.offer(Job::Depth { name: name.clone(), map });
         name
     }
 
     /// Writes what is queued and says what the tape holds.
     pub fn finish(mut self) -> Result<TapeStats> {
-        self.tx = None;
+        // The flight is over: the last line may wait for room.
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(Job::Line(Box::new(Line::End { lines_dropped: self.lines_dropped })));
+        }
         let mut stats = match self.thread.take().map(JoinHandle::join) {
             Some(Ok(r)) => r?,
             Some(Err(_)) => bail!("the tape thread panicked; the replay tape may be cut short"),
             None => TapeStats::default(),
         };
-        stats.images_dropped = self.images_dropped;
+        (stats.images_dropped, stats.lines_dropped) = (self.images_dropped, self.lines_dropped);
         Ok(stats)
     }
 }
