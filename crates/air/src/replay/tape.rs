@@ -531,8 +531,8 @@ mod tests {
     #[test]
     fn npy_refuses_other_types_with_the_reason() {
         let mut bytes = npy_f32(&DepthMap { width: 1, height: 1, data: vec![1.0] });
-        let text = String::from_utf8_lossy(&bytes).replace("<f4", "<f8").into_bytes();
-        bytes = text;
+        let at = bytes.windows(3).position(|w| w == b"<f4").expect("descr in the header");
+        bytes[at + 2] = b'8';
         let e = parse_npy(&bytes).expect_err("f8 refused");
         assert!(e.to_string().contains("<f4"), "{e}");
         assert!(parse_npy(b"not numpy").is_err());
