@@ -46,6 +46,17 @@ pub struct Mission {
     blind_sides: Vec<BlindSide>,
     /// The last step's setpoint (what the vehicle flies until the next).
     last_setpoint: Option<BodyVelocitySetpoint>,
+    /// The search's relocation leg in progress (`SearchPhase::Relocate`).
+    relocation: RelocationLeg,
+}
+
+/// A relocation leg: when it began, and whether a depth map captured since then has
+/// decided nothing ahead (with avoidance on, the leg flies only then: a map from before a
+/// turn judged another direction).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct RelocationLeg {
+    since_s: f64,
+    clear_ahead: bool,
 }
 
 /// An obstacle last seen at the left or right edge of the depth map: as the vehicle flies
@@ -96,6 +107,7 @@ impl Mission {
             land_after_pass: None,
             blind_sides: Vec::new(),
             last_setpoint: None,
+            relocation: RelocationLeg::default(),
         })
     }
 

@@ -1,7 +1,7 @@
 //! The legs of the switching law: take off, search, track (with avoidance first), avoid,
 //! pass a gate.
 
-use crate::avoidance::{AvoidanceCommand, Manoeuvre, ObstacleSide};
+use crate::avoidance::{AvoidanceCommand, Manoeuvre, ObstacleReport, ObstacleSide};
 use crate::frames::BodyVelocitySetpoint;
 
 use super::*;
@@ -73,6 +73,12 @@ impl Mission {
         }
         let p = &self.params;
         let (sp, step, limit) = match phase {
+            SearchPhase::Relocate { sidesteps } => {
+                return self.relocate(now_s, dt, input, gate, since_s, progress, sidesteps);
+            }
+            SearchPhase::Sidestep { away, sidesteps } => {
+                return self.sidestep(now_s, dt, gate, since_s, progress, (away, sidesteps));
+            }
             SearchPhase::Hinted(SearchHint::Left) => {
                 (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
             }
@@ -90,14 +96,6 @@ impl Mission {
                 let dir = if self.params.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
                 (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
             }
-            SearchPhase::Relocate => {
-                // The camera looks where the leg goes; anything the depth network decides
-                // on ends it where it is.
-                let blocked = input.obstacle.is_some_and(|r| r.side != ObstacleSide::Clear);
-                let sp = BodyVelocitySetpoint { forward_m_s: p.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD };
-                let step = if blocked { f64::INFINITY } else { p.pass_speed_m_s * dt };
-                (if blocked { BodyVelocitySetpoint::HOLD } else { sp }, step, p.search_relocate_m)
-            }
         };
         let progress = progress + step;
         if progress >= limit {
@@ -110,10 +108,14 @@ impl Mission {
                         now_s,
                         format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"),
                     );
-                    SearchPhase::Relocate
+                    self.start_relocation(now_s, gate, since_s, 0);
+                    return BodyVelocitySetpoint::HOLD;
                 }
-                SearchPhase::Relocate => SearchPhase::SecondTurn,
-                SearchPhase::FullTurn | SearchPhase::SecondTurn => {
+                // (The relocation's own phases returned above.)
+                SearchPhase::FullTurn
+                | SearchPhase::SecondTurn
+                | SearchPhase::Relocate { .. }
+                | SearchPhase::Sidestep { .. } => {
                     let turns = if phase == SearchPhase::SecondTurn { "two full turns" } else { "a full turn" };
                     self.failsafe(now_s, &format!("tag {tag} not found after {turns}"));
                     return BodyVelocitySetpoint::HOLD;
@@ -124,6 +126,93 @@ impl Mission {
             self.state = MissionState::Search { gate, phase, since_s, progress };
         }
         sp
+    }
+
+    /// Turning away from an obstacle the relocation leg met; then the leg starts again.
+    fn sidestep(
+        &mut self,
+        now_s: f64,
+        dt: f64,
+        gate: usize,
+        since_s: f64,
+        progress: f64,
+        (away, sidesteps): (SearchHint, u8),
+    ) -> BodyVelocitySetpoint {
+        let rate = self.params.search_yaw_rate_rad_s;
+        let progress = progress + rate * dt;
+        if progress >= self.params.search_sidestep_rad {
+            self.start_relocation(now_s, gate, since_s, sidesteps);
+        } else {
+            let phase = SearchPhase::Sidestep { away, sidesteps };
+            self.state = MissionState::Search { gate, phase, since_s, progress };
+        }
+        yaw(if away == SearchHint::Left { -rate } else { rate })
+    }
+
+    fn start_relocation(&mut self, now_s: f64, gate: usize, since_s: f64, sidesteps: u8) {
+        self.relocation = RelocationLeg { since_s: now_s, clear_ahead: false };
+        let phase = SearchPhase::Relocate { sidesteps };
+        self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
+    }
+
+    /// The relocation leg: `search_relocate_m` forward, then the second full turn. With
+    /// avoidance on, it flies only on a depth map captured since the leg began that decided
+    /// nothing ahead (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it
+    /// stands); an obstacle ahead turns it `search_sidestep_rad` away, at most
+    /// `MAX_SIDESTEPS` times, and the leg starts again from there. Without avoidance it
+    /// flies blind, as the rest of that variant does.
+    #[allow(clippy::too_many_arguments)]
+    fn relocate(
+        &mut self,
+        now_s: f64,
+        dt: f64,
+        input: &StepInput,
+        gate: usize,
+        since_s: f64,
+        progress: f64,
+        sidesteps: u8,
+    ) -> BodyVelocitySetpoint {
+        let leg = self.relocation;
+        let fresh = input.obstacle.filter(|r| self.avoidance_enabled && r.frame_time_s >= leg.since_s);
+        let mut end = None;
+        if let Some(report) = fresh {
+            if report.side == ObstacleSide::Clear {
+                self.relocation.clear_ahead = true;
+            } else if sidesteps < MAX_SIDESTEPS {
+                let away = away_from(report, self.params.gates[gate].search);
+                let deg = self.params.search_sidestep_rad.to_degrees();
+                self.event(
+                    now_s,
+                    format!("obstacle {} on the relocation leg: turning {deg:.0}° {away:?}", report.side),
+                );
+                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
+                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
+                return BodyVelocitySetpoint::HOLD;
+            } else {
+                end = Some(format!("obstacle {} on the relocation leg again: turning here", report.side));
+            }
+        }
+        let waiting = self.avoidance_enabled && !self.relocation.clear_ahead;
+        if waiting && now_s - leg.since_s > RELOCATION_DEPTH_WAIT_S {
+            end = Some("no depth map for the relocation leg: turning here".into());
+        }
+        let progress = if waiting { progress } else { progress + self.params.pass_speed_m_s * dt };
+        if end.is_some() || progress >= self.params.search_relocate_m {
+            if let Some(why) = end {
+                self.event(now_s, why);
+            }
+            self.transition(
+                now_s,
+                MissionState::Search { gate, phase: SearchPhase::SecondTurn, since_s, progress: 0.0 },
+            );
+            return BodyVelocitySetpoint::HOLD;
+        }
+        self.state = MissionState::Search { gate, phase: SearchPhase::Relocate { sidesteps }, since_s, progress };
+        if waiting {
+            BodyVelocitySetpoint::HOLD
+        } else {
+            BodyVelocitySetpoint { forward_m_s: self.params.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD }
+        }
     }
 
     pub(super) fn track(
@@ -264,6 +353,30 @@ impl Mission {
 /// Yaw rate per normalized unit of centroid offset while a search centres a found tag,
 /// rad/s (an offset of 0.5, near the image edge, turns at the search rate or more).
 const CENTRE_GAIN_RAD_S: f64 = 1.5;
+
+/// Turns the relocation leg makes away from obstacles before it gives up on going further.
+const MAX_SIDESTEPS: u8 = 2;
+/// How long the relocation leg waits for a depth map captured since it began, s (the
+/// paper's MiDaS delivers one in about 0.5 s at 4 Hz with 0.25 s latency).
+const RELOCATION_DEPTH_WAIT_S: f64 = 1.0;
+
+/// Which way to turn from an obstacle the depth network decided on: away from its side;
+/// for one ahead, away from its mask's centroid (or against the plan's hint without one).
+fn away_from(report: &ObstacleReport, hint: SearchHint) -> SearchHint {
+    match report.side {
+        ObstacleSide::Left => SearchHint::Right,
+        ObstacleSide::Right => SearchHint::Left,
+        ObstacleSide::Center | ObstacleSide::Clear => {
+            let a = &report.analysis;
+            match a.centroid_px {
+                Some((x, _)) if x < a.width as f64 / 2.0 => SearchHint::Right,
+                Some(_) => SearchHint::Left,
+                None if hint == SearchHint::Left => SearchHint::Right,
+                None => SearchHint::Left,
+            }
+        }
+    }
+}
 
 fn yaw(rate: f64) -> BodyVelocitySetpoint {
     BodyVelocitySetpoint { yaw_rate_rad_s: rate, ..BodyVelocitySetpoint::HOLD }

@@ -131,6 +131,9 @@ pub struct MissionParams {
     /// facing the hinted side; the leg stops early at an obstacle ahead) and turn once more
     /// before giving up, metres (0: give up after one full turn).
     pub search_relocate_m: f64,
+    /// How far the relocation leg turns away from an obstacle it meets before flying on,
+    /// radians (at most two such turns; then the second full turn starts where it stands).
+    pub search_sidestep_rad: f64,
     #[serde(default)]
     pub failsafe: FailsafeAction,
     /// The gates, in order.
@@ -146,7 +149,7 @@ impl Default for MissionParams {
             search_yaw_rate_rad_s: 0.4,
             hint_turn_rad: std::f64::consts::FRAC_PI_2,
             hint_vertical_m: 0.5,
-            search_timeout_s: 40.0,
+            search_timeout_s: 50.0,
             lost_target_s: 1.0,
             converge_threshold: 0.05,
             converge_hold_s: 1.0,
@@ -157,6 +160,7 @@ impl Default for MissionParams {
             blind_side_band: 0.2,
             blind_side_m: 1.5,
             search_relocate_m: 0.8,
+            search_sidestep_rad: std::f64::consts::FRAC_PI_4,
             failsafe: FailsafeAction::Land,
             gates: Vec::new(),
         }
@@ -214,8 +218,13 @@ pub enum SearchPhase {
     /// A full turn in place (continuing the hinted turn, so it ends facing the hint).
     FullTurn,
     /// Flying `search_relocate_m` forward, toward the hinted side, for another view (an
-    /// obstacle can hide the tag from where the first turn stood).
-    Relocate,
+    /// obstacle can hide the tag from where the first turn stood). With avoidance on, the
+    /// leg flies only on depth maps captured since it began that decided nothing; an
+    /// obstacle ahead turns it aside (`Sidestep`). `sidesteps`: the turns made so far.
+    Relocate { sidesteps: u8 },
+    /// The relocation leg met an obstacle: turning `search_sidestep_rad` away from it
+    /// (`away` is `Left` or `Right`), then the leg starts again from there.
+    Sidestep { away: SearchHint, sidesteps: u8 },
     /// The full turn again, from there.
     SecondTurn,
 }
