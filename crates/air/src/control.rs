@@ -125,13 +125,7 @@ impl Perception {
     /// depth map's gate plane (`ObstacleDetector::report_toward`); `None` while no tag is
     /// tracked.
     pub fn gate_region(&self, width: usize, height: usize) -> Option<Region> {
-        let d = self.last_target.as_ref()?;
-        let (w, h) = (width.max(1) as f64, height.max(1) as f64);
-        let us = d.corners_px.map(|c| c[0] / w);
-        let vs = d.corners_px.map(|c| c[1] / h);
-        let min = |a: [f64; 4]| a.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = |a: [f64; 4]| a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        Some(Region { u0: min(us), v0: min(vs), u1: max(us), v1: max(vs) })
+        self.last_target.as_ref().map(|d| Region::of_tag(&d.corners_px, width, height))
     }
 
     /// Where tag `target` will be looked for first in the next `width` x `height` frame:

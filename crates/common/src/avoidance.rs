@@ -63,14 +63,62 @@ impl Default for MaskParams {
     }
 }
 
-/// Part of an image, as fractions of its width and height, `[u0, u1) x [v0, v1)`.
+/// Part of an image, as fractions of its width and height, `[u0, u1) x [v0, v1)`: where
+/// the tracked tag is, for the gate's plane in the depth map.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Region {
     pub u0: f64,
     pub v0: f64,
     pub u1: f64,
     pub v1: f64,
+    /// How the gate plane's inverse depth changes across the image, relative to its value
+    /// at the region's middle, per unit of `u` (the image's width): a gate seen obliquely
+    /// is nearer on one side. The tag's vertical edges give it (their lengths are
+    /// proportional to their inverse depths, and a plane's inverse depth is affine in the
+    /// image); 0 for a gate seen square on.
+    #[serde(default)]
+    pub inverse_depth_slope: f64,
 }
+
+impl Region {
+    /// The region of the tag whose corners are `corners` (pixels, in order around the
+    /// quad) in a `width` x `height` image, with the slope of its plane's inverse depth
+    /// from its two most vertical edges (0 when it has not two).
+    pub fn of_tag(corners: &[[f64; 2]; 4], width: usize, height: usize) -> Region {
+        let (w, h) = (width.max(1) as f64, height.max(1) as f64);
+        let us = corners.map(|c| c[0] / w);
+        let vs = corners.map(|c| c[1] / h);
+        let min = |a: [f64; 4]| a.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = |a: [f64; 4]| a.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        // The edges more vertical than horizontal in the image: (mean u, length in px).
+        let verticals: Vec<(f64, f64)> = (0..4)
+            .filter_map(|k| {
+                let (a, b) = (corners[k], corners[(k + 1) % 4]);
+                let (du, dv) = (b[0] - a[0], b[1] - a[1]);
+                (dv.abs() > du.abs()).then(|| ((a[0] + b[0]) / (2.0 * w), du.hypot(dv)))
+            })
+            .collect();
+        let slope = match verticals[..] {
+            [(ua, la), (ub, lb)] if (ub - ua).abs() > 1e-9 && la + lb > 0.0 => {
+                let s = (lb - la) / ((la + lb) / 2.0 * (ub - ua));
+                if s.is_finite() { s } else { 0.0 }
+            }
+            _ => 0.0,
+        };
+        Region { u0: min(us), v0: min(vs), u1: max(us), v1: max(vs), inverse_depth_slope: slope }
+    }
+
+    /// The gate plane's inverse depth at column `u` (fraction of the width) relative to
+    /// its value at the region's middle, kept within [0, `MAX_PLANE_RATIO`] (the plane is
+    /// extrapolated to the gate's posts, a few tag widths away).
+    fn plane_ratio(&self, u: f64) -> f64 {
+        (1.0 + self.inverse_depth_slope * (u - (self.u0 + self.u1) / 2.0)).clamp(0.0, MAX_PLANE_RATIO)
+    }
+}
+
+/// The most the gate plane's inverse depth is taken to exceed the tag's: a gate seen at
+/// 60° from 1.6 m has its near post about 1.4 times nearer.
+const MAX_PLANE_RATIO: f64 = 2.0;
 
 /// The inverse depth of the target gate's plane: the median of the map over the middle of
 /// `tag` (the tag's box shrunk by a quarter on each side, so its edges' background stays
@@ -132,13 +180,20 @@ pub fn obstacle_mask(map: &[f32], width: usize, height: usize, p: &MaskParams) -
     mask_toward(map, width, height, p, None)
 }
 
-/// The value a pixel of the region of interest must exceed to be masked: the threshold,
-/// raised to the gate's plane (by `p.gate_margin`) while flying to the gate in `tag`.
-fn cut_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag: Option<Region>) -> f32 {
+/// The value a pixel of the region of interest must exceed to be masked, per column: the
+/// threshold, raised to the gate's plane (by `p.gate_margin`) while flying to the gate in
+/// `tag`. The plane is tilted as the tag is, so a gate seen obliquely is not an obstacle
+/// on its near side.
+fn cuts_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag: Option<Region>) -> Vec<f32> {
     let cut = raw_cut(map, width, roi_rows(height, p), p.threshold);
-    match tag.filter(|_| p.gate_margin >= 0.0).and_then(|t| gate_inverse_depth(map, width, height, t)) {
-        Some(gate) => cut.max(gate + p.gate_margin as f32 * gate.abs()),
-        None => cut,
+    match tag.filter(|_| p.gate_margin >= 0.0).and_then(|t| gate_inverse_depth(map, width, height, t).map(|g| (t, g))) {
+        Some((t, gate)) => (0..width)
+            .map(|u| {
+                let plane = gate * t.plane_ratio((u as f64 + 0.5) / width as f64) as f32;
+                cut.max(plane + p.gate_margin as f32 * plane.abs())
+            })
+            .collect(),
+        None => vec![cut; width],
     }
 }
 
@@ -149,8 +204,8 @@ pub fn mask_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, tag
         return vec![false; map.len()];
     }
     let rows = roi_rows(height, p);
-    let cut = cut_toward(map, width, height, p, tag);
-    map.iter().enumerate().map(|(i, &v)| (rows.0..rows.1).contains(&(i / width)) && v > cut).collect()
+    let cuts = cuts_toward(map, width, height, p, tag);
+    map.iter().enumerate().map(|(i, &v)| (rows.0..rows.1).contains(&(i / width)) && v > cuts[i % width]).collect()
 }
 
 /// Thresholds and measures the map in one pass, without building the mask.
@@ -166,7 +221,7 @@ pub fn analyze_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, 
         return out;
     }
     let rows = roi_rows(height, p);
-    let cut = cut_toward(map, width, height, p, tag);
+    let cuts = cuts_toward(map, width, height, p, tag);
     let (third1, third2) = (width / 3, 2 * width / 3);
     let (mut n, mut su, mut sv) = (0u64, 0u64, 0u64);
     let mut thirds = [0u64; 3];
@@ -174,7 +229,7 @@ pub fn analyze_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, 
         let row = &map[v * width..(v + 1) * width];
         let mut row_n = [0u64; 3];
         let mut row_su = 0u64;
-        for (u, &d) in row.iter().enumerate() {
+        for (u, (&d, &cut)) in row.iter().zip(&cuts).enumerate() {
             if d > cut {
                 row_su += u as u64;
                 row_n[usize::from(u >= third1) + usize::from(u >= third2)] += 1;

@@ -242,7 +242,13 @@ fn gate_view(cylinder: f32) -> (Vec<f32>, Region) {
             }
         }
     }
-    let tag = Region { u0: 28.0 / W as f64, v0: 18.0 / H as f64, u1: 36.0 / W as f64, v1: 26.0 / H as f64 };
+    let tag = Region {
+        u0: 28.0 / W as f64,
+        v0: 18.0 / H as f64,
+        u1: 36.0 / W as f64,
+        v1: 26.0 / H as f64,
+        inverse_depth_slope: 0.0,
+    };
     (m, tag)
 }
 
@@ -280,9 +286,80 @@ fn a_cylinder_short_of_the_gate_still_is() {
 fn the_gate_depth_is_the_median_of_the_tag_s_middle() {
     let (m, tag) = gate_view(0.0);
     assert_eq!(gate_inverse_depth(&m, W, H, tag), Some(1000.0));
-    let off_map = Region { u0: 1.2, v0: 1.2, u1: 1.5, v1: 1.5 };
+    let off_map = Region { u0: 1.2, v0: 1.2, u1: 1.5, v1: 1.5, inverse_depth_slope: 0.0 };
     assert_eq!(gate_inverse_depth(&m, W, H, off_map), None);
     let mut nan = m.clone();
     nan[22 * W + 32] = f32::NAN;
     assert_eq!(gate_inverse_depth(&nan, W, H, tag), None);
+}
+
+/// A square tag of edge `s` m, `d` m ahead and `x` m right of a pinhole camera (f = 300 px,
+/// 640 x 480), its plane turned `phi` rad about the vertical (its right side farther for
+/// phi > 0): the corners in pixels, around the quad, and the plane's inverse depth at
+/// image column `u` (px).
+fn oblique_tag(s: f64, d: f64, x: f64, phi: f64) -> ([[f64; 2]; 4], impl Fn(f64) -> f64) {
+    let (f, cx, cy) = (300.0, 320.0, 240.0);
+    let project = |p: [f64; 3]| [cx + f * p[0] / p[2], cy + f * p[1] / p[2]];
+    let corner = |a: f64, b: f64| project([x + a * s / 2.0 * phi.cos(), b * s / 2.0, d + a * s / 2.0 * phi.sin()]);
+    let corners = [corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0)];
+    // n . X = n . C with n = (-sin phi, 0, cos phi): 1/z = n . (x, y, 1) / n . C.
+    let nc = -phi.sin() * x + phi.cos() * d;
+    let inverse_depth = move |u: f64| (-phi.sin() * (u - cx) / f + phi.cos()) / nc;
+    (corners, inverse_depth)
+}
+
+#[test]
+fn the_tag_s_edges_give_the_tilt_of_the_gate_plane() {
+    for (d, x, phi) in [(1.7, 0.0, 0.8), (2.5, 0.4, -0.6), (1.6, -0.3, 1.0), (3.0, 0.0, 0.0)] {
+        let (corners, truth) = oblique_tag(0.16, d, x, phi);
+        let r = Region::of_tag(&corners, 640, 480);
+        let mid_px = (r.u0 + r.u1) / 2.0 * 640.0;
+        // At the gate's posts, half a metre either side of the tag.
+        for post in [-0.53, 0.53] {
+            let p = [x + post * phi.cos(), 0.0, d + post * phi.sin()];
+            let u_px = 320.0 + 300.0 * p[0] / p[2];
+            let want = truth(u_px) / truth(mid_px);
+            let got = r.plane_ratio(u_px / 640.0);
+            assert!((got - want).abs() < 0.03 * want, "d {d} phi {phi} post {post}: {got} vs {want}");
+        }
+        if phi == 0.0 {
+            assert!(r.inverse_depth_slope.abs() < 1e-9, "square on: {r:?}");
+        }
+    }
+    // A tag turned 45° in its plane has no vertical edges: no tilt is guessed.
+    let diamond = [[100.0, 50.0], [150.0, 100.0], [100.0, 150.0], [50.0, 100.0]];
+    assert_eq!(Region::of_tag(&diamond, 640, 480).inverse_depth_slope, 0.0);
+}
+
+/// The gate of [`gate_view`] turned so that its left side is nearer: inverse depth 1000
+/// at the tag, rising by `slope` per unit of width to the left; the cylinder as there.
+fn oblique_gate_view(slope: f64, cylinder: f32) -> (Vec<f32>, Region) {
+    let (mut m, tag) = gate_view(cylinder);
+    let mid = (tag.u0 + tag.u1) / 2.0;
+    let plane = |u: usize| 1000.0 * (1.0 - slope * ((u as f64 + 0.5) / W as f64 - mid)) as f32;
+    for v in 0..H {
+        for u in (0..6).chain(W - 6..W) {
+            m[v * W + u] = plane(u);
+        }
+    }
+    (m, Region { inverse_depth_slope: -slope, ..tag })
+}
+
+#[test]
+fn a_gate_seen_obliquely_is_not_an_obstacle_on_its_near_side() {
+    let p = MaskParams { threshold: Threshold::Raw(900.0), ..MaskParams::default() };
+    // The near post about 1.3 times the tag's inverse depth (a 50° view from 1.7 m).
+    let (m, tag) = oblique_gate_view(0.6, 0.0);
+    let square = Region { inverse_depth_slope: 0.0, ..tag };
+    let flat = analyze_toward(&m, W, H, &p, Some(square));
+    assert!(flat.white_fraction > 0.05, "taken square on, the near post is nearer than the tag: {flat:?}");
+    assert_eq!(classify(&flat, &DecisionParams::default()), ObstacleSide::Left);
+    let tilted = analyze_toward(&m, W, H, &p, Some(tag));
+    assert_eq!(tilted.white_fraction, 0.0, "in the tilted plane: {tilted:?}");
+    // A cylinder in front of the tilted plane still is an obstacle.
+    let (m, tag) = oblique_gate_view(0.6, 2500.0);
+    let a = analyze_toward(&m, W, H, &p, Some(tag));
+    assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Right, "{a:?}");
+    let mask = mask_toward(&m, W, H, &p, Some(tag));
+    assert!((0..W * H).filter(|&i| mask[i]).all(|i| (40..46).contains(&(i % W))), "only the cylinder");
 }
