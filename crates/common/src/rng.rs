@@ -73,15 +73,35 @@ impl SplitMix64 {
     /// (Irwin-Hall), scaled to unit variance. Bounded at ±2√3; a few times cheaper than
     /// [`SplitMix64::normal`], for per-pixel noise.
     pub fn approx_normal(&mut self) -> f64 {
+        approx_normal_from(self.irwin_hall_sum())
+    }
+
+    /// Fills `out` with the draws that [`SplitMix64::approx_normal`] would make, call after
+    /// call; [`approx_normal_from`] turns each into its number, bit for bit the same. Apart,
+    /// the integer draws run one after another and the arithmetic over all of them
+    /// vectorizes.
+    pub fn approx_normal_draws(&mut self, out: &mut [u32]) {
+        for o in out {
+            *o = self.irwin_hall_sum();
+        }
+    }
+
+    /// The four 16-bit uniforms of one draw, summed.
+    fn irwin_hall_sum(&mut self) -> u32 {
         let r = self.next_u64();
-        let s = (r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48);
-        (s as f64 / 65535.0 - 2.0) * 3f64.sqrt()
+        ((r & 0xFFFF) + ((r >> 16) & 0xFFFF) + ((r >> 32) & 0xFFFF) + (r >> 48)) as u32
     }
 
     /// An independent stream derived from this one (for per-subsystem noise).
     pub fn fork(&mut self) -> SplitMix64 {
         SplitMix64::new(self.next_u64())
     }
+}
+
+/// One draw of [`SplitMix64::approx_normal_draws`] (the sum of four 16-bit uniforms) as the
+/// approximately standard normal number [`SplitMix64::approx_normal`] makes of it.
+pub fn approx_normal_from(sum: u32) -> f64 {
+    (f64::from(sum) / 65535.0 - 2.0) * 3f64.sqrt()
 }
 
 #[cfg(test)]
@@ -112,6 +132,18 @@ mod tests {
         let var = ss / n as f64 - mean * mean;
         assert!(mean.abs() < 0.01, "mean {mean}");
         assert!((var - 1.0).abs() < 0.02, "variance {var}");
+    }
+
+    /// A batch of draws is the draws one at a time, bit for bit, and leaves the stream
+    /// where they would.
+    #[test]
+    fn approx_normal_draws_are_approx_normal_in_turn() {
+        let (mut one, mut batch) = (SplitMix64::new(11), SplitMix64::new(11));
+        let singles: Vec<u64> = (0..1000).map(|_| one.approx_normal().to_bits()).collect();
+        let mut draws = vec![0; 1000];
+        batch.approx_normal_draws(&mut draws);
+        assert_eq!(draws.into_iter().map(|d| approx_normal_from(d).to_bits()).collect::<Vec<_>>(), singles);
+        assert_eq!(one.next_u64(), batch.next_u64());
     }
 
     #[test]

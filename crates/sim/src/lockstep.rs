@@ -107,6 +107,15 @@ impl SimCamera {
         }
     }
 
+    /// Lets the renderers split a frame into tasks of the current rayon pool, or not (see
+    /// [`Renderer::parallel`]); the pixels are the same either way.
+    pub fn set_parallel(&mut self, parallel: bool) {
+        self.renderer.parallel = parallel;
+        if let Some(r) = &mut self.depth_renderer {
+            r.parallel = parallel;
+        }
+    }
+
     /// Draws the depth network's frames at its input size, `width` x `height` (MiDaS small:
     /// 256x256): one ray per pixel of the resized image, through the camera's own lens
     /// ([`CameraIntrinsics::resized`]), instead of the full frame's depth buffer resampled.

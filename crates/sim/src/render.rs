@@ -12,6 +12,8 @@
 //! - Rays are kept with z = 1 in the camera frame, so a hit's ray parameter `t` *is* the
 //!   z-depth written to the depth buffer.
 
+use std::sync::{Arc, Mutex};
+
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
 use common::camera::CameraIntrinsics;
@@ -75,19 +77,8 @@ impl Default for Effects {
 pub struct Renderer {
     intrinsics: CameraIntrinsics,
     scene: Scene,
-    /// Undistorted normalized ray (x, y) at every pixel centre.
-    centre_rays: Vec<(f64, f64)>,
-    /// Rays at pixel corners: (width + 1) x (height + 1), corner (i, j) at (i - 0.5, j - 0.5).
-    corner_rays: Vec<(f64, f64)>,
-    /// Rays at every `BLOCK`-th pixel centre, (width / BLOCK + 1) x (height / BLOCK + 1).
-    grid_rays: Vec<(f64, f64)>,
-    /// The normalized rectangle each block covers, row by row of blocks.
-    block_footprints: Vec<Rect>,
-    /// The same for the coarse blocks (`2 * BLOCK` square).
-    coarse_footprints: Vec<Rect>,
-    /// For each row of coarse blocks, the rectangle its pixels and its grid points cover:
-    /// the shapes that reach it are the only candidates of its blocks.
-    coarse_row_rects: Vec<Rect>,
+    /// Every pixel's ray and the blocks' footprints (see [`Rays`]).
+    rays: Arc<Rays>,
     /// Unit-variance sensor noise samples (more than a row's worth); each row of a frame
     /// reads a stretch of it from a start its seed picks, which costs a load per pixel
     /// instead of a random draw.
@@ -106,28 +97,11 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(intrinsics: CameraIntrinsics, arena: &Arena) -> Renderer {
-        let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
-        let centre_rays = (0..h)
-            .flat_map(|v| (0..w).map(move |u| (u, v)))
-            .map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64))
-            .collect();
-        let corner_rays = (0..=h)
-            .flat_map(|j| (0..=w).map(move |i| (i, j)))
-            .map(|(i, j)| intrinsics.pixel_to_normalized(i as f64 - 0.5, j as f64 - 0.5))
-            .collect();
-        let grid_rays = (0..=h / BLOCK)
-            .flat_map(|j| (0..=w / BLOCK).map(move |i| (i * BLOCK, j * BLOCK)))
-            .map(|(u, v)| intrinsics.pixel_to_normalized(u as f64, v as f64))
-            .collect();
-        let mut r = Renderer {
+        let w = intrinsics.width as usize;
+        Renderer {
+            rays: Rays::of(&intrinsics),
             intrinsics,
             scene: Scene::new(arena),
-            centre_rays,
-            corner_rays,
-            grid_rays,
-            block_footprints: Vec::new(),
-            coarse_footprints: Vec::new(),
-            coarse_row_rects: Vec::new(),
             scratch: Scratch::default(),
             sensor_noise: {
                 let mut rng = common::rng::SplitMix64::new(0x5E_4503);
@@ -136,26 +110,7 @@ impl Renderer {
             supersample: 4,
             parallel: true,
             adaptive: true,
-        };
-        r.block_footprints = (0..h / BLOCK)
-            .flat_map(|j| (0..w / BLOCK).map(move |i| (i, j)))
-            .map(|(i, j)| r.footprint(i * BLOCK, j * BLOCK, BLOCK, BLOCK))
-            .collect();
-        let c = 2 * BLOCK;
-        r.coarse_footprints = (0..h / c)
-            .flat_map(|j| (0..w / c).map(move |i| (i, j)))
-            .map(|(i, j)| r.footprint(i * c, j * c, c, c))
-            .collect();
-        let gw = w / BLOCK + 1;
-        r.coarse_row_rects = (0..h / c)
-            .map(|jc| {
-                let (x0, x1, y0, y1) = r.footprint(0, jc * c, w, c);
-                // The grid points of the row's blocks: its top, middle and bottom grid rows.
-                let grid = &r.grid_rays[2 * jc * gw..(2 * jc + 3) * gw];
-                grid.iter().fold((x0, x1, y0, y1), |b, &(x, y)| (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y)))
-            })
-            .collect();
-        r
+        }
     }
 
     pub fn intrinsics(&self) -> &CameraIntrinsics {
@@ -174,7 +129,7 @@ impl Renderer {
     /// of a convex polytope is the hull of its corners' images); a cylinder is bounded by
     /// the prism on a circumscribed 16-gon. Working before distortion avoids the lens
     /// model's behaviour far outside the image.
-    fn normalized_bounds(&self, pose: &CameraPose) -> Visible {
+    fn normalized_bounds(&self, pose: &CameraPose, colour: bool) -> Visible {
         let n = self.scene.shapes.len();
         let (mut bounds, mut nearest, mut decals) =
             (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
@@ -225,7 +180,7 @@ impl Renderer {
         // their slab test at once.
         let mut order: Vec<u32> = (0..n as u32).filter(|&i| bounds[i as usize].is_some()).collect();
         order.sort_by(|a, b| nearest[*a as usize].total_cmp(&nearest[*b as usize]));
-        Visible { bounds, nearest, hulls, decals, order }
+        Visible { bounds, nearest, hulls, decals, order, colour }
     }
 
     /// Renders the RGB frame and the depth buffer seen from `pose`.
@@ -296,7 +251,8 @@ impl Renderer {
             return;
         }
         let pose = *pose;
-        let vis = self.normalized_bounds(&pose);
+        // A draw that exposes nothing (the depth network's frame) needs no colour.
+        let vis = self.normalized_bounds(&pose, want.iter().any(|s| s.0 < s.1));
         let sensor = Sensor::new(&self.intrinsics, fx);
         // Without blur across rows, each band is exposed as soon as it is drawn (while its
         // rows are still in cache); otherwise once every band the blur reaches is.
@@ -343,7 +299,7 @@ impl Renderer {
             self.in_bands(rows, |_, (j, (i0, i1), row): (usize, (usize, usize), &mut [Hit])| {
                 let mut cands = Vec::new();
                 for (i, hit) in row.iter_mut().enumerate().take(i1.min(cw)).skip(i0) {
-                    let (x, y) = self.grid_rays[2 * j * gw + 2 * i];
+                    let (x, y) = self.rays.grid[2 * j * gw + 2 * i];
                     *hit = self.trace_ray(&pose, &vis, &vis.order, x, y, &mut cands);
                 }
             });
@@ -417,6 +373,98 @@ impl Renderer {
             *d |= *s == (0, n_tiles);
         }
     }
+}
+
+/// What a renderer precomputes from its camera alone: every pixel's ray and the blocks'
+/// footprints. Building it undistorts about 600,000 points at 640x480; renderers of equal
+/// intrinsics share one (a batch of missions flies one camera), kept for the last few
+/// cameras asked for.
+#[derive(Debug)]
+pub(crate) struct Rays {
+    /// Undistorted normalized ray (x, y) at every pixel centre.
+    pub(crate) centre: Vec<(f64, f64)>,
+    /// Rays at pixel corners: (width + 1) x (height + 1), corner (i, j) at (i - 0.5, j - 0.5).
+    pub(crate) corner: Vec<(f64, f64)>,
+    /// Rays at every `BLOCK`-th pixel centre, (width / BLOCK + 1) x (height / BLOCK + 1).
+    pub(crate) grid: Vec<(f64, f64)>,
+    /// The normalized rectangle each block covers, row by row of blocks.
+    pub(crate) block_footprints: Vec<Rect>,
+    /// The same for the coarse blocks (`2 * BLOCK` square).
+    pub(crate) coarse_footprints: Vec<Rect>,
+    /// For each row of coarse blocks, the rectangle its pixels and its grid points cover:
+    /// the shapes that reach it are the only candidates of its blocks.
+    pub(crate) coarse_row_rects: Vec<Rect>,
+}
+
+impl Rays {
+    /// The rays of a camera with intrinsics `k`, built or shared.
+    fn of(k: &CameraIntrinsics) -> Arc<Rays> {
+        static CACHE: Mutex<Vec<(CameraIntrinsics, Arc<Rays>)>> = Mutex::new(Vec::new());
+        const KEPT: usize = 4;
+        let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, rays)) = cache.iter().find(|(c, _)| c == k) {
+            return rays.clone();
+        }
+        let rays = Arc::new(Rays::build(k));
+        if cache.len() == KEPT {
+            cache.remove(0);
+        }
+        cache.push((k.clone(), rays.clone()));
+        rays
+    }
+
+    fn build(k: &CameraIntrinsics) -> Rays {
+        let (w, h) = (k.width as usize, k.height as usize);
+        let centre = (0..h)
+            .flat_map(|v| (0..w).map(move |u| (u, v)))
+            .map(|(u, v)| k.pixel_to_normalized(u as f64, v as f64))
+            .collect();
+        let corner: Vec<(f64, f64)> = (0..=h)
+            .flat_map(|j| (0..=w).map(move |i| (i, j)))
+            .map(|(i, j)| k.pixel_to_normalized(i as f64 - 0.5, j as f64 - 0.5))
+            .collect();
+        let grid: Vec<(f64, f64)> = (0..=h / BLOCK)
+            .flat_map(|j| (0..=w / BLOCK).map(move |i| (i * BLOCK, j * BLOCK)))
+            .map(|(u, v)| k.pixel_to_normalized(u as f64, v as f64))
+            .collect();
+        let fp = |u0, v0, nu, nv| footprint(&corner, w, u0, v0, nu, nv);
+        let block_footprints = (0..h / BLOCK)
+            .flat_map(|j| (0..w / BLOCK).map(move |i| (i, j)))
+            .map(|(i, j)| fp(i * BLOCK, j * BLOCK, BLOCK, BLOCK))
+            .collect();
+        let c = 2 * BLOCK;
+        let coarse_footprints =
+            (0..h / c).flat_map(|j| (0..w / c).map(move |i| (i, j))).map(|(i, j)| fp(i * c, j * c, c, c)).collect();
+        let gw = w / BLOCK + 1;
+        let coarse_row_rects = (0..h / c)
+            .map(|jc| {
+                let (x0, x1, y0, y1) = fp(0, jc * c, w, c);
+                // The grid points of the row's blocks: its top, middle and bottom grid rows.
+                let points = &grid[2 * jc * gw..(2 * jc + 3) * gw];
+                points.iter().fold((x0, x1, y0, y1), |b, &(x, y)| (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y)))
+            })
+            .collect();
+        Rays { centre, corner, grid, block_footprints, coarse_footprints, coarse_row_rects }
+    }
+}
+
+/// The rectangle in normalized coordinates that pixels `u0..u0+nu` x `v0..v0+nv` of an
+/// image `w` wide cover, from the `corner` rays along its border.
+pub(crate) fn footprint(corner: &[(f64, f64)], w: usize, u0: usize, v0: usize, nu: usize, nv: usize) -> Rect {
+    let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let mut take = |i: usize, j: usize| {
+        let (x, y) = corner[j * (w + 1) + i];
+        b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
+    };
+    for i in u0..=u0 + nu {
+        take(i, v0);
+        take(i, v0 + nv);
+    }
+    for j in v0..=v0 + nv {
+        take(u0, j);
+        take(u0 + nu, j);
+    }
+    b
 }
 
 /// A span of tiles (or pixels) `start..end` of a band.
@@ -577,6 +625,51 @@ mod tests {
             r.draw_rows(&pose, &fx, 0, 480, false, &mut canvas);
             assert!(canvas.is_complete());
             assert_eq!((canvas.rgb, canvas.depth, canvas.luma), (rgb, depth, luma), "rates {rates:?}");
+        }
+    }
+
+    /// Renderers of one camera share its rays; another camera gets its own.
+    #[test]
+    fn renderers_of_one_camera_share_their_rays() {
+        let arena = Arena::paper_default();
+        let k = CameraIntrinsics::d435i_640x480();
+        let (a, b) = (Renderer::new(k.clone(), &arena), Renderer::new(k.clone(), &arena));
+        let small = Renderer::new(k.resized(256, 256), &arena);
+        assert!(Arc::ptr_eq(&a.rays, &b.rays) && !Arc::ptr_eq(&a.rays, &small.rays));
+        assert_eq!(small.rays.centre.len(), 256 * 256);
+    }
+
+    /// A draw that exposes nothing computes no colour, and its depth is the whole frame's,
+    /// bit for bit, from near a tag, beside a post, facing a cylinder and the floor.
+    #[test]
+    fn depth_without_colour_is_the_frames_depth() {
+        let arena = Arena::paper_default();
+        let g = &arena.gates[0];
+        let mut poses = vec![
+            (Vector3::new(g.position_m[0] - 0.6, g.position_m[1], -g.tag.centre_height_m), 0.0, g.yaw_rad),
+            (Vector3::new(g.position_m[0] - 1.2, g.position_m[1] + 0.5, -1.0), 0.3, g.yaw_rad - 0.4),
+        ];
+        for c in &arena.obstacles {
+            poses.push((Vector3::new(c.position_m[0] - 1.5, c.position_m[1] - 0.3, -1.2), -0.2, 0.2));
+        }
+        for k in [CameraIntrinsics::d435i_640x480(), CameraIntrinsics::d435i_640x480().resized(256, 256)] {
+            let r = Renderer::new(k, &arena);
+            for &(p, pitch, yaw) in &poses {
+                let pose = CameraPose::from_body(p, 0.0, pitch, yaw, &CameraMount::default());
+                let fx = Effects { noise_sigma: 2.0, seed: 3, ..Effects::default() };
+                let (_, depth) = r.render(&pose, &fx);
+                let mut canvas = Canvas::new(r.intrinsics(), false);
+                r.draw_rows(&pose, &fx, 0, 0, true, &mut canvas);
+                assert!(canvas.has_depth() && canvas.is_blank());
+                let bits = |d: &DepthImage| d.data.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&canvas.depth),
+                    bits(&depth),
+                    "{}x{} at {p:?}",
+                    r.intrinsics().width,
+                    r.intrinsics().height
+                );
+            }
         }
     }
 

@@ -136,14 +136,14 @@ impl Renderer {
                 grid[2][i] = coarse_hits.get((j0 / 2 + 1) * cw + i / 2).copied();
             }
             // The shapes that reach this row of blocks, front to back.
-            let row_rect = self.coarse_row_rects[vc / coarse];
+            let row_rect = self.rays.coarse_row_rects[vc / coarse];
             row_order.clear();
             row_order.extend(vis.order.iter().copied().filter(|&k| overlaps(vis.bounds[k as usize], row_rect)));
             let order = &row_order[..];
             // The fine grid point (i, j) (every BLOCK pixels), traced once.
             let get = |row: &mut Vec<Option<Hit>>, i: usize, j: usize, cands: &mut Vec<u32>| -> Hit {
                 *row[i].get_or_insert_with(|| {
-                    let (x, y) = self.grid_rays[j * gw + i];
+                    let (x, y) = self.rays.grid[j * gw + i];
                     self.trace_ray(pose, vis, order, x, y, cands)
                 })
             };
@@ -151,7 +151,7 @@ impl Renderer {
                 let (uc, i0) = (ic * coarse, 2 * ic);
                 let corners = [i0, i0 + 2].map(|i| grid[0][i].unwrap_or(MISS));
                 let corners = [corners[0], corners[1], grid[2][i0].unwrap_or(MISS), grid[2][i0 + 2].unwrap_or(MISS)];
-                let fp = self.coarse_footprints[(vc / coarse) * (w / coarse) + ic];
+                let fp = self.rays.coarse_footprints[(vc / coarse) * (w / coarse) + ic];
                 let g = [(i0, j0), (i0 + 2, j0), (i0, j0 + 2), (i0 + 2, j0 + 2)];
                 let mut scratch = Vec::new();
                 let [_, middle, _] = &mut grid;
@@ -175,7 +175,7 @@ impl Renderer {
                         get(lower, i, jb, &mut cands),
                         get(lower, i + 1, jb, &mut cands),
                     ];
-                    let fp = self.block_footprints[(vb / BLOCK) * (w / BLOCK) + i];
+                    let fp = self.rays.block_footprints[(vb / BLOCK) * (w / BLOCK) + i];
                     let local = (ub, jc * coarse + dj * BLOCK);
                     let g = [(i, jt), (i + 1, jt), (i, jb), (i + 1, jb)];
                     let mut unused = || MISS;
@@ -281,14 +281,14 @@ impl Renderer {
         let gw = f.w / BLOCK + 1;
         let Block { c, grid, .. } = f.block;
         std::array::from_fn(|k| {
-            let (x, y) = self.grid_rays[grid[k].1 * gw + grid[k].0];
+            let (x, y) = self.rays.grid[grid[k].1 * gw + grid[k].0];
             o + r * Vector3::new(x, y, 1.0) * c[k].t
         })
     }
 
     /// The ray through the centre of pixel (u, v), in the world frame.
     pub(crate) fn centre_ray(&self, f: &BlockFill, u: usize, v: usize) -> Vector3<f64> {
-        let (x, y) = self.centre_rays[v * f.w + u];
+        let (x, y) = self.rays.centre[v * f.w + u];
         f.pose.r_world_cam * Vector3::new(x, y, 1.0)
     }
 
@@ -354,7 +354,7 @@ impl Renderer {
         // The block's outer corners (pixel corners) in one cell put all of it there; the
         // right and bottom hits may be in the next cell: the colour is the top-left one's.
         let outer = |i: usize, j: usize| {
-            let (x, y) = self.corner_rays[(at.1 + j) * (w + 1) + at.0 + i];
+            let (x, y) = self.rays.corner[(at.1 + j) * (w + 1) + at.0 + i];
             face.cell(&(r * Vector3::new(x, y, 1.0)))
         };
         let k = [outer(0, 0), outer(n, 0), outer(0, n), outer(n, n)];
@@ -365,6 +365,13 @@ impl Renderer {
         if n > BLOCK {
             return false;
         }
+        let inv_z = c.map(|h| with_inverse_depth([0.0; 3], h.t));
+        if !f.vis.colour {
+            for (dv, du) in (0..BLOCK).flat_map(|dv| (0..BLOCK).map(move |du| (dv, du))) {
+                out[(local.1 + dv) * w + local.0 + du] = [0.0, 0.0, 0.0, 1.0 / bilinear(&inv_z, du, dv, BLOCK)[3]];
+            }
+            return true;
+        }
         // Cells at every pixel corner of the block, then pixel by pixel.
         let mut cells = [[None; BLOCK + 1]; BLOCK + 1];
         for (j, row) in cells.iter_mut().enumerate() {
@@ -372,12 +379,11 @@ impl Renderer {
                 *cell = outer(i, j);
             }
         }
-        let inv_z = c.map(|h| with_inverse_depth([0.0; 3], h.t));
         for dv in 0..BLOCK {
             for du in 0..BLOCK {
                 let k = [cells[dv][du], cells[dv][du + 1], cells[dv + 1][du], cells[dv + 1][du + 1]];
                 let colour = match k[0] {
-                    Some(cell) if k[1..].iter().all(|x| *x == k[0]) => face.colour(&self.scene, cell),
+                    Some(cell) if k[1..].iter().all(|x| *x == k[0]) => face.colour(cell),
                     _ => self.supersample(f.pose, at.0 + du, at.1 + dv, Some(face), cands),
                 };
                 let z = 1.0 / bilinear(&inv_z, du, dv, BLOCK)[3];
@@ -409,6 +415,10 @@ impl Renderer {
                     continue;
                 }
                 let t = (floor_z - o.z) / d.z;
+                if !f.vis.colour {
+                    *px = [0.0, 0.0, 0.0, t as f32];
+                    continue;
+                }
                 let base = self.scene.checker(o.x + d.x * t, o.y + d.y * t) as f32;
                 let q = bilinear(&v, du, dv, n);
                 *px = [q[0] * base, q[1] * base, q[2] * base, t as f32];
@@ -419,21 +429,7 @@ impl Renderer {
     /// The rectangle in normalized coordinates that pixels `u0..u0+nu` x `v0..v0+nv` cover
     /// (from the corner rays along its border).
     pub(crate) fn footprint(&self, u0: usize, v0: usize, nu: usize, nv: usize) -> Rect {
-        let w = self.intrinsics.width as usize;
-        let mut b = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-        let mut take = |i: usize, j: usize| {
-            let (x, y) = self.corner_rays[j * (w + 1) + i];
-            b = (b.0.min(x), b.1.max(x), b.2.min(y), b.3.max(y));
-        };
-        for i in u0..=u0 + nu {
-            take(i, v0);
-            take(i, v0 + nv);
-        }
-        for j in v0..=v0 + nv {
-            take(u0, j);
-            take(u0 + nu, j);
-        }
-        b
+        footprint(&self.rays.corner, self.intrinsics.width as usize, u0, v0, nu, nv)
     }
 
     /// One pixel traced at its centre (supersampled where it straddles a tag cell edge):
@@ -444,14 +440,17 @@ impl Renderer {
         let o = pose.position;
         // Extra candidates cannot change the nearest hit, so the centre is traced against
         // all of `shapes`; the pixel's own corners are only needed on a tag.
-        let (x, y) = self.centre_rays[v * w + u];
+        let (x, y) = self.rays.centre[v * w + u];
+        if !vis.colour {
+            return [0.0, 0.0, 0.0, self.scene.depth(&o, &(r * Vector3::new(x, y, 1.0)), shapes) as f32];
+        }
         let hit = self.scene.trace(&o, &(r * Vector3::new(x, y, 1.0)), shapes);
         // Most pixels are not on a tag: look the tag up only for those that are.
         let face = (hit.on_tag && self.supersample > 1).then(|| TagFace::new(&self.scene, hit.shape, &o)).flatten();
         let Some(face) = face else {
             return [hit.colour[0] as f32, hit.colour[1] as f32, hit.colour[2] as f32, hit.t as f32];
         };
-        let corner = |i: usize, j: usize| self.corner_rays[j * (w + 1) + i];
+        let corner = |i: usize, j: usize| self.rays.corner[j * (w + 1) + i];
         let (c00, c10, c01, c11) = (corner(u, v), corner(u + 1, v), corner(u, v + 1), corner(u + 1, v + 1));
         let cells = [c00, c10, c01, c11].map(|(x, y)| face.cell(&(r * Vector3::new(x, y, 1.0))));
         if cells[0].is_some() && cells.iter().all(|k| *k == cells[0]) {
@@ -497,7 +496,7 @@ impl Renderer {
     ) -> [f64; 3] {
         let w = self.intrinsics.width as usize;
         let (o, r) = (pose.position, &pose.r_world_cam);
-        let corner = |i: usize, j: usize| self.corner_rays[j * (w + 1) + i];
+        let corner = |i: usize, j: usize| self.rays.corner[j * (w + 1) + i];
         let (c00, c10, c01, c11) = (corner(u, v), corner(u + 1, v), corner(u, v + 1), corner(u + 1, v + 1));
         let n = self.supersample.max(1);
         // With the tag alone, where the pixel's corners meet the tag's plane: a sample's
@@ -515,9 +514,9 @@ impl Renderer {
                 let read = match (alone, on_plane) {
                     (Some(f), Some([Some(p00), Some(p10), Some(p01), Some(p11)])) => {
                         let p = (lerp([p00.0, p10.0, p01.0, p11.0]), lerp([p00.1, p10.1, p01.1, p11.1]));
-                        f.cell_at(p).map(|cell| f.colour(&self.scene, cell))
+                        f.cell_at(p).map(|cell| f.colour(cell))
                     }
-                    (Some(f), _) => f.cell(&dir(sample())).map(|cell| f.colour(&self.scene, cell)),
+                    (Some(f), _) => f.cell(&dir(sample())).map(|cell| f.colour(cell)),
                     (None, _) => None,
                 };
                 let colour = match read {

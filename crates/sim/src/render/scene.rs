@@ -353,6 +353,18 @@ impl Scene {
         }
     }
 
+    /// The ray parameter of [`Scene::trace`]'s hit (the z-depth, for a ray with z = 1 in the
+    /// camera frame), without shading it.
+    pub(crate) fn depth(&self, o: &Vector3<f64>, d: &Vector3<f64>, candidates: &[u32]) -> f64 {
+        let mut best_t = self.room_exit(o, d).map_or(f64::INFINITY, |r| r.0);
+        for &i in candidates {
+            if let Some(e) = self.shape_entry(&self.shapes[i as usize], o, d, best_t) {
+                best_t = e.t;
+            }
+        }
+        best_t
+    }
+
     /// The colour where ray `o + t d` meets the tag printed on box `shape`, if it meets the
     /// printed square in front of the camera. Only for rays nothing else can block (the
     /// caller checks that no other shape reaches the pixel, or that all are behind it):
@@ -361,7 +373,7 @@ impl Scene {
     #[cfg(test)]
     pub(crate) fn decal_colour(&self, shape: u32, o: &Vector3<f64>, d: &Vector3<f64>) -> Option<[f64; 3]> {
         let face = TagFace::new(self, shape, o)?;
-        face.cell(d).map(|cell| face.colour(self, cell))
+        face.cell(d).map(|cell| face.colour(cell))
     }
 }
 

@@ -10,6 +10,8 @@ pub(crate) struct TagFace<'a> {
     pub(crate) decal: &'a Decal,
     /// The camera position in the box's frame (n, u, up).
     pub(crate) lo: [f64; 3],
+    /// The shaded grey of its black and white cells (see [`tag_levels`]).
+    pub(crate) levels: [f64; 2],
 }
 
 impl<'a> TagFace<'a> {
@@ -18,7 +20,8 @@ impl<'a> TagFace<'a> {
         let Some(Shape::Box(b)) = scene.shapes.get(shape as usize) else { return None };
         let decal = b.decal.as_ref()?;
         let rel = o - b.centre;
-        Some(TagFace { b, decal, lo: [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z] })
+        let lo = [b.cos * rel.x + b.sin * rel.y, -b.sin * rel.x + b.cos * rel.y, -rel.z];
+        Some(TagFace { b, decal, lo, levels: tag_levels(scene, b) })
     }
 
     /// The cell (column from the left, row from the top, as the drone sees it) where the
@@ -57,20 +60,29 @@ impl<'a> TagFace<'a> {
     }
 
     /// The shaded colour of a cell.
-    pub(crate) fn colour(&self, scene: &Scene, (col, row): (i64, i64)) -> [f64; 3] {
-        tag_cell_colour(scene, self.b, self.decal, col, row)
+    pub(crate) fn colour(&self, (col, row): (i64, i64)) -> [f64; 3] {
+        cell_colour(self.levels, self.decal, col, row)
     }
 }
 
 /// The shaded colour of cell (col, row) of the tag on box `b` (clamped into the tag): the
 /// face is flat and evenly lit, so each cell has one colour.
 pub(crate) fn tag_cell_colour(scene: &Scene, b: &YawBox, decal: &Decal, col: i64, row: i64) -> [f64; 3] {
-    let cells = decal.pattern.cells as i64;
-    let (col, row) = (col.clamp(0, cells - 1) as usize, row.clamp(0, cells - 1) as usize);
-    let v = if decal.pattern.is_white(row, col) { 0.95 } else { 0.04 };
+    cell_colour(tag_levels(scene, b), decal, col, row)
+}
+
+/// The shaded grey of the black and of the white cells of the tag on box `b`.
+pub(crate) fn tag_levels(scene: &Scene, b: &YawBox) -> [f64; 2] {
     // The face's outward normal is -n.
     let normal = Vector3::new(-b.cos, -b.sin, 0.0);
     let lit = scene.ambient + (1.0 - scene.ambient) * normal.dot(&scene.light_dir).max(0.0);
-    let k = v * lit.max(0.6) * scene.brightness;
+    [0.04, 0.95].map(|v| v * lit.max(0.6) * scene.brightness)
+}
+
+/// Cell (col, row) (clamped into the tag) in the greys `levels` of [`tag_levels`].
+pub(crate) fn cell_colour(levels: [f64; 2], decal: &Decal, col: i64, row: i64) -> [f64; 3] {
+    let cells = decal.pattern.cells as i64;
+    let (col, row) = (col.clamp(0, cells - 1) as usize, row.clamp(0, cells - 1) as usize);
+    let k = levels[usize::from(decal.pattern.is_white(row, col))];
     [k, k, k]
 }

@@ -21,6 +21,10 @@ pub(crate) struct Visible {
     pub(crate) hulls: Vec<Vec<EdgeLine>>,
     pub(crate) decals: Vec<Option<Rect>>,
     pub(crate) order: Vec<u32>,
+    /// Whether the pixels' colour is wanted; without it only their depth is computed (the
+    /// same, bit for bit), and the colour left in the linear frame is meaningless. What
+    /// decides how a block is filled is computed either way.
+    pub(crate) colour: bool,
 }
 
 /// A rectangle (x0, x1, y0, y1) in undistorted normalized image coordinates.
