@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Missions an hour on this machine, measured in one run: the same arenas flown by one
-# shard, then by two shards side by side (two processes), each with frames drawn only when
-# read (the default) and with every frame drawn (`--every-frame`, as before that existed).
+# shard, then by two shards side by side (two processes), then by one process flying two
+# at once (`--jobs 2`), each with frames drawn only when read (the default) and with every
+# frame drawn (`--every-frame`, as before that existed).
 # Every flight is a whole lockstep mission and each row one pass over the arenas: compare
 # the rows of one run with each other (the machine's load moves all of them), not with
 # another day's.
@@ -41,4 +42,8 @@ for mode in lazy every; do
   wait
   end=$(date +%s%N)
   rate "2 shards side by side, frames: $mode" "$(( (end - start) / 1000000 ))" "$work/$mode-2-"*.jsonl
+  start=$(date +%s%N)
+  "$AIR" eval run "$work/cases" "${flag[@]}" --jobs 2 --out "$work/$mode-j2.jsonl" --runs "$work/runs" >/dev/null
+  end=$(date +%s%N)
+  rate "--jobs 2, frames: $mode" "$(( (end - start) / 1000000 ))" "$work/$mode-j2.jsonl"
 done
