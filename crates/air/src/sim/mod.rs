@@ -12,6 +12,7 @@
 //! [`sketch`] draws an arena for the recording's 3D view.
 
 pub mod camera;
+mod exec;
 pub mod live_faults;
 pub mod lockstep;
 pub mod midas;
