@@ -2,6 +2,8 @@
 # `air eval run --shards 8` reads its index from JOB_COMPLETION_INDEX, which an Indexed Job
 # sets in every pod. The image holds the built `air` (and libonnxruntime); the volume holds
 # cases/ (from `air eval gen`) and receives results/.
+# An x86-64 `air` targets x86-64-v3 (.cargo/config.toml); for nodes without AVX2, build it
+# with CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS='-C target-cpu=x86-64'.
 #
 #   kubectl apply -f docs/eval/job.yaml
 #   air eval report results/*.jsonl --out docs/eval/report

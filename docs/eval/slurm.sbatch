@@ -6,6 +6,9 @@
 #   sbatch docs/eval/slurm.sbatch                         # 8 tasks, both variants each
 #   air eval report results/*.jsonl --out docs/eval/report
 #
+# The binary targets x86-64-v3 (.cargo/config.toml); for nodes without AVX2, build it with
+# CARGO_TARGET_X86_64_UNKNOWN_LINUX_GNU_RUSTFLAGS='-C target-cpu=x86-64'.
+#
 #SBATCH --job-name=ibvs-eval
 #SBATCH --array=0-7
 #SBATCH --cpus-per-task=2
