@@ -5,7 +5,7 @@
 # end. Arguments are passed to `air sim` (try --help, --lockstep, --no-avoidance).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-bash scripts/setup.sh
+bash scripts/setup.sh --main
 source scripts/env.sh
 echo "[run] building and running air (release)"
 exec cargo run --release --quiet -p air -- sim "$@"

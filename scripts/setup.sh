@@ -1,16 +1,29 @@
 #!/usr/bin/env bash
 # Installs, idempotently, what the workspace needs on a fresh Debian or Ubuntu machine.
 #
+#   scripts/setup.sh          everything: what the tests need too (scripts/test.sh)
+#   scripts/setup.sh --main   only what building and flying `air` needs (scripts/run-main.sh)
+#
 #   - Debian packages: OpenCV (dev headers), clang + libclang (for the opencv crate's bindgen),
-#     pkg-config, cmake, python3-pip, tmux (for scripts/try-gcs.sh and its test), GNU
-#     parallel (docs/eval/parallel.sh), DejaVu fonts (text in `air report`'s PNGs).
+#     pkg-config, cmake, python3-pip (to fetch the onnxruntime wheel), DejaVu fonts (text in
+#     `air report`'s PNGs); for the tests also python3-venv, tmux (scripts/try-gcs.sh and its
+#     test) and GNU parallel (docs/eval/parallel.sh).
 #   - The ONNX Runtime shared library, taken from the `onnxruntime` PyPI wheel and unpacked
 #     into .local/onnxruntime/lib/ inside this checkout (no download at build or run time).
-#   - A project-local Python venv (.local/venv) with the packages the tests use.
+#   - For the tests: a project-local Python venv (.local/venv) with the peers and helpers
+#     they use (onnx, pymavlink, MAVSDK, OpenCV's Python, Rerun's SDK and CLI).
 #
 # Runs as root or through sudo. Safe to run again: each step checks before it acts.
 # Environment: SETUP_SKIP_APT=1 skips the Debian step (for machines you manage yourself).
 set -euo pipefail
+
+main_only=0
+case "${1:-}" in
+  --main) main_only=1 ;;
+  "") ;;
+  -h|--help) sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+  *) echo "[setup] unknown option $1 (use --main, or nothing for everything)" >&2; exit 2 ;;
+esac
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 local_dir="$here/.local"
@@ -27,7 +40,8 @@ else
 fi
 
 # --- Debian packages --------------------------------------------------------------------
-apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip python3-venv tmux parallel fonts-dejavu-core)
+apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip fonts-dejavu-core)
+[ "$main_only" = 1 ] || apt_pkgs+=(python3-venv tmux parallel)
 if [ "${SETUP_SKIP_APT:-0}" != "1" ] && command -v apt-get >/dev/null 2>&1; then
   missing=()
   for p in "${apt_pkgs[@]}"; do
@@ -51,7 +65,9 @@ fi
 # --- Python venv for test helpers ---------------------------------------------------------
 py=python3
 venv="$local_dir/venv"
-if [ ! -x "$venv/bin/python" ]; then
+if [ "$main_only" = 1 ]; then
+  say "main job only: no test venv (scripts/setup.sh without --main makes it)"
+elif [ ! -x "$venv/bin/python" ]; then
   say "creating Python venv in $venv"
   mkdir -p "$local_dir"
   "$py" -m venv "$venv"
@@ -62,10 +78,14 @@ fi
 # and reads back the flight recordings.
 want_py=(onnx:onnx pymavlink:pymavlink numpy:numpy mavsdk:mavsdk cv2:opencv-python-headless rerun:rerun-sdk==0.36.3)
 need_py=()
-for mp in "${want_py[@]}"; do
-  "$venv/bin/python" -c "import ${mp%%:*}" >/dev/null 2>&1 || need_py+=("${mp#*:}")
-done
-if [ ${#need_py[@]} -gt 0 ]; then
+if [ "$main_only" = 0 ]; then
+  for mp in "${want_py[@]}"; do
+    "$venv/bin/python" -c "import ${mp%%:*}" >/dev/null 2>&1 || need_py+=("${mp#*:}")
+  done
+fi
+if [ "$main_only" = 1 ]; then
+  :
+elif [ ${#need_py[@]} -gt 0 ]; then
   say "installing Python packages into the venv: ${need_py[*]}"
   "$venv/bin/pip" install -q "${need_py[@]}"
 else
@@ -80,10 +100,13 @@ if ! ls "$ort_dir"/libonnxruntime.so* >/dev/null 2>&1; then
   trap 'rm -rf "$tmp"' EXIT
   spec="onnxruntime"
   [ -n "$ort_version" ] && spec="onnxruntime==$ort_version"
-  "$venv/bin/pip" download -q --no-deps --only-binary=:all: -d "$tmp" "$spec"
+  # The venv's pip where there is one, else the system's (the main job makes no venv).
+  pip_py="$py"
+  [ -x "$venv/bin/python" ] && pip_py="$venv/bin/python"
+  "$pip_py" -m pip download -q --no-deps --only-binary=:all: -d "$tmp" "$spec"
   wheel=$(ls "$tmp"/onnxruntime-*.whl | head -n 1)
   mkdir -p "$ort_dir"
-  "$venv/bin/python" - "$wheel" "$ort_dir" <<'PY'
+  "$pip_py" - "$wheel" "$ort_dir" <<'PY'
 import sys, zipfile, os
 wheel, out = sys.argv[1], sys.argv[2]
 with zipfile.ZipFile(wheel) as z:

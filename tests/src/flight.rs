@@ -49,6 +49,24 @@ impl Flight {
         lines.map(|l| l.split(',').nth(col).unwrap_or("").to_string()).collect()
     }
 
+    /// A numeric column of telemetry.csv (empty cells are NaN).
+    pub fn numbers(&self, name: &str) -> Vec<f64> {
+        self.column(name).iter().map(|v| v.parse().unwrap_or(f64::NAN)).collect()
+    }
+
+    /// When the vehicle took off, on the telemetry's clock: the first row armed and above
+    /// 5 cm (the fault plan's times count from about here).
+    pub fn takeoff_s(&self) -> f64 {
+        let (t, armed, alt) = (self.numbers("time_s"), self.column("armed"), self.numbers("altitude_m"));
+        (0..t.len()).find(|&k| armed[k] == "1" && alt[k] > 0.05).map_or(f64::NAN, |k| t[k])
+    }
+
+    /// The true horizontal position (x, y) at the first row at or after `t_s`.
+    pub fn true_xy_at(&self, t_s: f64) -> Option<(f64, f64)> {
+        let (t, x, y) = (self.numbers("time_s"), self.numbers("truth_x_m"), self.numbers("truth_y_m"));
+        (0..t.len()).find(|&k| t[k] >= t_s).map(|k| (x[k], y[k]))
+    }
+
     /// The `offboard` column of telemetry.csv, row by row.
     pub fn offboard(&self) -> Vec<bool> {
         self.column("offboard").iter().map(|v| v == "1").collect()

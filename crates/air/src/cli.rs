@@ -1,4 +1,5 @@
-//! Command-line interface of `air` (clap).
+//! The command line of `air` (clap), and its conversion into the libraries' plain option
+//! structs: no library module sees a clap type.
 
 use std::path::PathBuf;
 
@@ -34,6 +35,7 @@ pub enum Command {
     CheckConfig(CheckConfigArgs),
     /// Feed a recorded flight (--record-frames) back through detection, avoidance and the
     /// mission, with its own config or another, and print the frames whose decision changes.
+    #[cfg(feature = "sim")]
     Replay(ReplayArgs),
     /// Evaluate the mission over many seeded arenas, in lockstep: generate them, fly them
     /// (sharded for a batch engine), and report the rates.
@@ -99,7 +101,7 @@ pub struct EvalRunArgs {
     /// Fly shard i of n (cases k with k % n == i, in name order). Default: from
     /// SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX, else all.
     #[arg(long, value_name = "i/n")]
-    pub shard: Option<crate::eval::run::Shard>,
+    pub shard: Option<lab::eval::run::Shard>,
     /// The number of shards, when the index comes from the environment (a Kubernetes
     /// indexed Job's JOB_COMPLETION_INDEX).
     #[arg(long, value_name = "N", conflicts_with = "shard")]
@@ -206,7 +208,7 @@ pub struct RecordArgs {
 
 impl RecordArgs {
     /// What to record for a run in `run_dir` (`None` with `--no-record`); refuses bad rates.
-    pub fn options(&self, run_dir: &std::path::Path) -> anyhow::Result<Option<crate::recording::RecordOptions>> {
+    pub fn options(&self, run_dir: &std::path::Path) -> anyhow::Result<Option<flight::recording::RecordOptions>> {
         if !(self.record_image_hz.is_finite() && (0.0..=120.0).contains(&self.record_image_hz)) {
             anyhow::bail!("--record-image-hz = {} must be in [0, 120]", self.record_image_hz);
         }
@@ -216,13 +218,24 @@ impl RecordArgs {
         if self.no_record {
             return Ok(None);
         }
-        Ok(Some(crate::recording::RecordOptions {
-            file: Some(run_dir.join(crate::recording::FILE_NAME)),
+        Ok(Some(flight::recording::RecordOptions {
+            file: Some(run_dir.join(flight::recording::FILE_NAME)),
             stream_to: self.record_to.clone(),
             image_hz: self.record_image_hz,
             image_shrink: self.record_image_shrink,
-            ..crate::recording::RecordOptions::default()
+            ..flight::recording::RecordOptions::default()
         }))
+    }
+}
+
+impl GroundArgs {
+    pub fn settings(&self) -> flight::ground::GroundSettings {
+        flight::ground::GroundSettings {
+            listen: self.ground.clone(),
+            key: self.key.clone(),
+            insecure: self.insecure,
+            disabled: self.no_ground,
+        }
     }
 }
 
@@ -371,6 +384,59 @@ pub enum InteractionArg {
     Current,
     Desired,
     Mean,
+}
+
+impl IbvsDemoArgs {
+    pub fn options(&self) -> flight::demo::DemoOptions {
+        use common::ibvs::InteractionModel;
+        flight::demo::DemoOptions {
+            distance_m: self.distance_m,
+            bearing_deg: self.bearing_deg,
+            height_m: self.height_m,
+            heading_error_deg: self.heading_error_deg,
+            tag_size_m: self.tag_size_m,
+            z_star_m: self.z_star_m,
+            gain: self.gain,
+            interaction: match self.interaction {
+                InteractionArg::Current => InteractionModel::Current,
+                InteractionArg::Desired => InteractionModel::Desired,
+                InteractionArg::Mean => InteractionModel::Mean,
+            },
+            rate_hz: self.rate_hz,
+            every_s: self.every_s,
+            max_s: self.max_s,
+        }
+    }
+}
+
+impl DetectArgs {
+    pub fn options(&self) -> flight::commands::DetectOptions {
+        flight::commands::DetectOptions {
+            inputs: self.inputs.clone(),
+            json: self.json,
+            intrinsics: self.intrinsics.clone(),
+            tag_size_m: self.tag_size_m,
+            ids: self.ids.clone(),
+            decimation: self.decimation,
+            min_margin: self.min_margin,
+            frames: self.frames,
+        }
+    }
+}
+
+impl DepthArgs {
+    pub fn options(&self) -> flight::commands::DepthOptions {
+        flight::commands::DepthOptions {
+            image: self.image.clone(),
+            model: self.model.clone(),
+            out: self.out.clone(),
+            mask_out: self.mask_out.clone(),
+            threshold_raw: self.threshold_raw,
+            threshold_normalized: self.threshold_normalized,
+            library: self.library.clone(),
+            threads: self.threads,
+        }
+    }
 }
 
 #[derive(Debug, Args)]

@@ -1,6 +1,10 @@
-//! `air`: the onboard stack's command line. Parsing, wiring and dispatch only.
+//! `air`: the onboard stack's command line. Parsing, conversion into the libraries' option
+//! structs, and printing only: what flies is the `flight` crate, the simulator's wiring,
+//! evaluation, figures and replay are the `lab` crate (feature `sim`).
 
-use std::path::{Path, PathBuf};
+mod cli;
+
+use std::path::Path;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -8,42 +12,23 @@ use std::sync::atomic::AtomicBool;
 use anyhow::{Context, Result};
 use clap::Parser;
 
-use air::cli::{Cli, Command};
-use air::clock::{Clock, WallClock};
-use air::runtime::Realtime;
-use air::summary::Summary;
+use cli::{Cli, Command};
 use common::config::Config;
+use flight::clock::{Clock, WallClock};
+use flight::depth::DepthEngine;
+use flight::runtime::Realtime;
+use flight::setup::{intrinsics_of, load_config, new_run_dir};
+use flight::summary::Summary;
 use vision::camera::CameraSource;
 
 /// A camera source, and the depth engine that belongs to it (the simulated camera's).
-type CameraAndDepth = (Box<dyn CameraSource>, Option<Box<dyn air::depth::DepthEngine>>);
+type CameraAndDepth = (Box<dyn CameraSource>, Option<Box<dyn DepthEngine>>);
 
 fn check_config(path: &Path) -> Result<()> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let cfg = Config::from_toml_str(&text, &path.display().to_string())?;
+    let cfg = load_config(Some(path))?;
     println!("# {}: valid. Resolved, with every default filled in:", path.display());
     print!("{}", cfg.to_toml());
     Ok(())
-}
-
-fn load_config(path: Option<&Path>) -> Result<Config> {
-    match path {
-        None => Ok(Config::default()),
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-            Ok(Config::from_toml_str(&text, &p.display().to_string())?)
-        }
-    }
-}
-
-/// A new run folder under `runs/` that no earlier run used.
-fn new_run_dir(prefix: &str) -> PathBuf {
-    let stamp = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
-    let base = PathBuf::from(format!("runs/{prefix}-{stamp}"));
-    (1..)
-        .map(|k| if k == 1 { base.clone() } else { PathBuf::from(format!("{}-{k}", base.display())) })
-        .find(|p| !p.exists())
-        .unwrap_or(base)
 }
 
 fn finish(summary: &Summary, run_dir: &Path, json: Option<&Path>) -> Result<()> {
@@ -73,15 +58,32 @@ fn interrupt_flag() -> Arc<AtomicBool> {
     flag
 }
 
-fn intrinsics_of(config: &Config, file: &Path) -> Result<common::camera::CameraIntrinsics> {
-    if config.camera.intrinsics.is_empty() {
-        return Ok(common::camera::CameraIntrinsics::d435i_640x480());
-    }
-    vision::intrinsics::load_intrinsics(Path::new(&config.camera.intrinsics))
-        .with_context(|| format!("camera.intrinsics in {}", file.display()))
+/// `--camera sim` (an external `sim px4`): the simulated camera and its depth source.
+#[cfg(feature = "sim")]
+fn sim_camera(
+    a: &cli::RunArgs,
+    config: &Config,
+    intrinsics: &common::camera::CameraIntrinsics,
+    px4: &Arc<std::sync::Mutex<flight::px4_link::Px4Link>>,
+    clock: &Arc<dyn Clock>,
+) -> Result<CameraAndDepth> {
+    let (camera, depth) = lab::commands::telemetry_camera(a.arena.as_deref(), config, intrinsics, px4, clock)?;
+    Ok((camera, Some(depth)))
 }
 
-fn run(a: &air::cli::RunArgs) -> Result<()> {
+/// Without the simulator, `--camera sim` says how to get it.
+#[cfg(not(feature = "sim"))]
+fn sim_camera(
+    _: &cli::RunArgs,
+    _: &Config,
+    _: &common::camera::CameraIntrinsics,
+    _: &Arc<std::sync::Mutex<flight::px4_link::Px4Link>>,
+    _: &Arc<dyn Clock>,
+) -> Result<CameraAndDepth> {
+    anyhow::bail!("--camera sim needs the simulator: this is the flight build (built without the `sim` feature)")
+}
+
+fn run(a: &cli::RunArgs) -> Result<()> {
     let config = load_config(Some(&a.config))?;
     let link: common::link::LinkAddress = a.mavlink.parse()?;
     let intrinsics = intrinsics_of(&config, &a.config)?;
@@ -91,7 +93,7 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
         None => anyhow::bail!(
             "--camera is required: a device (/dev/video0 or 0), a video file, a GStreamer pipeline, a folder, or `sim`"
         ),
-        Some("sim") => sim_wiring::telemetry_camera(a, &config, &intrinsics, &px4, &clock)?,
+        Some("sim") => sim_camera(a, &config, &intrinsics, &px4, &clock)?,
         Some(dir) if Path::new(dir).is_dir() => {
             (Box::new(vision::capture::FolderSource::new(Path::new(dir))) as Box<dyn CameraSource>, None)
         }
@@ -105,11 +107,11 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
                 ..Default::default()
             };
             // Loaded here so that a bad model stops the program before it flies.
-            Box::new(vision::onnx::DepthNet::load(&cfg)?) as Box<dyn air::depth::DepthEngine>
+            Box::new(vision::onnx::DepthNet::load(&cfg)?) as Box<dyn DepthEngine>
         }
     };
     let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir("run"));
-    let ground = air::ground::GroundOptions::from_args(&a.ground, false, false)?;
+    let ground = flight::ground::GroundOptions::open(&a.ground.settings(), false, false)?;
     if !a.start && ground.is_none() {
         anyhow::bail!("nothing could start the mission: without the ground link (--no-ground), pass --start");
     }
@@ -133,169 +135,47 @@ fn run(a: &air::cli::RunArgs) -> Result<()> {
         scene: None,
         record_frames: a.record.record_frames,
     };
-    let summary = air::runtime::run(rt, interrupt_flag(), |line| println!("{line}"))?;
+    let summary = flight::runtime::run(rt, interrupt_flag(), |line| println!("{line}"))?;
     finish(&summary, &run_dir, None)
 }
 
-/// The simulator's parts, wired as values into the runtime (feature `sim`).
 #[cfg(feature = "sim")]
-mod sim_wiring {
-    use super::*;
-    use air::sim::camera::SimCameraSource;
-    use air::sim::live_faults::{FaultyDepth, LiveFaults};
-    use air::sim::lockstep::{SimOptions, run_lockstep};
-    use air::sim::midas::{MidasLike, MidasLikeParams};
-    use air::sim::px4::{SimPx4, TruePose};
-    use common::rng::Stream;
-    use sim::faults::FaultPlan;
-    use sim::lockstep::SimCamera;
-
-    /// A TOML fault list (`faults = [...]`); errors name the file and the entry.
-    pub fn read_fault_list(path: &Path) -> Result<FaultPlan> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read fault list {}", path.display()))?;
-        Ok(FaultPlan::from_toml_str(&text, &path.display().to_string())?)
-    }
-
-    pub fn load_arena(path: Option<&Path>) -> Result<sim::arena::Arena> {
-        match path {
-            None => Ok(sim::arena::Arena::paper_default()),
-            Some(p) => {
-                let text =
-                    std::fs::read_to_string(p).with_context(|| format!("cannot read arena file {}", p.display()))?;
-                Ok(sim::arena::Arena::from_toml_str(&text, &p.display().to_string())?)
-            }
+fn sim(a: &cli::SimArgs) -> Result<()> {
+    let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir(&format!("sim-{}", a.seed)));
+    let command = lab::commands::SimCommand {
+        lockstep: a.lockstep,
+        seed: a.seed,
+        arena: a.arena.clone(),
+        config: a.config.clone(),
+        avoidance: !a.no_avoidance,
+        wait_for_gcs: a.wait_for_gcs,
+        run_dir: run_dir.clone(),
+        max_time_s: a.max_time_s,
+        faults: a.fault.clone(),
+        fault_list: a.faults.clone(),
+        ground: a.ground.settings(),
+        record: a.record.options(&run_dir)?,
+        record_frames: a.record.record_frames,
+    };
+    let headless = a.headless;
+    let progress = |line: &str| {
+        if !headless {
+            println!("{line}");
         }
-    }
-
-    fn midas(seed: u64) -> Box<dyn air::depth::DepthEngine> {
-        Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
-    }
-
-    /// `air run --camera sim`: frames rendered from the pose the autopilot reports (an
-    /// external `sim px4`), with MiDaS-like depth unless a model is given.
-    pub fn telemetry_camera(
-        a: &air::cli::RunArgs,
-        config: &Config,
-        intrinsics: &common::camera::CameraIntrinsics,
-        px4: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
-        clock: &Arc<dyn Clock>,
-    ) -> Result<CameraAndDepth> {
-        let arena = load_arena(a.arena.as_deref())?;
-        let origin = arena.takeoff.position_m;
-        let link = Arc::clone(px4);
-        let feed = Box::new(move || {
-            let s = link.lock().map_or_else(|e| e.into_inner().autopilot, |l| l.autopilot);
-            s.heartbeat_s?;
-            let p = s.position_ned;
-            Some(TruePose {
-                position: nalgebra::Vector3::new(origin[0] + p[0], origin[1] + p[1], p[2]),
-                rpy: [s.roll_rad, s.pitch_rad, s.yaw_rad],
-                rates: nalgebra::Vector3::zeros(),
-            })
-        });
-        let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
-        let source = SimCameraSource::new(camera, feed, Arc::clone(clock), config.runtime.camera_rate_hz);
-        Ok((Box::new(source), Some(midas(1))))
-    }
-
-    pub fn sim(a: &air::cli::SimArgs) -> Result<()> {
-        let config = load_config(a.config.as_deref())?;
-        let arena = load_arena(a.arena.as_deref())?;
-        if !(a.max_time_s > 0.0 && a.max_time_s <= 3600.0) {
-            anyhow::bail!("--max-time-s = {} must be in (0, 3600]", a.max_time_s);
-        }
-        if a.wait_for_gcs && a.ground.no_ground {
-            anyhow::bail!("--wait-for-gcs needs the ground link; drop --no-ground");
-        }
-        let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir(&format!("sim-{}", a.seed)));
-        let headless = a.headless;
-        let progress = |line: &str| {
-            if !headless {
-                println!("{line}");
-            }
-        };
-        if a.lockstep {
-            let mut opts = SimOptions::new(arena, config, a.seed);
-            opts.avoidance = !a.no_avoidance;
-            opts.max_time_s = a.max_time_s;
-            opts.run_dir = Some(run_dir.clone());
-            opts.faults = FaultPlan { faults: a.fault.clone() };
-            if let Some(file) = &a.faults {
-                opts.faults.faults.extend(read_fault_list(file)?.faults);
-            }
-            opts.record = a.record.options(&run_dir)?;
-            opts.record_frames = a.record.record_frames;
-            let summary = run_lockstep(&opts, progress)?;
-            return finish(&summary, &run_dir, a.summary_json.as_deref());
-        }
-        // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
-        // The simulated camera draws its frames on rayon's global pool: name its threads.
-        // (This fails only if the pool already exists, and then it is merely unnamed.)
-        let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
-        let clock: Arc<dyn Clock> = WallClock::new();
-        let mut plan = FaultPlan { faults: a.fault.clone() };
-        if let Some(file) = &a.faults {
-            plan.faults.extend(read_fault_list(file)?.faults);
-        }
-        let faults = (!plan.is_empty()).then(|| LiveFaults::new(plan, Arc::clone(&clock), a.seed));
-        let px4 = SimPx4::spawn(arena.clone(), a.seed, faults.clone())?;
-        println!(
-            "simulated PX4 on udp 127.0.0.1:{}; flying the mission in real time (Ctrl-C lands and stops)",
-            px4.port()
-        );
-        let intrinsics = common::camera::CameraIntrinsics::d435i_640x480();
-        let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(a.seed));
-        let truth = Arc::clone(&px4);
-        let feed = Box::new(move || truth.pose());
-        let mut source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
-        source.faults = faults.clone();
-        let depth: Box<dyn air::depth::DepthEngine> = match &faults {
-            Some(f) => Box::new(FaultyDepth { inner: midas(a.seed), faults: Arc::clone(f) }),
-            None => midas(a.seed),
-        };
-        let mut ground = air::ground::GroundOptions::from_args(&a.ground, true, !a.wait_for_gcs)?;
-        if let (Some(g), Some(f)) = (ground.as_mut(), &faults) {
-            let f = Arc::clone(f);
-            g.silence = Some(air::ground::Silence(Arc::new(move || f.is(sim::faults::FaultKind::GroundLink))));
-        }
-        let rt = Realtime {
-            px4: Realtime::px4_link(&config),
-            link: common::link::LinkAddress::UdpOut { host: "127.0.0.1".into(), port: px4.port() },
-            clock,
-            camera: Box::new(source),
-            intrinsics,
-            depth: Some(depth),
-            avoidance: !a.no_avoidance,
-            run_dir: run_dir.clone(),
-            max_time_s: a.max_time_s,
-            autostart: !a.wait_for_gcs,
-            ground,
-            truth: Some(px4 as Arc<dyn air::runtime::TruthProbe>),
-            mode: "real-time",
-            seed: a.seed,
-            record: a.record.options(&run_dir)?,
-            scene: Some((air::sim::sketch(&arena), arena.takeoff.position_m)),
-            record_frames: a.record.record_frames,
-            config,
-        };
-        if run_dir.join("telemetry.csv").exists() {
-            anyhow::bail!("the run folder {} already holds a run; give another --run-dir", run_dir.display());
-        }
-        air::sim::lockstep::write_arena(&run_dir, &arena)?;
-        let summary = air::runtime::run(rt, interrupt_flag(), progress)?;
-        finish(&summary, &run_dir, a.summary_json.as_deref())
-    }
+    };
+    let summary = lab::commands::sim(&command, interrupt_flag(), progress)?;
+    finish(&summary, &run_dir, a.summary_json.as_deref())
 }
 
 /// `air replay RUN_DIR [--config FILE]`.
-fn replay(a: &air::cli::ReplayArgs) -> Result<ExitCode> {
+#[cfg(feature = "sim")]
+fn replay(a: &cli::ReplayArgs) -> Result<ExitCode> {
     let own = a.run_dir.join("config.toml");
     let path = a.config.clone().unwrap_or(own);
     let config = load_config(Some(&path))?;
     println!("replaying {} with {}", a.run_dir.display(), path.display());
     let mut shown = 0;
-    let report = air::replay::replay(&a.run_dir, &config, |d| {
+    let report = lab::replay::replay(&a.run_dir, &config, |d| {
         shown += 1;
         if shown <= a.max_lines {
             println!("frame {} at {:.2} s\n  recorded: {}\n  replayed: {}", d.frame, d.t, d.recorded, d.replayed);
@@ -326,163 +206,113 @@ fn replay(a: &air::cli::ReplayArgs) -> Result<ExitCode> {
     Ok(if a.fail_on_difference && !report.differences.is_empty() { ExitCode::FAILURE } else { ExitCode::SUCCESS })
 }
 
-/// `air report RUN_DIR ... --out DIR`.
+/// `air eval gen | run | report`.
 #[cfg(feature = "sim")]
-fn report(a: &air::cli::ReportArgs) -> Result<()> {
-    if !a.labels.is_empty() && a.labels.len() != a.runs.len() {
-        anyhow::bail!("--labels has {} names for {} run folders: give one per folder", a.labels.len(), a.runs.len());
-    }
-    let mut runs = Vec::new();
-    for (k, dir) in a.runs.iter().enumerate() {
-        let mut run = air::report::Run::read(dir)?;
-        run.label = a.labels.get(k).cloned();
-        runs.push(run);
-    }
-    for path in air::report::write(&runs, &a.out)? {
-        println!("wrote {}", path.display());
+fn eval(cmd: &cli::EvalCommand) -> Result<()> {
+    match cmd {
+        cli::EvalCommand::Gen(a) => {
+            let g = lab::commands::eval_gen(a.spec.as_deref(), a.count, a.seed, &a.out)?;
+            for why in &g.infeasible {
+                eprintln!("air eval gen: warning: {why}");
+            }
+            let rejected: u64 = g.rejected.values().sum();
+            println!(
+                "wrote {} arenas (seeds {}..{}) to {}: {} within the paper's assumptions, {} beyond; {} layouts infeasible; {rejected} of {} placements rejected ({:.0} %), reasons in {}",
+                g.written,
+                a.seed,
+                a.seed + a.count,
+                a.out.display(),
+                g.within_assumptions,
+                g.written - g.within_assumptions,
+                g.infeasible.len(),
+                g.placements_tried,
+                100.0 * rejected as f64 / g.placements_tried.max(1) as f64,
+                a.out.join(lab::eval::GENERATION_FILE).display()
+            );
+        }
+        cli::EvalCommand::Run(a) => {
+            let shard = lab::eval::run::Shard::resolve(a.shard, a.shards, |k| std::env::var(k).ok())?;
+            let command = lab::commands::EvalRunCommand {
+                dir: a.dir.clone(),
+                shard,
+                avoidance: !a.no_avoidance,
+                out: a.out.clone(),
+                jobs: a.jobs,
+                runs: a.runs.clone(),
+                every_frame: a.every_frame,
+                fault_matrix: a.fault_matrix.clone(),
+            };
+            let started = std::time::Instant::now();
+            let (flown, ok) = lab::commands::eval_run(&command)?;
+            let hours = started.elapsed().as_secs_f64() / 3600.0;
+            println!(
+                "shard {}/{}: flew {flown}, {ok} completed; {:.0} missions an hour; results in {}",
+                shard.index,
+                shard.count,
+                flown as f64 / hours.max(1e-9),
+                a.out.display()
+            );
+        }
+        cli::EvalCommand::Report(a) => {
+            let md = lab::commands::eval_report(&a.results, a.out.as_deref())?;
+            match &a.out {
+                Some(dir) => {
+                    let p = dir.join("README.md");
+                    std::fs::write(&p, &md).with_context(|| format!("cannot write {}", p.display()))?;
+                    println!("wrote {}", p.display());
+                }
+                None => print!("{md}"),
+            }
+        }
     }
     Ok(())
 }
 
-/// `air eval gen | run | report`.
-#[cfg(feature = "sim")]
-mod eval_wiring {
-    use super::*;
-    use air::cli::EvalCommand;
-    use air::eval::run::{Batch, Shard, run_batch};
-
-    pub fn eval(cmd: &EvalCommand) -> Result<()> {
-        match cmd {
-            EvalCommand::Gen(a) => {
-                let spec = match &a.spec {
-                    None => air::eval::spec::Spec::default(),
-                    Some(p) => {
-                        let text =
-                            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-                        air::eval::spec::Spec::from_toml_str(&text, &p.display().to_string())?
-                    }
-                };
-                let within = air::eval::generate_cases(&spec, a.count, a.seed, &a.out)?;
-                println!(
-                    "wrote {} arenas (seeds {}..{}) to {}: {within} within the paper's assumptions, {} beyond",
-                    a.count,
-                    a.seed,
-                    a.seed + a.count,
-                    a.out.display(),
-                    a.count as usize - within
-                );
-                Ok(())
-            }
-            EvalCommand::Run(a) => {
-                let shard = Shard::resolve(a.shard, a.shards, |k| std::env::var(k).ok())?;
-                let runs = a.runs.clone().unwrap_or_else(|| {
-                    a.out
-                        .parent()
-                        .filter(|p| !p.as_os_str().is_empty())
-                        .map_or_else(|| "runs".into(), |p| p.join("runs"))
-                });
-                let batch = Batch {
-                    dir: a.dir.clone(),
-                    shard,
-                    avoidance: !a.no_avoidance,
-                    out: a.out.clone(),
-                    jobs: a.jobs.max(1),
-                    runs_dir: runs,
-                    every_frame: a.every_frame,
-                    scenarios: match &a.fault_matrix {
-                        None => vec![None],
-                        Some(file) => crate::sim_wiring::read_fault_list(file)?.faults.into_iter().map(Some).collect(),
-                    },
-                };
-                let started = std::time::Instant::now();
-                let (flown, ok) = run_batch(&batch)?;
-                let hours = started.elapsed().as_secs_f64() / 3600.0;
-                println!(
-                    "shard {}/{}: flew {flown}, {ok} completed; {:.0} missions an hour; results in {}",
-                    shard.index,
-                    shard.count,
-                    flown as f64 / hours.max(1e-9),
-                    a.out.display()
-                );
-                Ok(())
-            }
-            EvalCommand::Report(a) => {
-                let mut results = Vec::new();
-                for p in &a.results {
-                    results.extend(air::eval::report::read_results(p)?);
-                }
-                let md = air::eval::report::report(&results, a.out.as_deref())?;
-                match &a.out {
-                    Some(dir) => {
-                        let p = dir.join("README.md");
-                        std::fs::write(&p, &md).with_context(|| format!("cannot write {}", p.display()))?;
-                        println!("wrote {}", p.display());
-                    }
-                    None => print!("{md}"),
-                }
-                Ok(())
-            }
-        }
+fn detect(a: &cli::DetectArgs) -> Result<ExitCode> {
+    let mut errors = Vec::new();
+    let result = flight::commands::detect(&a.options(), &mut errors);
+    if let Ok(text) = &result {
+        print!("{text}");
     }
+    for e in &errors {
+        eprintln!("air detect: {e}");
+    }
+    result?;
+    Ok(if errors.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
-/// Without the simulator, `--camera sim` says how to get it.
-#[cfg(not(feature = "sim"))]
-mod sim_wiring {
-    use super::*;
-
-    pub fn telemetry_camera(
-        _: &air::cli::RunArgs,
-        _: &Config,
-        _: &common::camera::CameraIntrinsics,
-        _: &Arc<std::sync::Mutex<air::px4_link::Px4Link>>,
-        _: &Arc<dyn Clock>,
-    ) -> Result<CameraAndDepth> {
-        anyhow::bail!("--camera sim needs the simulator: this is the flight build (built without the `sim` feature)")
-    }
+fn keygen(a: &cli::KeygenArgs) -> Result<()> {
+    let out = a.out.clone().unwrap_or_else(groundlink::key::default_key_path);
+    groundlink::key::write_key(&out, a.force)?;
+    println!("wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy", out.display());
+    Ok(())
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let ok = |r: Result<()>| r.map(|()| ExitCode::SUCCESS);
     let result = match cli.command {
-        Command::Run(a) => run(&a),
+        Command::Run(a) => ok(run(&a)),
         #[cfg(feature = "sim")]
-        Command::Sim(a) => sim_wiring::sim(&a),
-        Command::Detect(a) => {
-            let mut errors = Vec::new();
-            let result = air::commands::detect(&a, &mut errors).map(|text| print!("{text}"));
-            for e in &errors {
-                eprintln!("air detect: {e}");
+        Command::Sim(a) => ok(sim(&a)),
+        Command::Detect(a) => detect(&a),
+        Command::Depth(a) => ok(flight::commands::depth(&a.options()).map(|text| print!("{text}"))),
+        Command::Keygen(a) => ok(keygen(&a)),
+        Command::IbvsDemo(a) => ok(flight::demo::run(&a.options()).map(|text| print!("{text}"))),
+        #[cfg(feature = "sim")]
+        Command::Eval(e) => ok(eval(&e)),
+        #[cfg(feature = "sim")]
+        Command::Report(a) => ok(lab::commands::report(&a.runs, &a.labels, &a.out).map(|paths| {
+            for path in paths {
+                println!("wrote {}", path.display());
             }
-            match result {
-                Ok(()) if errors.is_empty() => Ok(()),
-                Ok(()) => return ExitCode::FAILURE,
-                Err(e) => Err(e),
-            }
-        }
-        Command::Depth(a) => air::commands::depth(&a).map(|text| print!("{text}")),
-        Command::Keygen(a) => {
-            let out = a.out.clone().unwrap_or_else(groundlink::key::default_key_path);
-            groundlink::key::write_key(&out, a.force).map_err(anyhow::Error::from).map(|()| {
-                println!(
-                    "wrote a new 32-byte signing key to {} (mode 0600); give the ground station a copy",
-                    out.display()
-                )
-            })
-        }
-        Command::IbvsDemo(a) => air::demo::run(&a).map(|text| print!("{text}")),
+        })),
+        Command::CheckConfig(a) => ok(check_config(&a.config)),
         #[cfg(feature = "sim")]
-        Command::Eval(e) => eval_wiring::eval(&e),
-        #[cfg(feature = "sim")]
-        Command::Report(a) => report(&a),
-        Command::CheckConfig(a) => check_config(&a.config),
-        Command::Replay(a) => match replay(&a) {
-            Ok(code) => return code,
-            Err(e) => Err(e),
-        },
+        Command::Replay(a) => replay(&a),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("air: error: {e:#}");
             ExitCode::FAILURE

@@ -45,11 +45,18 @@ fn heartbeat_lost_in_a_gate_lands_once_through() {
     assert_eq!(f.offboard_entries(), 1);
 }
 
+/// The control steps in the 10 s of the fault, against 300 frames at 30 Hz: about 30 %
+/// of them must be missing (216 measured; a fault that dropped nothing leaves all 300).
 #[test]
 fn frames_dropped_at_random_do_not_stop_the_mission() {
     let f = fly("frame-drop=0.3@2+10");
     assert_outcome(&f, "completed");
     assert_event(&f, "fault planned: frame-drop=0.3@2+10");
+    let t0 = f.takeoff_s() + 2.0;
+    let steps = f.numbers("time_s").iter().filter(|t| (t0..t0 + 10.0).contains(*t)).count();
+    assert!((165..=255).contains(&steps), "{steps} control steps in the 10 s of the fault, not about 210");
+    let before = f.numbers("time_s").iter().filter(|t| (t0 - 2.0..t0).contains(*t)).count();
+    assert!(before >= 55, "{before} steps in the 2 s before it: every frame (57 measured)");
 }
 
 #[test]
@@ -103,12 +110,23 @@ fn a_pilot_takeover_stops_the_mission_for_good() {
     assert!(sim < 40.0, "the run ends once the pilot has the vehicle: {}", f.summary);
 }
 
+/// The gust must push the vehicle off the line the same flight takes without it, and the
+/// mission must still complete.
 #[test]
 fn a_gust_is_ridden_out() {
     let f = fly("gust=1@17+2");
     assert_outcome(&f, "completed");
     assert_event(&f, "fault planned: gust=1@17+2");
+    let calm = Flight::fly(AIR, "fault-none", &[]);
+    let t = f.takeoff_s() + 19.0;
+    let (Some(a), Some(b)) = (f.true_xy_at(t), calm.true_xy_at(t)) else { panic!("no row at {t} s") };
+    let pushed = ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+    assert!(pushed > GUST_PUSH_M, "the gust moved the vehicle {pushed:.3} m from the calm flight's path");
 }
+
+/// Half what a 1 m/s gust of 2 s does to the default mission's vehicle at its end: 0.197 m
+/// from the calm flight's path, measured with this comparison (2026-12-20).
+const GUST_PUSH_M: f64 = 0.1;
 
 #[test]
 fn a_critical_battery_lets_px4_land_and_the_companion_stand_by() {

@@ -3,10 +3,10 @@
 
 use nalgebra::Vector3;
 
-use air::sim::midas::{MidasLike, MidasLikeParams};
 use common::avoidance::{DecisionParams, MaskParams, ObstacleSide};
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
+use lab::sim::midas::{MidasLike, MidasLikeParams};
 use sim::arena::{Arena, Cylinder};
 use sim::render::{CameraPose, Effects, Renderer};
 use vision::obstacles::ObstacleDetector;

@@ -167,8 +167,15 @@ pub struct RuntimeSection {
     /// No depth result for this long while tracking a tag: hold still until depth returns
     /// (servoing would fly toward what the camera can no longer judge), s, (0, depth_stall_s].
     pub depth_hold_s: f64,
-    /// The autopilot's HEARTBEAT missing this long raises the failsafe, s, (0, 30].
+    /// The autopilot's HEARTBEAT missing this long raises the failsafe (land) and the PX4
+    /// link's "heartbeat lost" event: the one heartbeat watchdog, s, (0, 30].
     pub heartbeat_timeout_s: f64,
+    /// No new command from the control loop for this long: the PX4 link streams zero
+    /// velocity instead of the last one, until a command comes, s, (0, 5].
+    pub setpoint_stale_s: f64,
+    /// Roll or pitch beyond this, as the autopilot reports it, while flying: the vehicle has
+    /// flipped or crashed, and the failsafe kills the motors (force disarm), degrees, [30, 180].
+    pub flip_tilt_deg: f64,
     /// With autostart, the mission starts this long after the runtime started (and not
     /// before the autopilot has been heard), s, [0, 600].
     pub autostart_after_s: f64,
@@ -187,6 +194,8 @@ impl Default for RuntimeSection {
             depth_stall_s: 3.0,
             depth_hold_s: 1.0,
             heartbeat_timeout_s: 3.0,
+            setpoint_stale_s: 0.5,
+            flip_tilt_deg: 70.0,
             autostart_after_s: 3.0,
             end_after_crash_s: 1.0,
             land_grace_s: 30.0,
@@ -202,13 +211,9 @@ pub struct LinkSection {
     pub target_system: u8,
     /// Setpoint stream rate, Hz, [20, 100] (PX4 needs more than 2; 20 or more is the rule here).
     pub setpoint_rate_hz: f64,
-    /// A command older than this is replaced by zero velocity, s, (0, 5].
-    pub stale_after_s: f64,
     /// Stream this long before asking for OFFBOARD, s, (1, 10] (the companion's habit:
     /// more than 1 s).
     pub stream_before_offboard_s: f64,
-    /// Autopilot heartbeat missing this long counts as lost (a link event), s, (0, 30].
-    pub heartbeat_timeout_s: f64,
     /// Retry an unacknowledged command after this long, s, (0, 10].
     pub retry_after_s: f64,
     /// Tries of a command before giving up, 1..=10.
@@ -220,9 +225,7 @@ impl Default for LinkSection {
         LinkSection {
             target_system: 1,
             setpoint_rate_hz: 30.0,
-            stale_after_s: 0.5,
             stream_before_offboard_s: 1.2,
-            heartbeat_timeout_s: 3.0,
             retry_after_s: 0.5,
             retries: 3,
         }
@@ -320,9 +323,32 @@ fn parse_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
     ConfigError::Parse { file: file.into(), line, message: e.message().trim().replace('\n', " "), context }
 }
 
+/// Settings that moved, with where they went: a mission file written for an older version
+/// gets the fix, not only "unknown field".
+const MOVED: [(&str, &str, &str); 2] = [
+    ("link", "heartbeat_timeout_s", "runtime.heartbeat_timeout_s (the one heartbeat watchdog; a failsafe row)"),
+    ("link", "stale_after_s", "runtime.setpoint_stale_s (a failsafe row)"),
+];
+
+fn moved_settings(file: &str, text: &str) -> Result<(), ConfigError> {
+    let Ok(table) = text.parse::<toml::Table>() else { return Ok(()) };
+    for (section, key, to) in MOVED {
+        if table.get(section).and_then(|s| s.get(key)).is_some() {
+            return Err(ConfigError::Invalid {
+                file: file.into(),
+                field: format!("{section}.{key}"),
+                reason: "is no longer a setting".into(),
+                fix: format!("set {to} instead"),
+            });
+        }
+    }
+    Ok(())
+}
+
 impl Config {
     /// Parses and validates a mission file. `file` is the name used in error messages.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Config, ConfigError> {
+        moved_settings(file, text)?;
         let cfg: Config = toml::from_str(text).map_err(|e| parse_error(file, text, &e))?;
         cfg.validate(file)?;
         Ok(cfg)
@@ -464,20 +490,20 @@ impl Config {
         c.positive(r.depth_stall_s, 60.0, "runtime.depth_stall_s", "s")?;
         c.positive(r.depth_hold_s, r.depth_stall_s, "runtime.depth_hold_s", "s (at most depth_stall_s)")?;
         c.positive(r.heartbeat_timeout_s, 30.0, "runtime.heartbeat_timeout_s", "s")?;
+        c.positive(r.setpoint_stale_s, 5.0, "runtime.setpoint_stale_s", "s")?;
+        c.range(r.flip_tilt_deg, 30.0, 180.0, "runtime.flip_tilt_deg", "degrees")?;
         c.range(r.autostart_after_s, 0.0, 600.0, "runtime.autostart_after_s", "s")?;
         c.range(r.end_after_crash_s, 0.0, 30.0, "runtime.end_after_crash_s", "s")?;
         c.range(r.land_grace_s, 0.0, 300.0, "runtime.land_grace_s", "s")?;
         let l = &self.link;
         c.that(l.target_system >= 1, "link.target_system", "= 0 is not a vehicle", "use PX4's MAV_SYS_ID, usually 1")?;
         c.range(l.setpoint_rate_hz, 20.0, 100.0, "link.setpoint_rate_hz", "Hz")?;
-        c.positive(l.stale_after_s, 5.0, "link.stale_after_s", "s")?;
         c.that(
             l.stream_before_offboard_s > 1.0 && l.stream_before_offboard_s <= 10.0,
             "link.stream_before_offboard_s",
             &format!("= {} must lie in (1, 10] s", l.stream_before_offboard_s),
             "stream more than 1 s before asking for OFFBOARD, e.g. 1.2",
         )?;
-        c.positive(l.heartbeat_timeout_s, 30.0, "link.heartbeat_timeout_s", "s")?;
         c.positive(l.retry_after_s, 10.0, "link.retry_after_s", "s")?;
         c.that(
             (1..=10).contains(&l.retries),

@@ -48,6 +48,9 @@ pub struct Mission {
     last_setpoint: Option<BodyVelocitySetpoint>,
     /// The search's relocation leg in progress (`SearchPhase::Relocate`).
     relocation: RelocationLeg,
+    /// Gates the mission believes it flew through: each pass whose forward leg ran to its
+    /// end (the switching law's own belief; the simulator's truth may disagree).
+    gates_flown: usize,
 }
 
 /// A relocation leg: when it began, and whether a depth map captured since then has
@@ -108,6 +111,7 @@ impl Mission {
             blind_sides: Vec::new(),
             last_setpoint: None,
             relocation: RelocationLeg::default(),
+            gates_flown: 0,
         })
     }
 
@@ -186,6 +190,11 @@ impl Mission {
         true
     }
 
+    /// Gates the mission believes it flew through (each pass's forward leg run to its end).
+    pub fn gates_flown(&self) -> usize {
+        self.gates_flown
+    }
+
     /// The landing put off by [`Mission::land_clear_of_gates`], if any.
     pub fn landing_put_off(&self) -> Option<&Outcome> {
         self.land_after_pass.as_ref()
@@ -213,6 +222,7 @@ impl Mission {
                         return Err(Refused("the plan has no gates".into()));
                     }
                     self.pending.requests.extend([VehicleRequest::Arm, VehicleRequest::StartOffboard]);
+                    self.gates_flown = 0;
                     self.transition(now_s, MissionState::Arming { since_s: now_s });
                     Ok(())
                 }
@@ -244,21 +254,41 @@ impl Mission {
         }
     }
 
-    /// A failsafe raised by the runtime (camera stalled, depth stalled, link lost…). True
-    /// if the mission took it (it was flying and is now landing, holding, or landing once
-    /// through the gate it is passing).
-    pub fn failsafe(&mut self, now_s: f64, reason: &str) -> bool {
-        if !self.state.is_flying_offboard() || matches!(self.state, MissionState::Hold { .. }) {
-            return false;
-        }
-        self.avoidance.reset();
-        match self.params.failsafe {
-            FailsafeAction::Land => self.land_clear_of_gates(now_s, Outcome::Failsafe(reason.into())),
-            FailsafeAction::Hold => {
+    /// A failsafe the supervisor's table decided (camera stalled, heartbeat lost, …). True
+    /// if the mission took it: it was flying and now holds, lands (or lands once through
+    /// the gate it is passing), or is killed. A hold is taken only from flight, never from
+    /// a hold; a landing also from a hold; a kill from anything armed.
+    pub fn failsafe(&mut self, now_s: f64, action: SafetyAction, reason: &str) -> bool {
+        self.failsafe_because(now_s, action, reason, Outcome::Failsafe(reason.into()))
+    }
+
+    fn failsafe_because(&mut self, now_s: f64, action: SafetyAction, reason: &str, outcome: Outcome) -> bool {
+        use SafetyAction as Action;
+        let holding = matches!(self.state, MissionState::Hold { .. });
+        let flying = self.state.is_flying_offboard();
+        match action {
+            Action::Hold if flying && !holding => {
+                self.avoidance.reset();
                 self.transition(now_s, MissionState::Hold { reason: reason.into() });
                 true
             }
+            Action::Land if flying => {
+                self.avoidance.reset();
+                self.land_clear_of_gates(now_s, outcome)
+            }
+            Action::Kill if flying || matches!(self.state, MissionState::Land { .. }) => {
+                self.avoidance.reset();
+                self.pending.requests.push(VehicleRequest::Kill);
+                self.transition(now_s, MissionState::Done { outcome });
+                true
+            }
+            _ => false,
         }
+    }
+
+    /// The search gave up on a tag: the mission's own failsafe, `mission.failsafe`'s action.
+    fn lost_tag(&mut self, now_s: f64, reason: &str) {
+        self.failsafe_because(now_s, self.params.failsafe.into(), reason, Outcome::LostTarget(reason.into()));
     }
 
     /// One control step at frame rate.

@@ -6,10 +6,7 @@
 //! |---|---|---|
 //! | autostart | autostart on, `runtime.autostart_after_s` after the start and the autopilot heard | start the mission once |
 //! | operator commands | from the ground station | arm and start refused while the autopilot is unheard |
-//! | heartbeat failsafe | the autopilot's HEARTBEAT missing for `runtime.heartbeat_timeout_s` | mission failsafe (land or hold) |
-//! | camera failsafe | no new frame for `runtime.camera_stall_s` | mission failsafe; blind steps until frames return |
-//! | depth failsafe | depth expected, a gate being flown, no result for `runtime.depth_stall_s` | mission failsafe |
-//! | depth hold | depth expected, tracking a tag, no result for `runtime.depth_hold_s` | hold still (zero setpoint) until a result comes |
+//! | failsafes | the rows of [`failsafe::Table`]: heartbeat lost, camera stalled, depth stalled or late, a worker failed, the vehicle flipped (setpoints stale is the PX4 link's row) | the most severe active row's action (hold < land < kill); blind steps while the camera is stalled |
 //! | time limit | `max_time_s` after the start | abort (land); the run ends `runtime.land_grace_s` later at the latest |
 //! | crash | the simulator reports a collision | the run ends `runtime.end_after_crash_s` later |
 //! | interrupt | Ctrl-C | abort (land); ends at once when nothing flies |
@@ -17,9 +14,13 @@
 //! | stopped | PX4 left OFFBOARD (a pilot, or PX4's own failsafe) and no ground station watches | the run ends 5 s later, or once disarmed; nothing is sent to take control back |
 //! | takeoff and landing | the autopilot reports armed and in the air, then landed | the flight time between them |
 //!
-//! A failsafe, once raised, stays raised: the mission's own rule ignores every later
-//! failsafe and only an operator command changes its state (the mission never re-enters
-//! OFFBOARD on its own).
+//! A failsafe, once taken, stays taken until an operator's command; a more severe one
+//! overrides it (a hold becomes a landing when the heartbeat is then lost), a milder one
+//! never softens it ([`failsafe`]). The mission never re-enters OFFBOARD on its own.
+
+pub mod failsafe;
+
+use failsafe::{Action, Active, Condition, Failsafes, Table};
 
 use crate::config::RuntimeSection;
 use crate::mission::{Mission, MissionOutput, MissionState, OperatorCommand, Refused, StepInput, VehicleState};
@@ -61,6 +62,10 @@ pub struct Observed {
     pub interrupted: bool,
     /// A ground station is attached and watching.
     pub watched: bool,
+    /// The vehicle's tilt from level (the larger of |roll| and |pitch|) as the autopilot
+    /// last reported it, rad.
+    #[serde(default)]
+    pub tilt_rad: f64,
 }
 
 /// Who wrote a note.
@@ -81,26 +86,8 @@ pub struct Note {
     pub text: String,
 }
 
-/// A failsafe the supervisor raised.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Failsafe {
-    HeartbeatLost,
-    CameraStalled,
-    DepthStalled,
-    /// A worker thread of the runtime died (its report is in the notes).
-    WorkerFailed,
-}
-
-impl Failsafe {
-    fn reason(self, p: &RuntimeSection) -> String {
-        match self {
-            Failsafe::HeartbeatLost => format!("autopilot heartbeat lost for {:.0} s", p.heartbeat_timeout_s),
-            Failsafe::CameraStalled => format!("camera stalled (no frame for {:.1} s)", p.camera_stall_s),
-            Failsafe::DepthStalled => format!("depth stalled (no result for {:.1} s)", p.depth_stall_s),
-            Failsafe::WorkerFailed => "a worker thread failed".into(),
-        }
-    }
-}
+/// A failsafe the supervisor took: the table's condition that asked for it.
+pub type Failsafe = Condition;
 
 /// What the supervisor measured over a run (the loop adds what only it can measure).
 #[derive(Debug, Clone, PartialEq)]
@@ -115,6 +102,8 @@ pub struct Measured {
     pub frames: u64,
     pub depth_results: u64,
     pub failsafes: Vec<Failsafe>,
+    /// Gates the mission believes it flew through ([`Mission::gates_flown`]).
+    pub gates_believed: usize,
 }
 
 impl Measured {
@@ -146,6 +135,8 @@ pub struct Supervisor {
     ended_s: Option<f64>,
     disarmed_s: Option<f64>,
     raised: Vec<Failsafe>,
+    table: Table,
+    failsafes: Failsafes,
     camera_stalled: bool,
     /// When the newest depth result arrived, as the last tick saw it.
     last_depth_s: Option<f64>,
@@ -158,7 +149,10 @@ pub struct Supervisor {
 
 impl Supervisor {
     pub fn new(params: SupervisorParams, mission: Mission, now_s: f64) -> Supervisor {
+        let table = Table::new(&params.runtime, mission.params().failsafe);
         Supervisor {
+            table,
+            failsafes: Failsafes::default(),
             params,
             mission,
             start_s: now_s,
@@ -212,9 +206,14 @@ impl Supervisor {
         self.mission_start_s.is_none() && !self.params.autostart
     }
 
-    /// The failsafes raised so far, in order.
+    /// The failsafes taken so far, in order.
     pub fn failsafes(&self) -> &[Failsafe] {
         &self.raised
+    }
+
+    /// The failsafe table this mission flies with.
+    pub fn failsafe_table(&self) -> &Table {
+        &self.table
     }
 
     fn note(&mut self, now_s: f64, source: NoteSource, text: impl Into<String>) {
@@ -233,6 +232,10 @@ impl Supervisor {
             return Err(Refused("the autopilot has not been heard yet".into()));
         }
         let r = self.mission.command(now_s, cmd);
+        if r.is_ok() && cmd != OperatorCommand::Arm {
+            // An operator's command is the only way back from a latched failsafe.
+            self.failsafes.operator_command();
+        }
         if r.is_ok() && cmd == OperatorCommand::Start {
             self.mission_start_s = Some(now_s);
         }
@@ -284,13 +287,18 @@ impl Supervisor {
         let late = !depth_result
             && self.params.depth_expected
             && matches!(self.mission.state(), MissionState::Track { .. })
-            && now_s - self.last_depth_s.unwrap_or(self.start_s) > self.params.runtime.depth_hold_s;
+            && self.table.exceeded(Condition::DepthLate, now_s - self.last_depth_s.unwrap_or(self.start_s));
         if late != self.depth_holding {
             self.depth_holding = late;
-            let text = if late { "depth late: holding still while tracking" } else { "depth back: tracking resumes" };
+            let text = if late {
+                self.table.row(Condition::DepthLate).reason()
+            } else {
+                "depth back: tracking resumes".into()
+            };
             self.note(now_s, NoteSource::Supervisor, text);
         }
-        if late && out.setpoint.is_some() {
+        let active = Active::default().with(Condition::DepthLate, late);
+        if self.failsafes.decide(&self.table, active).action == Some(Action::Hold) && out.setpoint.is_some() {
             out.setpoint = Some(crate::frames::BodyVelocitySetpoint::HOLD);
         }
     }
@@ -351,41 +359,38 @@ impl Supervisor {
         }
     }
 
-    /// Raises each failsafe whose condition holds; true if the mission's state changed.
+    /// Evaluates the table's rows on what the loop observed and takes the most severe
+    /// action they ask for; true if the mission's state changed.
     fn failsafe_rules(&mut self, now_s: f64, seen: &Observed) -> bool {
-        let r = &self.params.runtime;
-        let heartbeat_lost = seen.heartbeat_s.is_some_and(|h| now_s - h > r.heartbeat_timeout_s);
-        let since_frame = now_s - seen.last_frame_s.unwrap_or(self.start_s);
-        let camera_stalled = since_frame > r.camera_stall_s;
+        let t = &self.table;
+        let heartbeat_lost = seen.heartbeat_s.is_some_and(|h| t.exceeded(Condition::HeartbeatLost, now_s - h));
+        let camera_stalled = t.exceeded(Condition::CameraStalled, now_s - seen.last_frame_s.unwrap_or(self.start_s));
         let depth_stalled = self.params.depth_expected
             && self.mission.state().gate().is_some()
-            && now_s - seen.last_depth_s.unwrap_or(self.start_s) > r.depth_stall_s;
+            && t.exceeded(Condition::DepthStalled, now_s - seen.last_depth_s.unwrap_or(self.start_s));
+        let flipped = t.exceeded(Condition::Flipped, seen.tilt_rad.abs().to_degrees());
         if camera_stalled != self.camera_stalled && self.mission_start_s.is_some() {
             let text = if camera_stalled { "camera stalled" } else { "camera frames again" };
             self.note(now_s, NoteSource::Supervisor, text);
         }
         self.camera_stalled = camera_stalled && self.mission_start_s.is_some();
-        let mut changed = false;
-        for (holds, which) in [
-            (heartbeat_lost, Failsafe::HeartbeatLost),
-            (camera_stalled, Failsafe::CameraStalled),
-            (depth_stalled, Failsafe::DepthStalled),
-        ] {
-            changed |= holds && self.raise(now_s, which);
-        }
-        changed
+        let active = Active::default()
+            .with(Condition::HeartbeatLost, heartbeat_lost)
+            .with(Condition::CameraStalled, camera_stalled)
+            .with(Condition::DepthStalled, depth_stalled)
+            .with(Condition::Flipped, flipped);
+        self.escalate(now_s, active, None)
     }
 
-    /// Raises a failsafe on a flying mission; true if the mission took it.
-    fn raise(&mut self, now_s: f64, which: Failsafe) -> bool {
-        let reason = which.reason(&self.params.runtime);
-        self.raise_because(now_s, which, &reason)
-    }
-
-    fn raise_because(&mut self, now_s: f64, which: Failsafe, reason: &str) -> bool {
-        let taken = self.mission.failsafe(now_s, reason);
+    /// Takes the action the table asks for on `active`, if it is more severe than the one
+    /// taken; `reason` replaces the row's own. True if the mission took it.
+    fn escalate(&mut self, now_s: f64, active: Active, reason: Option<&str>) -> bool {
+        let Some((action, condition)) = self.failsafes.decide(&self.table, active).escalate else { return false };
+        let reason = reason.map_or_else(|| self.table.row(condition).reason(), str::to_string);
+        let taken = self.mission.failsafe(now_s, action, &reason);
         if taken {
-            self.raised.push(which);
+            self.failsafes.latch(action, condition);
+            self.raised.push(condition);
             self.note(now_s, NoteSource::Supervisor, format!("failsafe: {reason}"));
         }
         taken
@@ -395,7 +400,7 @@ impl Supervisor {
     /// raised when flying. Returns the output to apply now, as [`Supervisor::tick`] does.
     pub fn worker_failed(&mut self, now_s: f64, report: &str, vehicle: VehicleState) -> Option<MissionOutput> {
         self.note(now_s, NoteSource::Supervisor, report.to_string());
-        if !self.raise_because(now_s, Failsafe::WorkerFailed, report) {
+        if !self.escalate(now_s, Active::default().with(Condition::WorkerFailed, true), Some(report)) {
             return None;
         }
         let out = self.mission.step(now_s, &StepInput { vehicle, tags: &[], obstacle: None });
@@ -444,6 +449,7 @@ impl Supervisor {
             frames: self.frames,
             depth_results: self.depth_results,
             failsafes: self.raised.clone(),
+            gates_believed: self.mission.gates_flown(),
         }
     }
 }

@@ -4,8 +4,8 @@
 use common::avoidance::{DecisionParams, ManoeuvreParams, MaskAnalysis, ObstacleReport, ObstacleSide};
 use common::ibvs::{DesiredFeatures, Gain, IbvsController, IbvsParams, Saturation};
 use common::mission::{
-    FailsafeAction, GatePlan, Mission, MissionParams, MissionState, OperatorCommand, PassPhase, SearchHint, StepInput,
-    TagObservation, VehicleRequest, VehicleState,
+    FailsafeAction, GatePlan, Mission, MissionParams, MissionState, OperatorCommand, PassPhase, SafetyAction,
+    SearchHint, StepInput, TagObservation, VehicleRequest, VehicleState,
 };
 use common::moments::Moments;
 use proptest::prelude::*;
@@ -148,7 +148,8 @@ proptest! {
         before in 0..40usize,
         events in prop::collection::vec(event(), 1..120),
     ) {
-        let mut m = plan(if hold { FailsafeAction::Hold } else { FailsafeAction::Land });
+        let action = if hold { FailsafeAction::Hold } else { FailsafeAction::Land };
+        let mut m = plan(action);
         let fly = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
         let tag = DesiredFeatures { a_star: 0.002, ..DesiredFeatures::facing(0.16, 1.2) };
         let seen = [TagObservation { id: 0, corners: tag.corners() }];
@@ -160,18 +161,19 @@ proptest! {
             m.step(t, &StepInput { vehicle: fly, tags, obstacle: None });
         }
         prop_assume!(matches!(m.state(), MissionState::Search { .. } | MissionState::Track { .. } | MissionState::Pass { .. } | MissionState::Avoid { .. } | MissionState::Takeoff));
-        prop_assert!(m.failsafe(t, "test"));
+        prop_assert!(m.failsafe(t, SafetyAction::from(action), "test"));
         let allowed = |m: &Mission| {
             let put_off = m.landing_put_off().is_some()
                 && matches!(m.state(), MissionState::Pass { phase: PassPhase::Forward, .. });
             put_off || matches!(m.state(), MissionState::Land { .. } | MissionState::Done { .. } | MissionState::Hold { .. } | MissionState::Stopped { .. })
         };
         prop_assert!(allowed(&m), "{:?}", m.state());
-        for e in events {
+        for (k, e) in events.into_iter().enumerate() {
             t += 0.033;
             match e {
                 Event::Failsafe => {
-                    m.failsafe(t, "again");
+                    // Any action, the table's escalation or not: none leaves the failsafe.
+                    m.failsafe(t, [SafetyAction::Hold, SafetyAction::Land, SafetyAction::Kill][k % 3], "again");
                 }
                 Event::Step { armed, offboard, landed, altitude_m, tag, obstacle } => {
                     let vehicle = VehicleState { armed, offboard, landed, altitude_m };

@@ -12,10 +12,10 @@
 use mavlink::dialects::common::MavMessage;
 use mavlink::{MavlinkReader, MavlinkVersion};
 
-use air::px4_link::{LinkParams, Px4Link};
 use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::frames::BodyVelocitySetpoint;
+use flight::px4_link::{LinkParams, Px4Link};
 use groundlink::codec::Codec;
 use sim::arena::Arena;
 use sim::faults::{Fault, FaultPlan};

@@ -41,6 +41,23 @@ pub enum Error {
     /// The depth model, its runtime, or an inference.
     #[error("depth: {0}")]
     Depth(String),
+    /// An ONNX Runtime call failed; its own error is the source (shared: the process's one
+    /// runtime environment keeps the error of a failed start for every later caller).
+    #[cfg(feature = "onnx")]
+    #[error("ONNX Runtime: {context}")]
+    Onnx {
+        context: String,
+        #[source]
+        source: std::sync::Arc<ort::Error>,
+    },
+    /// The ONNX Runtime library could not be loaded (not a library, too old an API).
+    #[cfg(feature = "onnx")]
+    #[error("cannot load ONNX Runtime from {path}")]
+    OnnxLibrary {
+        path: PathBuf,
+        #[source]
+        source: std::sync::Arc<ort::LoadDynamicError>,
+    },
     /// An OpenCV call failed.
     #[cfg(feature = "opencv")]
     #[error("OpenCV: {context}")]
@@ -64,12 +81,29 @@ impl Error {
         text
     }
 
+    /// A copy of a cached failure for a later caller: the ONNX Runtime error keeps its
+    /// source (shared); others keep their message.
+    #[cfg(feature = "onnx")]
+    pub(crate) fn clone_first_failure(e: &Error) -> Error {
+        match e {
+            Error::Onnx { context, source } => Error::Onnx { context: context.clone(), source: source.clone() },
+            Error::OnnxLibrary { path, source } => Error::OnnxLibrary { path: path.clone(), source: source.clone() },
+            other => Error::Depth(other.report()),
+        }
+    }
+
     pub(crate) fn bad_file(path: impl Into<PathBuf>, reason: impl Into<String>) -> Error {
         Error::BadFile { path: path.into(), reason: reason.into() }
     }
 
     pub(crate) fn io(action: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Error {
         Error::Io { action, path: path.into(), source }
+    }
+
+    #[cfg(feature = "onnx")]
+    pub(crate) fn onnx<E: Into<ort::Error>>(context: impl Into<String>) -> impl FnOnce(E) -> Error {
+        let context = context.into();
+        move |e| Error::Onnx { context, source: std::sync::Arc::new(e.into()) }
     }
 
     #[cfg(feature = "opencv")]

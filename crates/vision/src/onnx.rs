@@ -44,19 +44,19 @@ pub fn resolve_library(configured: &Path) -> Result<PathBuf> {
     })
 }
 
-static ORT_ENV: std::sync::OnceLock<std::result::Result<ort::environment::Environment, String>> =
+static ORT_ENV: std::sync::OnceLock<std::result::Result<ort::environment::Environment, Error>> =
     std::sync::OnceLock::new();
 
 /// The process-wide ONNX Runtime environment, loading the library once (ONNX Runtime
 /// allows one per process; a benchmark that builds its own session takes this one).
 pub fn environment(library: &Path) -> Result<&'static ort::environment::Environment> {
     let env = ORT_ENV.get_or_init(|| {
-        let lib = resolve_library(library).map_err(|e| format!("{e:#}"))?;
-        let builder =
-            ort::init_from(&lib).map_err(|e| format!("cannot load ONNX Runtime from {}: {e}", lib.display()))?;
-        builder.with_name("air-depth").build().map_err(|e| format!("cannot start ONNX Runtime: {e}"))
+        let lib = resolve_library(library)?;
+        let builder = ort::init_from(&lib)
+            .map_err(|e| Error::OnnxLibrary { path: lib.clone(), source: std::sync::Arc::new(e) })?;
+        builder.with_name("air-depth").build().map_err(Error::onnx("cannot start"))
     });
-    env.as_ref().map_err(|e| Error::Depth(e.clone()))
+    env.as_ref().map_err(Error::clone_first_failure)
 }
 
 /// The checked signature of a depth model.
@@ -160,15 +160,14 @@ impl DepthNet {
             return Err(Error::Depth(format!("depth.threads = {} must be in 1..=64", config.threads)));
         }
         let env = environment(&config.library)?;
-        let mut builder =
-            ort::session::Session::builder(env).map_err(|e| Error::Depth(format!("ONNX Runtime: {e}")))?;
+        let mut builder = ort::session::Session::builder(env).map_err(Error::onnx("a session"))?;
         builder = builder
             .with_intra_threads(config.threads)
-            .map_err(|e| Error::Depth(format!("ONNX Runtime threads: {e}")))?;
+            .map_err(Error::onnx(format!("depth.threads = {}", config.threads)))?;
         builder = with_providers(builder, &config.providers)?;
         let session = builder
             .commit_from_file(model)
-            .map_err(|e| Error::Depth(format!("{}: not a valid ONNX model ({e})", model.display())))?;
+            .map_err(Error::onnx(format!("{}: not a valid ONNX model", model.display())))?;
         let signature = check_signature(model, session.inputs(), session.outputs())?;
         Ok(DepthNet { session, signature })
     }
@@ -183,15 +182,11 @@ impl DepthNet {
     /// Runs the network on already pre-processed NCHW data.
     pub fn infer_tensor(&mut self, input: Vec<f32>) -> Result<DepthMap> {
         let (w, h) = (self.signature.input_width, self.signature.input_height);
-        let tensor = ort::value::Tensor::from_array(([1usize, 3, h, w], input))
-            .map_err(|e| Error::Depth(format!("input tensor: {e}")))?;
+        let tensor =
+            ort::value::Tensor::from_array(([1usize, 3, h, w], input)).map_err(Error::onnx("the input tensor"))?;
         let name = self.signature.input_name.clone();
-        let outputs = self
-            .session
-            .run(ort::inputs![name => tensor])
-            .map_err(|e| Error::Depth(format!("inference failed: {e}")))?;
-        let (shape, data) =
-            outputs[0].try_extract_tensor::<f32>().map_err(|e| Error::Depth(format!("reading the output: {e}")))?;
+        let outputs = self.session.run(ort::inputs![name => tensor]).map_err(Error::onnx("inference failed"))?;
+        let (shape, data) = outputs[0].try_extract_tensor::<f32>().map_err(Error::onnx("reading the output"))?;
         let dims: Vec<i64> = shape.to_vec();
         let (oh, ow) = (dims[dims.len() - 2] as usize, dims[dims.len() - 1] as usize);
         if data.len() < oh * ow {
@@ -222,5 +217,5 @@ fn with_providers(
             }
         }
     }
-    builder.with_execution_providers(eps).map_err(|e| Error::Depth(format!("execution providers: {e}")))
+    builder.with_execution_providers(eps).map_err(Error::onnx("execution providers (depth.providers)"))
 }

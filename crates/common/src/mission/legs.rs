@@ -45,33 +45,16 @@ impl Mission {
         progress: f64,
     ) -> BodyVelocitySetpoint {
         if let Some(tag) = self.visible(gate, input) {
-            // Off-centre: keep turning toward it (the turn still counts toward the search);
-            // past the search's time limit, servo on it as it is.
-            let centring = self.params.search_centre_xg > 0.0 && now_s - since_s <= self.params.search_timeout_s;
-            match self.off_centre(gate, tag) {
-                Some(dx) if centring && dx.abs() > self.params.search_centre_xg => {
-                    let rate = self.params.search_yaw_rate_rad_s;
-                    let sp = yaw((CENTRE_GAIN_RAD_S * dx).clamp(-rate, rate));
-                    self.last_xg = Some(dx);
-                    let progress = progress + sp.yaw_rate_rad_s.abs() * dt;
-                    self.state = MissionState::Search { gate, phase, since_s, progress };
-                    return sp;
-                }
-                _ => {
-                    self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
-                    return self.track(now_s, input, gate, now_s);
-                }
-            }
+            return self.search_found(now_s, dt, input, gate, tag, (phase, since_s, progress));
         }
         if now_s - since_s > self.params.search_timeout_s {
             let reason = format!(
                 "tag {} not found within {:.0} s",
                 self.params.gates[gate].tag_id, self.params.search_timeout_s
             );
-            self.failsafe(now_s, &reason);
+            self.lost_tag(now_s, &reason);
             return BodyVelocitySetpoint::HOLD;
         }
-        let p = &self.params;
         let (sp, step, limit) = match phase {
             SearchPhase::Relocate { sidesteps } => {
                 return self.relocate(now_s, dt, input, gate, since_s, progress, sidesteps);
@@ -79,53 +62,90 @@ impl Mission {
             SearchPhase::Sidestep { away, sidesteps } => {
                 return self.sidestep(now_s, dt, gate, since_s, progress, (away, sidesteps));
             }
-            SearchPhase::Hinted(SearchHint::Left) => {
-                (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
-            }
-            SearchPhase::Hinted(SearchHint::Right) => {
-                (yaw(p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad)
-            }
-            SearchPhase::Hinted(SearchHint::Up) => {
-                (vertical(-p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
-            }
-            SearchPhase::Hinted(SearchHint::Down) => {
-                (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m)
-            }
-            SearchPhase::Hinted(SearchHint::Unknown) | SearchPhase::FullTurn | SearchPhase::SecondTurn => {
-                // Keep turning the way the hint pointed, so the full turn continues it.
-                let dir = if self.params.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
-                (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
-            }
+            SearchPhase::Hinted(hint) => self.hinted_turn(gate, hint, dt),
+            SearchPhase::FullTurn | SearchPhase::SecondTurn => self.hinted_turn(gate, SearchHint::Unknown, dt),
         };
         let progress = progress + step;
-        if progress >= limit {
-            let tag = self.params.gates[gate].tag_id;
-            let next = match phase {
-                SearchPhase::Hinted(_) => SearchPhase::FullTurn,
-                SearchPhase::FullTurn if self.params.search_relocate_m > 0.0 => {
-                    let m = self.params.search_relocate_m;
-                    self.event(
-                        now_s,
-                        format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"),
-                    );
-                    self.start_relocation(now_s, gate, since_s, 0);
-                    return BodyVelocitySetpoint::HOLD;
-                }
-                // (The relocation's own phases returned above.)
-                SearchPhase::FullTurn
-                | SearchPhase::SecondTurn
-                | SearchPhase::Relocate { .. }
-                | SearchPhase::Sidestep { .. } => {
-                    let turns = if phase == SearchPhase::SecondTurn { "two full turns" } else { "a full turn" };
-                    self.failsafe(now_s, &format!("tag {tag} not found after {turns}"));
-                    return BodyVelocitySetpoint::HOLD;
-                }
-            };
-            self.transition(now_s, MissionState::Search { gate, phase: next, since_s, progress: 0.0 });
-        } else {
+        if progress < limit {
             self.state = MissionState::Search { gate, phase, since_s, progress };
+            return sp;
         }
-        sp
+        match self.next_search_phase(now_s, gate, phase, since_s) {
+            Some(next) => {
+                self.transition(now_s, MissionState::Search { gate, phase: next, since_s, progress: 0.0 });
+                sp
+            }
+            None => BodyVelocitySetpoint::HOLD,
+        }
+    }
+
+    /// The searched-for tag is in view. Off-centre: keep turning toward it (the turn still
+    /// counts toward the search); centred, or past the search's time limit: track it.
+    fn search_found(
+        &mut self,
+        now_s: f64,
+        dt: f64,
+        input: &StepInput,
+        gate: usize,
+        tag: &TagObservation,
+        (phase, since_s, progress): (SearchPhase, f64, f64),
+    ) -> BodyVelocitySetpoint {
+        let centring = self.params.search_centre_xg > 0.0 && now_s - since_s <= self.params.search_timeout_s;
+        match self.off_centre(gate, tag) {
+            Some(dx) if centring && dx.abs() > self.params.search_centre_xg => {
+                let rate = self.params.search_yaw_rate_rad_s;
+                let sp = yaw((CENTRE_GAIN_RAD_S * dx).clamp(-rate, rate));
+                self.last_xg = Some(dx);
+                let progress = progress + sp.yaw_rate_rad_s.abs() * dt;
+                self.state = MissionState::Search { gate, phase, since_s, progress };
+                sp
+            }
+            _ => {
+                self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
+                self.track(now_s, input, gate, now_s)
+            }
+        }
+    }
+
+    /// A turning (or climbing) phase of the search: its setpoint, how far it gets in `dt`,
+    /// and how far the phase goes. `Unknown` is the full turn, the way the hint pointed.
+    fn hinted_turn(&self, gate: usize, hint: SearchHint, dt: f64) -> (BodyVelocitySetpoint, f64, f64) {
+        let p = &self.params;
+        match hint {
+            SearchHint::Left => (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad),
+            SearchHint::Right => (yaw(p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad),
+            SearchHint::Up => (vertical(-p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m),
+            SearchHint::Down => (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m),
+            SearchHint::Unknown => {
+                // Keep turning the way the hint pointed, so the full turn continues it.
+                let dir = if p.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
+                (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
+            }
+        }
+    }
+
+    /// What follows a turning phase that ended without the tag: the full turn, a relocation
+    /// for another view, or the lost-tag failsafe (`None`: the mission left the search).
+    fn next_search_phase(&mut self, now_s: f64, gate: usize, phase: SearchPhase, since_s: f64) -> Option<SearchPhase> {
+        let tag = self.params.gates[gate].tag_id;
+        match phase {
+            SearchPhase::Hinted(_) => Some(SearchPhase::FullTurn),
+            SearchPhase::FullTurn if self.params.search_relocate_m > 0.0 => {
+                let m = self.params.search_relocate_m;
+                self.event(now_s, format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"));
+                self.start_relocation(now_s, gate, since_s, 0);
+                None
+            }
+            // (The relocation's own phases return before this.)
+            SearchPhase::FullTurn
+            | SearchPhase::SecondTurn
+            | SearchPhase::Relocate { .. }
+            | SearchPhase::Sidestep { .. } => {
+                let turns = if phase == SearchPhase::SecondTurn { "two full turns" } else { "a full turn" };
+                self.lost_tag(now_s, &format!("tag {tag} not found after {turns}"));
+                None
+            }
+        }
     }
 
     /// Turning away from an obstacle the relocation leg met; then the leg starts again.
@@ -318,6 +338,7 @@ impl Mission {
                 Some(PassPhase::Forward)
             }
             PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => {
+                self.gates_flown += 1;
                 if let Some(outcome) = self.land_after_pass.take() {
                     self.transition(now_s, MissionState::Land { outcome });
                     return BodyVelocitySetpoint::HOLD;

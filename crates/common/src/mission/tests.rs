@@ -1,5 +1,6 @@
 //! Table-driven tests of every transition of the switching law.
 
+use super::SafetyAction as Action;
 use super::*;
 use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide};
 use crate::ibvs::DesiredFeatures;
@@ -174,7 +175,7 @@ fn search_turns_toward_the_hint_then_a_full_turn_then_fails_safe() {
     let (m, outs) = run(m, &rows3);
     assert_eq!(outs.last().expect("out").requests, vec![VehicleRequest::Land]);
     let (m, _) = run(m, &[(t + 5.0, step((true, false, true), 0.0, View::Nothing), "done")]);
-    assert!(matches!(m.outcome(), Some(Outcome::Failsafe(r)) if r.contains("full turn")));
+    assert!(matches!(m.outcome(), Some(Outcome::LostTarget(r)) if r.contains("full turn")));
 }
 
 #[test]
@@ -367,18 +368,24 @@ fn abort_lands_from_every_state() {
 }
 
 #[test]
-fn runtime_failsafe_lands_or_holds() {
+fn runtime_failsafe_holds_lands_or_kills() {
     let (mut m, _) = run(mission_with(params(), true), &to_search());
-    m.failsafe(2.5, "camera stalled");
+    assert!(m.failsafe(2.5, Action::Land, "camera stalled"));
     assert!(matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r == "camera stalled"));
-    let mut p = params();
-    p.failsafe = FailsafeAction::Hold;
-    let (mut m, _) = run(mission_with(p, true), &to_search());
-    m.failsafe(2.5, "depth stalled");
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    assert!(m.failsafe(2.5, Action::Hold, "depth stalled"));
     assert_eq!(m.state().name(), "hold");
+    assert!(!m.failsafe(2.6, Action::Hold, "camera stalled"), "a hold is not taken twice");
+    assert!(m.failsafe(2.7, Action::Land, "autopilot heartbeat lost"), "a hold becomes a landing");
+    assert_eq!(m.state().name(), "land");
+    assert!(!m.failsafe(2.8, Action::Hold, "camera stalled"), "a landing is never softened");
+    assert!(m.failsafe(2.9, Action::Kill, "vehicle flipped"), "a landing can still be killed");
+    assert_eq!(m.state().name(), "done");
     // Idle missions ignore failsafes.
     let mut idle = mission_with(params(), true);
-    idle.failsafe(0.0, "camera stalled");
+    for action in [Action::Hold, Action::Land, Action::Kill] {
+        assert!(!idle.failsafe(0.0, action, "camera stalled"));
+    }
     assert_eq!(idle.state(), &MissionState::Idle);
 }
 
@@ -397,10 +404,10 @@ fn a_landing_in_the_forward_leg_waits_until_the_vehicle_is_through() {
         let (mut m, _) = run(mission_with(params(), true), &rows);
         match ask {
             Ev::Cmd(c) => m.command(5.0, c).expect("accepted"),
-            _ => assert!(m.failsafe(5.0, "PX4 heartbeat lost"), "taken"),
+            _ => assert!(m.failsafe(5.0, Action::Land, "PX4 heartbeat lost"), "taken"),
         }
         assert!(m.landing_put_off().is_some());
-        assert!(!m.failsafe(5.1, "PX4 heartbeat lost"), "already put off");
+        assert!(!m.failsafe(5.1, Action::Land, "PX4 heartbeat lost"), "already put off");
         let rows = [
             (5.5, step(FLY, 1.5, View::Nothing), "pass-forward"),
             (6.7, step(FLY, 1.5, View::Nothing), "land"),
@@ -612,7 +619,7 @@ fn a_search_that_fails_moves_toward_the_hint_for_another_view_and_turns_again() 
     assert!(outs.last().and_then(|o| o.setpoint).expect("sp").yaw_rate_rad_s > 0.0, "turns the hint's way");
     let (_, _) = search_blind(&mut m, t, t + 16.0, None);
     assert!(
-        matches!(m.state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r.contains("two full turns")),
+        matches!(m.state(), MissionState::Land { outcome: Outcome::LostTarget(r) } if r.contains("two full turns")),
         "{:?}",
         m.state()
     );

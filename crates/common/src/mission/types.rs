@@ -72,7 +72,30 @@ impl GatePlan {
     }
 }
 
-/// What to do on a failsafe.
+/// What a failsafe does, mildest first: the derived order is the severity (the
+/// supervisor's table, `supervisor::failsafe`, lets the most severe win).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum SafetyAction {
+    /// Zero velocity in OFFBOARD (hover where it is).
+    Hold,
+    /// Land where it is (once through a gate whose opening it is passing).
+    Land,
+    /// Motors off at once (force disarm): for a vehicle that can no longer fly.
+    Kill,
+}
+
+impl SafetyAction {
+    pub fn name(self) -> &'static str {
+        match self {
+            SafetyAction::Hold => "hold",
+            SafetyAction::Land => "land",
+            SafetyAction::Kill => "kill",
+        }
+    }
+}
+
+/// What a stall failsafe (camera, depth) does; the other rows' actions are fixed by the
+/// supervisor's table (`supervisor::failsafe`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FailsafeAction {
@@ -193,6 +216,8 @@ pub enum VehicleRequest {
     /// Switch to OFFBOARD (the link streams setpoints for more than 1 s first).
     StartOffboard,
     Land,
+    /// Motors off at once (force disarm), whatever the vehicle is doing.
+    Kill,
 }
 
 /// Operator commands.
@@ -243,6 +268,8 @@ pub enum Outcome {
     Aborted,
     LandedOnRequest,
     Failsafe(String),
+    /// The search gave up on a gate's tag (the mission's own failsafe).
+    LostTarget(String),
     /// PX4 left OFFBOARD (pilot or autopilot failsafe); the mission stopped.
     Stopped(String),
     ArmingFailed(String),
@@ -256,7 +283,7 @@ impl std::fmt::Display for Outcome {
             Outcome::Completed => f.write_str("completed"),
             Outcome::Aborted => f.write_str("aborted"),
             Outcome::LandedOnRequest => f.write_str("landed on request"),
-            Outcome::Failsafe(r) => write!(f, "failsafe: {r}"),
+            Outcome::Failsafe(r) | Outcome::LostTarget(r) => write!(f, "failsafe: {r}"),
             Outcome::Stopped(r) => write!(f, "stopped: {r}"),
             Outcome::ArmingFailed(r) => write!(f, "arming failed: {r}"),
             Outcome::Killed => f.write_str("killed (force disarm)"),

@@ -319,3 +319,87 @@ fn a_stopped_mission_with_no_one_watching_ends_without_taking_control_back() {
     assert!(out.as_ref().is_none_or(|o| o.requests.is_empty() && o.setpoint.is_none()), "{out:?}");
     assert_eq!(s.mission().state().name(), "done");
 }
+
+/// A searching supervisor whose mission holds on a stall (`mission.failsafe = "hold"`).
+fn searching_with_hold() -> Supervisor {
+    let p = MissionParams {
+        gates: vec![GatePlan::standard(0, 0.16, SearchHint::Left)],
+        failsafe: crate::mission::FailsafeAction::Hold,
+        ..MissionParams::default()
+    };
+    let m = Mission::new(p, IbvsParams::default(), DecisionParams::default(), ManoeuvreParams::default(), true)
+        .expect("mission");
+    let params = SupervisorParams {
+        runtime: RuntimeSection::default(),
+        autostart: false,
+        max_time_s: 100.0,
+        depth_expected: false,
+    };
+    let mut s = Supervisor::new(params, m, 0.0);
+    s.tick(0.1, &healthy(0.1, ON_GROUND));
+    s.command(0.5, OperatorCommand::Start, true).expect("start");
+    let no_tags = StepInput { vehicle: FLYING, tags: &[], obstacle: None };
+    s.step(0.6, &no_tags, false);
+    s.step(0.7, &StepInput { vehicle: VehicleState { altitude_m: 3.0, ..FLYING }, ..no_tags }, false);
+    assert_eq!(s.mission().state().name(), "search");
+    s
+}
+
+/// The outcome the table changes on purpose: with `mission.failsafe = "hold"` a camera
+/// stall holds, and a heartbeat loss after it lands (before the table, the hold ignored
+/// every later failsafe and the vehicle hovered without its autopilot's heartbeat).
+#[test]
+fn a_hold_for_a_camera_stall_becomes_a_landing_when_the_heartbeat_is_lost() {
+    let mut s = searching_with_hold();
+    // Frames stop at 1.0; the heartbeat goes on until 2.0.
+    let stalled = |hb: f64| Observed { last_frame_s: Some(1.0), ..healthy(hb, FLYING) };
+    s.tick(1.6, &stalled(1.6));
+    assert_eq!(s.mission().state().name(), "hold", "camera stalled: hold");
+    s.tick(4.0, &stalled(2.0));
+    assert_eq!(s.mission().state().name(), "hold", "2 s without a heartbeat is under the 3 s limit");
+    s.tick(5.1, &stalled(2.0));
+    assert!(
+        matches!(s.mission().state(), MissionState::Land { outcome: Outcome::Failsafe(r) } if r.contains("heartbeat")),
+        "{:?}",
+        s.mission().state()
+    );
+    assert_eq!(s.failsafes(), &[Failsafe::CameraStalled, Failsafe::HeartbeatLost]);
+    let notes = notes_text(&mut s);
+    assert!(notes.iter().any(|n| n == "failsafe: autopilot heartbeat lost for 3 s"), "{notes:?}");
+}
+
+/// A landing is never softened: a camera stall after a heartbeat landing changes nothing.
+#[test]
+fn a_landing_is_not_softened_into_a_hold() {
+    let mut s = searching_with_hold();
+    let lost = Observed { heartbeat_s: Some(1.0), ..healthy(4.5, FLYING) };
+    s.tick(4.5, &lost);
+    assert_eq!(s.mission().state().name(), "land");
+    s.tick(5.5, &Observed { last_frame_s: Some(4.5), ..lost });
+    assert_eq!(s.mission().state().name(), "land");
+    assert_eq!(s.failsafes(), &[Failsafe::HeartbeatLost]);
+}
+
+/// A flipped vehicle is killed at once, over any milder failsafe already taken.
+#[test]
+fn a_flipped_vehicle_is_killed() {
+    let mut s = searching_with_hold();
+    s.tick(1.6, &Observed { last_frame_s: Some(1.0), ..healthy(1.6, FLYING) });
+    assert_eq!(s.mission().state().name(), "hold");
+    let out = s.tick(1.7, &Observed { tilt_rad: 1.4, last_frame_s: Some(1.0), ..healthy(1.7, FLYING) });
+    assert_eq!(s.mission().state().name(), "done");
+    assert!(out.is_some_and(|o| o.requests.contains(&VehicleRequest::Kill)), "force disarm asked for");
+}
+
+/// Only an operator's command leaves a latched failsafe; a condition that still holds then
+/// raises it again.
+#[test]
+fn an_operator_command_clears_the_latch() {
+    let mut s = searching_with_hold();
+    s.tick(1.6, &Observed { last_frame_s: Some(1.0), ..healthy(1.6, FLYING) });
+    assert_eq!(s.mission().state().name(), "hold");
+    s.tick(2.0, &healthy(2.0, FLYING));
+    assert_eq!(s.mission().state().name(), "hold", "frames back: the hold stays");
+    s.command(2.1, OperatorCommand::Abort, true).expect("abort");
+    assert_eq!(s.mission().state().name(), "land");
+}

@@ -1,0 +1,270 @@
+//! `air sim`, `air eval`, `air report` and the simulated camera of `air run --camera sim`,
+//! wired from plain option structs: the `air` binary turns its flags into these and prints
+//! what they return.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{Context, Result};
+
+use common::camera::CameraIntrinsics;
+use common::config::Config;
+use common::rng::Stream;
+use flight::clock::{Clock, WallClock};
+use flight::depth::DepthEngine;
+use flight::ground::{GroundOptions, GroundSettings, Silence};
+use flight::px4_link::Px4Link;
+use flight::recording::RecordOptions;
+use flight::runtime::{Realtime, TruthProbe};
+use flight::summary::Summary;
+use sim::faults::{Fault, FaultKind, FaultPlan};
+use sim::lockstep::SimCamera;
+use vision::camera::CameraSource;
+
+use crate::eval::run::{Batch, Shard, run_batch};
+use crate::sim::camera::SimCameraSource;
+use crate::sim::live_faults::{FaultyDepth, LiveFaults};
+use crate::sim::lockstep::{SimOptions, run_lockstep};
+use crate::sim::midas::{MidasLike, MidasLikeParams};
+use crate::sim::px4::{SimPx4, TruePose};
+
+/// A TOML fault list (`faults = [...]`); errors name the file and the entry.
+pub fn read_fault_list(path: &Path) -> Result<FaultPlan> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read fault list {}", path.display()))?;
+    Ok(FaultPlan::from_toml_str(&text, &path.display().to_string())?)
+}
+
+/// The arena file at `path`; `None`: the built-in paper arena.
+pub fn load_arena(path: Option<&Path>) -> Result<sim::arena::Arena> {
+    match path {
+        None => Ok(sim::arena::Arena::paper_default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read arena file {}", p.display()))?;
+            Ok(sim::arena::Arena::from_toml_str(&text, &p.display().to_string())?)
+        }
+    }
+}
+
+fn midas(seed: u64) -> Box<dyn DepthEngine> {
+    Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
+}
+
+/// `air run --camera sim`: frames rendered from the pose the autopilot reports (an external
+/// `sim px4`), and the MiDaS-like depth that goes with them.
+pub fn telemetry_camera(
+    arena: Option<&Path>,
+    config: &Config,
+    intrinsics: &CameraIntrinsics,
+    px4: &Arc<Mutex<Px4Link>>,
+    clock: &Arc<dyn Clock>,
+) -> Result<(Box<dyn CameraSource>, Box<dyn DepthEngine>)> {
+    let arena = load_arena(arena)?;
+    let origin = arena.takeoff.position_m;
+    let link = Arc::clone(px4);
+    let feed = Box::new(move || {
+        let s = link.lock().map_or_else(|e| e.into_inner().autopilot, |l| l.autopilot);
+        s.heartbeat_s?;
+        let p = s.position_ned;
+        Some(TruePose {
+            position: nalgebra::Vector3::new(origin[0] + p[0], origin[1] + p[1], p[2]),
+            rpy: [s.roll_rad, s.pitch_rad, s.yaw_rad],
+            rates: nalgebra::Vector3::zeros(),
+        })
+    });
+    let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
+    let source = SimCameraSource::new(camera, feed, Arc::clone(clock), config.runtime.camera_rate_hz);
+    Ok((Box::new(source), midas(1)))
+}
+
+/// What `air sim` flies.
+#[derive(Debug, Clone)]
+pub struct SimCommand {
+    /// In simulated time, as fast as the machine allows (else in real time over UDP).
+    pub lockstep: bool,
+    pub seed: u64,
+    /// The arena file (`None`: the built-in paper arena).
+    pub arena: Option<PathBuf>,
+    /// The mission file (`None`: the paper's two-gate mission).
+    pub config: Option<PathBuf>,
+    pub avoidance: bool,
+    /// Real time only: nothing flies until the ground station starts the mission.
+    pub wait_for_gcs: bool,
+    pub run_dir: PathBuf,
+    /// Abort and land after this much (simulated) time, s.
+    pub max_time_s: f64,
+    /// Faults to inject, and a TOML list of more.
+    pub faults: Vec<Fault>,
+    pub fault_list: Option<PathBuf>,
+    pub ground: GroundSettings,
+    /// The flight recording (`None`: none).
+    pub record: Option<RecordOptions>,
+    /// Write the replay tape.
+    pub record_frames: bool,
+}
+
+impl SimCommand {
+    fn fault_plan(&self) -> Result<FaultPlan> {
+        let mut plan = FaultPlan { faults: self.faults.clone() };
+        if let Some(file) = &self.fault_list {
+            plan.faults.extend(read_fault_list(file)?.faults);
+        }
+        Ok(plan)
+    }
+
+    fn check(&self) -> Result<()> {
+        if !(self.max_time_s > 0.0 && self.max_time_s <= 3600.0) {
+            anyhow::bail!("--max-time-s = {} must be in (0, 3600]", self.max_time_s);
+        }
+        if self.wait_for_gcs && self.ground.disabled {
+            anyhow::bail!("--wait-for-gcs needs the ground link; drop --no-ground");
+        }
+        if self.wait_for_gcs && self.lockstep {
+            anyhow::bail!("--wait-for-gcs flies in real time; drop --lockstep");
+        }
+        Ok(())
+    }
+}
+
+/// `air sim`: one simulated flight, in lockstep or in real time; `progress` gets the
+/// operator's lines, `interrupt` is Ctrl-C (real time: land, then stop).
+pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str)) -> Result<Summary> {
+    c.check()?;
+    let config = flight::setup::load_config(c.config.as_deref())?;
+    let arena = load_arena(c.arena.as_deref())?;
+    if c.lockstep {
+        let mut opts = SimOptions::new(arena, config, c.seed);
+        opts.avoidance = c.avoidance;
+        opts.max_time_s = c.max_time_s;
+        opts.run_dir = Some(c.run_dir.clone());
+        opts.faults = c.fault_plan()?;
+        opts.record = c.record.clone();
+        opts.record_frames = c.record_frames;
+        return run_lockstep(&opts, progress);
+    }
+    // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
+    // The simulated camera draws its frames on rayon's global pool: name its threads.
+    // (This fails only if the pool already exists, and then it is merely unnamed.)
+    let _ = rayon::ThreadPoolBuilder::new().thread_name(|i| format!("render-{i}")).build_global();
+    let clock: Arc<dyn Clock> = WallClock::new();
+    let plan = c.fault_plan()?;
+    let faults = (!plan.is_empty()).then(|| LiveFaults::new(plan, Arc::clone(&clock), c.seed));
+    let px4 = SimPx4::spawn(arena.clone(), c.seed, faults.clone())?;
+    println!("simulated PX4 on udp 127.0.0.1:{}; flying the mission in real time (Ctrl-C lands and stops)", px4.port());
+    let intrinsics = CameraIntrinsics::d435i_640x480();
+    let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(c.seed));
+    let truth = Arc::clone(&px4);
+    let feed = Box::new(move || truth.pose());
+    let mut source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
+    source.faults = faults.clone();
+    let depth: Box<dyn DepthEngine> = match &faults {
+        Some(f) => Box::new(FaultyDepth { inner: midas(c.seed), faults: Arc::clone(f) }),
+        None => midas(c.seed),
+    };
+    let mut ground = GroundOptions::open(&c.ground, true, !c.wait_for_gcs)?;
+    if let (Some(g), Some(f)) = (ground.as_mut(), &faults) {
+        let f = Arc::clone(f);
+        g.silence = Some(Silence(Arc::new(move || f.is(FaultKind::GroundLink))));
+    }
+    let rt = Realtime {
+        px4: Realtime::px4_link(&config),
+        link: common::link::LinkAddress::UdpOut { host: "127.0.0.1".into(), port: px4.port() },
+        clock,
+        camera: Box::new(source),
+        intrinsics,
+        depth: Some(depth),
+        avoidance: c.avoidance,
+        run_dir: c.run_dir.clone(),
+        max_time_s: c.max_time_s,
+        autostart: !c.wait_for_gcs,
+        ground,
+        truth: Some(px4 as Arc<dyn TruthProbe>),
+        mode: "real-time",
+        seed: c.seed,
+        record: c.record.clone(),
+        scene: Some((crate::sim::sketch(&arena), arena.takeoff.position_m)),
+        record_frames: c.record_frames,
+        config,
+    };
+    if c.run_dir.join("telemetry.csv").exists() {
+        anyhow::bail!("the run folder {} already holds a run; give another --run-dir", c.run_dir.display());
+    }
+    crate::sim::lockstep::write_arena(&c.run_dir, &arena)?;
+    flight::runtime::run(rt, interrupt, progress)
+}
+
+/// `air report RUN_DIR ... --out DIR`: the figures written, by path.
+pub fn report(runs: &[PathBuf], labels: &[String], out: &Path) -> Result<Vec<PathBuf>> {
+    if !labels.is_empty() && labels.len() != runs.len() {
+        anyhow::bail!("--labels has {} names for {} run folders: give one per folder", labels.len(), runs.len());
+    }
+    let mut read = Vec::new();
+    for (k, dir) in runs.iter().enumerate() {
+        let mut run = crate::report::Run::read(dir)?;
+        run.label = labels.get(k).cloned();
+        read.push(run);
+    }
+    crate::report::write(&read, out)
+}
+
+/// `air eval gen`: writes `count` arenas from `seed` on into `out`; returns what it wrote
+/// (also in `out/generation.toml`).
+pub fn eval_gen(spec: Option<&Path>, count: u64, seed: u64, out: &Path) -> Result<crate::eval::Generation> {
+    let spec = match spec {
+        None => crate::eval::spec::Spec::default(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+            crate::eval::spec::Spec::from_toml_str(&text, &p.display().to_string())?
+        }
+    };
+    crate::eval::generate_cases(&spec, count, seed, out)
+}
+
+/// What `air eval run` flies.
+#[derive(Debug, Clone)]
+pub struct EvalRunCommand {
+    /// The folder `air eval gen` wrote.
+    pub dir: PathBuf,
+    pub shard: Shard,
+    pub avoidance: bool,
+    /// The results file (JSON Lines, appended).
+    pub out: PathBuf,
+    /// Flights at once in this process.
+    pub jobs: usize,
+    /// Where the run folders go (`None`: runs/ beside the results file).
+    pub runs: Option<PathBuf>,
+    pub every_frame: bool,
+    /// Fly every arena once per fault of this TOML list.
+    pub fault_matrix: Option<PathBuf>,
+}
+
+/// `air eval run`: flies one shard; returns the flights flown and how many completed.
+pub fn eval_run(c: &EvalRunCommand) -> Result<(usize, usize)> {
+    let runs_dir = c.runs.clone().unwrap_or_else(|| {
+        c.out.parent().filter(|p| !p.as_os_str().is_empty()).map_or_else(|| "runs".into(), |p| p.join("runs"))
+    });
+    let batch = Batch {
+        dir: c.dir.clone(),
+        shard: c.shard,
+        avoidance: c.avoidance,
+        out: c.out.clone(),
+        jobs: c.jobs.max(1),
+        runs_dir,
+        every_frame: c.every_frame,
+        scenarios: match &c.fault_matrix {
+            None => vec![None],
+            Some(file) => read_fault_list(file)?.faults.into_iter().map(Some).collect(),
+        },
+    };
+    run_batch(&batch)
+}
+
+/// `air eval report`: the Markdown report of these results files (with `out`, its plots
+/// are written there too).
+pub fn eval_report(results: &[PathBuf], out: Option<&Path>) -> Result<String> {
+    let mut lines = Vec::new();
+    for p in results {
+        lines.extend(crate::eval::report::read_results(p)?);
+    }
+    crate::eval::report::report(&lines, out)
+}
