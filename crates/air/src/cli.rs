@@ -109,6 +109,10 @@ pub struct EvalRunArgs {
     /// Fly IBVS alone, without obstacle avoidance.
     #[arg(long)]
     pub no_avoidance: bool,
+    /// The simulated autopilot flies on the true state instead of its GPS-denied estimate
+    /// (a kinder world, for comparison); each results line says which.
+    #[arg(long)]
+    pub no_estimator: bool,
     /// The results file; lines are appended, and cases already in it are skipped.
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
@@ -277,6 +281,10 @@ pub struct SimArgs {
     /// Fly IBVS alone, without obstacle avoidance.
     #[arg(long)]
     pub no_avoidance: bool,
+    /// The simulated autopilot flies on, and reports, the true state instead of the
+    /// estimate of the arena's `[estimator]` (a kinder world, for comparison).
+    #[arg(long)]
+    pub no_estimator: bool,
     /// Write the end-of-mission summary as JSON.
     #[arg(long, value_name = "FILE")]
     pub summary_json: Option<PathBuf>,

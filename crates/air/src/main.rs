@@ -148,6 +148,7 @@ fn sim(a: &cli::SimArgs) -> Result<()> {
         arena: a.arena.clone(),
         config: a.config.clone(),
         avoidance: !a.no_avoidance,
+        estimator: !a.no_estimator,
         wait_for_gcs: a.wait_for_gcs,
         run_dir: run_dir.clone(),
         max_time_s: a.max_time_s,
@@ -236,6 +237,7 @@ fn eval(cmd: &cli::EvalCommand) -> Result<()> {
                 dir: a.dir.clone(),
                 shard,
                 avoidance: !a.no_avoidance,
+                estimator: !a.no_estimator,
                 out: a.out.clone(),
                 jobs: a.jobs,
                 runs: a.runs.clone(),
@@ -302,9 +304,12 @@ fn main() -> ExitCode {
         #[cfg(feature = "sim")]
         Command::Eval(e) => ok(eval(&e)),
         #[cfg(feature = "sim")]
-        Command::Report(a) => ok(lab::commands::report(&a.runs, &a.labels, &a.out).map(|paths| {
+        Command::Report(a) => ok(lab::commands::report(&a.runs, &a.labels, &a.out).map(|(paths, lines)| {
             for path in paths {
                 println!("wrote {}", path.display());
+            }
+            for line in lines {
+                println!("{line}");
             }
         })),
         Command::CheckConfig(a) => ok(check_config(&a.config)),

@@ -8,8 +8,23 @@ use tests::flight::Flight;
 const AIR: &str = env!("CARGO_BIN_EXE_air");
 
 fn fly(fault: &str) -> Flight {
+    fly_with(fault, &[])
+}
+
+/// On the true state (`--no-estimator`): for the rows timed to the paper's timeline (tag 1
+/// tracked from about 16.6 s after takeoff). With the estimator, seed 1's first gate pass
+/// drifts about 0.3 m to the right, tag 1 hides behind the first cylinder, and the search
+/// finds it only after its full turn and relocation (README, "The simulated autopilot's
+/// estimator"), so at 16 s the vehicle is searching, not tracking.
+fn fly_on_truth(fault: &str) -> Flight {
+    fly_with(fault, &["--no-estimator"])
+}
+
+fn fly_with(fault: &str, extra: &[&str]) -> Flight {
     let name = fault.replace(['@', '+', '='], "-");
-    let f = Flight::fly(AIR, &format!("fault-{name}"), &["--fault", fault]);
+    let mut args = vec!["--fault", fault];
+    args.extend(extra);
+    let f = Flight::fly(AIR, &format!("fault-{name}{}", extra.join("")), &args);
     assert_eq!(f.collisions(), 0, "{fault}: {}", f.summary);
     f
 }
@@ -68,7 +83,7 @@ fn dark_frames_lose_the_tag_and_the_search_finds_it_again() {
 
 #[test]
 fn a_stalled_depth_network_holds_then_lands() {
-    let f = fly("depth-stall@16+5");
+    let f = fly_on_truth("depth-stall@16+5");
     assert_outcome(&f, "failsafe");
     assert_eq!(f.summary["failsafes"], serde_json::json!(["DepthStalled"]), "{}", f.summary);
     assert_event(&f, "depth late: holding still while tracking");
@@ -77,7 +92,7 @@ fn a_stalled_depth_network_holds_then_lands() {
 
 #[test]
 fn garbage_depth_is_rejected_counted_and_never_steers() {
-    let f = fly("depth-garbage@16+2");
+    let f = fly_on_truth("depth-garbage@16+2");
     assert_outcome(&f, "completed");
     let rejected = f.summary["depth_maps_rejected"].as_u64().expect("count");
     assert!((15..=25).contains(&rejected), "2 s at 10 Hz: {rejected}");

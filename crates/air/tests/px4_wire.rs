@@ -17,7 +17,7 @@ use tests::{Killed, TempDir, free_udp_port};
 #[test]
 fn companion_traffic_follows_the_px4_offboard_rules() {
     let p_proxy = free_udp_port();
-    let px4 = lab::sim::px4::SimPx4::spawn(sim::arena::Arena::paper_default(), 1, None).expect("simulated PX4");
+    let px4 = lab::sim::px4::SimPx4::spawn(sim::arena::Arena::paper_default(), 1, true, None).expect("simulated PX4");
     let p_sim = px4.port();
     let front = UdpSocket::bind(("127.0.0.1", p_proxy)).expect("proxy socket");
     let back = UdpSocket::bind("127.0.0.1:0").expect("proxy back socket");

@@ -17,6 +17,8 @@ pub enum Stream {
     Faults,
     /// The draws of a generated arena (`air eval gen`).
     Arena,
+    /// The errors of the autopilot's simulated estimator.
+    Estimator,
 }
 
 impl Stream {
@@ -29,6 +31,7 @@ impl Stream {
                 Stream::Wind => 0x57_1D,
                 Stream::Faults => 0xFA_17,
                 Stream::Arena => 0xA7E4_A5EE_D000_0000,
+                Stream::Estimator => 0xE5_71,
             }
     }
 }

@@ -263,6 +263,13 @@ pub fn measured(link: &Px4Link) -> [f64; 4] {
     [a.velocity_ned[0], a.velocity_ned[1], a.velocity_ned[2], a.yaw_rate_rad_s]
 }
 
+/// What PX4 believes: local position (NED from the takeoff point) and heading, for the
+/// telemetry's `est_*` columns.
+pub fn estimate(link: &Px4Link) -> [f64; 4] {
+    let a = &link.autopilot;
+    [a.position_ned[0], a.position_ned[1], a.position_ned[2], a.yaw_rad]
+}
+
 /// What the supervisor needs from the PX4 link, plus what the loop knows.
 pub fn observed(link: &Px4Link, last_frame_s: Option<f64>, last_depth_s: Option<f64>) -> Observed {
     Observed {

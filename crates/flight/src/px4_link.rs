@@ -106,6 +106,19 @@ pub struct AutopilotState {
     pub yaw_rate_rad_s: f64,
     pub battery_pct: i8,
     pub battery_v: f64,
+    /// A simulator's ground truth, from SIM_STATE (only a simulated autopilot sends it):
+    /// for a simulated camera, which must draw what is, not what PX4 believes. The flight
+    /// software never flies on it.
+    pub sim_truth: Option<SimTruth>,
+}
+
+/// The true pose SIM_STATE carries: position (NED, m) from latitude and longitude around
+/// 0°, 0° on a flat earth (as `sim px4` encodes it), roll, pitch, yaw and body rates.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SimTruth {
+    pub position_ned: [f64; 3],
+    pub rpy_rad: [f64; 3],
+    pub rates_rad_s: [f64; 3],
 }
 
 /// The offboard link's state.
@@ -256,6 +269,14 @@ impl Px4Link {
                 self.autopilot.altitude_m = -f64::from(p.z);
                 self.autopilot.position_ned = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
                 self.autopilot.velocity_ned = [f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)];
+            }
+            MavMessage::SIM_STATE(s) => {
+                let m_per_deg = groundlink::px4::SIM_STATE_M_PER_DEG;
+                self.autopilot.sim_truth = Some(SimTruth {
+                    position_ned: [f64::from(s.lat) * m_per_deg, f64::from(s.lon) * m_per_deg, -f64::from(s.alt)],
+                    rpy_rad: [f64::from(s.roll), f64::from(s.pitch), f64::from(s.yaw)],
+                    rates_rad_s: [f64::from(s.xgyro), f64::from(s.ygyro), f64::from(s.zgyro)],
+                });
             }
             MavMessage::EXTENDED_SYS_STATE(e) => {
                 self.autopilot.landed = e.landed_state == MavLandedState::MAV_LANDED_STATE_ON_GROUND;

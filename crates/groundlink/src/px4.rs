@@ -13,6 +13,11 @@ pub const COMPANION_COMPONENT: u8 = 191;
 /// PX4's magic number for a forced disarm in MAV_CMD_COMPONENT_ARM_DISARM's param2.
 pub const FORCE_DISARM: f32 = 21196.0;
 
+/// Metres per degree of latitude and longitude in a simulator's SIM_STATE: `sim px4`
+/// sends the arena's NED position as latitude and longitude around 0°, 0° on a flat
+/// earth of WGS-84's equatorial radius (north = lat · this, east = lon · this).
+pub const SIM_STATE_M_PER_DEG: f64 = 6_378_137.0 * std::f64::consts::PI / 180.0;
+
 /// PX4's main modes (`px4_custom_mode.h`).
 pub mod main_mode {
     pub const MANUAL: u8 = 1;

@@ -50,8 +50,10 @@ fn midas(seed: u64) -> Box<dyn DepthEngine> {
     Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
 }
 
-/// `air run --camera sim`: frames rendered from the pose the autopilot reports (an external
-/// `sim px4`), and the MiDaS-like depth that goes with them.
+/// `air run --camera sim`: frames rendered from the true pose an external `sim px4` sends
+/// in SIM_STATE (not the estimate it reports as its state), and the MiDaS-like depth that
+/// goes with them. An autopilot that sends no SIM_STATE gets no frames: the camera says so.
+
 pub fn telemetry_camera(
     arena: Option<&Path>,
     config: &Config,
@@ -60,16 +62,14 @@ pub fn telemetry_camera(
     clock: &Arc<dyn Clock>,
 ) -> Result<(Box<dyn CameraSource>, Box<dyn DepthEngine>)> {
     let arena = load_arena(arena)?;
-    let origin = arena.takeoff.position_m;
     let link = Arc::clone(px4);
     let feed = Box::new(move || {
         let s = link.lock().map_or_else(|e| e.into_inner().autopilot, |l| l.autopilot);
-        s.heartbeat_s?;
-        let p = s.position_ned;
+        let t = s.sim_truth?;
         Some(TruePose {
-            position: nalgebra::Vector3::new(origin[0] + p[0], origin[1] + p[1], p[2]),
-            rpy: [s.roll_rad, s.pitch_rad, s.yaw_rad],
-            rates: nalgebra::Vector3::zeros(),
+            position: nalgebra::Vector3::from(t.position_ned),
+            rpy: t.rpy_rad,
+            rates: nalgebra::Vector3::from(t.rates_rad_s),
         })
     });
     let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
@@ -88,6 +88,8 @@ pub struct SimCommand {
     /// The mission file (`None`: the paper's two-gate mission).
     pub config: Option<PathBuf>,
     pub avoidance: bool,
+    /// The autopilot flies on the arena's estimator (`false`: on the true state).
+    pub estimator: bool,
     /// Real time only: nothing flies until the ground station starts the mission.
     pub wait_for_gcs: bool,
     pub run_dir: PathBuf,
@@ -135,6 +137,7 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
     if c.lockstep {
         let mut opts = SimOptions::new(arena, config, c.seed);
         opts.avoidance = c.avoidance;
+        opts.estimator = c.estimator;
         opts.max_time_s = c.max_time_s;
         opts.run_dir = Some(c.run_dir.clone());
         opts.faults = c.fault_plan()?;
@@ -149,7 +152,7 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
     let clock: Arc<dyn Clock> = WallClock::new();
     let plan = c.fault_plan()?;
     let faults = (!plan.is_empty()).then(|| LiveFaults::new(plan, Arc::clone(&clock), c.seed));
-    let px4 = SimPx4::spawn(arena.clone(), c.seed, faults.clone())?;
+    let px4 = SimPx4::spawn(arena.clone(), c.seed, c.estimator, faults.clone())?;
     println!("simulated PX4 on udp 127.0.0.1:{}; flying the mission in real time (Ctrl-C lands and stops)", px4.port());
     let intrinsics = CameraIntrinsics::d435i_640x480();
     let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(c.seed));
@@ -193,8 +196,9 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
     flight::runtime::run(rt, interrupt, progress)
 }
 
-/// `air report RUN_DIR ... --out DIR`: the figures written, by path.
-pub fn report(runs: &[PathBuf], labels: &[String], out: &Path) -> Result<Vec<PathBuf>> {
+/// `air report RUN_DIR ... --out DIR`: the figures written, by path, and one line per run
+/// on how much its commands chatter while tracking the first tag.
+pub fn report(runs: &[PathBuf], labels: &[String], out: &Path) -> Result<(Vec<PathBuf>, Vec<String>)> {
     if !labels.is_empty() && labels.len() != runs.len() {
         anyhow::bail!("--labels has {} names for {} run folders: give one per folder", labels.len(), runs.len());
     }
@@ -204,7 +208,14 @@ pub fn report(runs: &[PathBuf], labels: &[String], out: &Path) -> Result<Vec<Pat
         run.label = labels.get(k).cloned();
         read.push(run);
     }
-    crate::report::write(&read, out)
+    let lines = read
+        .iter()
+        .map(|r| match r.chatter() {
+            Some(c) => format!("{}: {c}", r.dir.display()),
+            None => format!("{}: never tracked gate 1's tag", r.dir.display()),
+        })
+        .collect();
+    Ok((crate::report::write(&read, out)?, lines))
 }
 
 /// `air eval gen`: writes `count` arenas from `seed` on into `out`; returns what it wrote
@@ -227,6 +238,8 @@ pub struct EvalRunCommand {
     pub dir: PathBuf,
     pub shard: Shard,
     pub avoidance: bool,
+    /// Fly on the arenas' estimators (`false`: on the true state).
+    pub estimator: bool,
     /// The results file (JSON Lines, appended).
     pub out: PathBuf,
     /// Flights at once in this process.
@@ -247,6 +260,7 @@ pub fn eval_run(c: &EvalRunCommand) -> Result<(usize, usize)> {
         dir: c.dir.clone(),
         shard: c.shard,
         avoidance: c.avoidance,
+        estimator: c.estimator,
         out: c.out.clone(),
         jobs: c.jobs.max(1),
         runs_dir,

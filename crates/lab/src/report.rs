@@ -90,6 +90,66 @@ impl Run {
     }
 }
 
+/// How much the servo's commands change from one control step to the next while the first
+/// gate's tag is tracked (`track`, gate 1): what an airframe feels as shaking. Differences are
+/// taken between consecutive rows (one per camera frame) that are both in that phase.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Chatter {
+    /// Pairs of consecutive rows measured.
+    pub steps: usize,
+    /// RMS and largest change of the lateral (right) velocity command, m/s.
+    pub right_rms_m_s: f64,
+    pub right_max_m_s: f64,
+    /// RMS and largest change of the yaw-rate command, rad/s.
+    pub yaw_rate_rms_rad_s: f64,
+    pub yaw_rate_max_rad_s: f64,
+}
+
+impl std::fmt::Display for Chatter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "command change per frame while tracking gate 1 ({} steps): right RMS {:.4} m/s (max {:.3}), yaw rate RMS {:.4} rad/s (max {:.3})",
+            self.steps, self.right_rms_m_s, self.right_max_m_s, self.yaw_rate_rms_rad_s, self.yaw_rate_max_rad_s
+        )
+    }
+}
+
+/// [`Chatter`] from a run's columns: state, gate (1-based), right and yaw-rate commands.
+pub fn chatter(state: &[String], gate: &[f64], right: &[f64], yaw_rate: &[f64]) -> Option<Chatter> {
+    let tracking = |k: usize| state.get(k).is_some_and(|s| s == "track") && gate.get(k) == Some(&1.0);
+    let (mut n, mut sr, mut mr, mut sy, mut my) = (0usize, 0.0, 0.0f64, 0.0, 0.0f64);
+    for k in 1..state.len().min(right.len()).min(yaw_rate.len()) {
+        if !(tracking(k - 1) && tracking(k)) {
+            continue;
+        }
+        let (dr, dy) = (right[k] - right[k - 1], yaw_rate[k] - yaw_rate[k - 1]);
+        if !(dr.is_finite() && dy.is_finite()) {
+            continue;
+        }
+        n += 1;
+        sr += dr * dr;
+        sy += dy * dy;
+        mr = mr.max(dr.abs());
+        my = my.max(dy.abs());
+    }
+    (n > 0).then(|| Chatter {
+        steps: n,
+        right_rms_m_s: (sr / n as f64).sqrt(),
+        right_max_m_s: mr,
+        yaw_rate_rms_rad_s: (sy / n as f64).sqrt(),
+        yaw_rate_max_rad_s: my,
+    })
+}
+
+impl Run {
+    /// The run's [`Chatter`]; `None` when it never tracked gate 1's tag.
+    pub fn chatter(&self) -> Option<Chatter> {
+        let col = |n: &str| self.numbers(n).unwrap_or_default();
+        chatter(&self.text("state"), &col("gate"), &col("cmd_right_m_s"), &col("cmd_yaw_rate_rad_s"))
+    }
+}
+
 /// The figures written for a set of runs.
 pub fn write(runs: &[Run], out: &Path) -> Result<Vec<PathBuf>> {
     if runs.is_empty() {
@@ -380,4 +440,24 @@ fn avoidance<DB: DrawingBackend>(area: DrawingArea<DB, Shift>, run: &Run) -> Res
     });
     chart.draw_series(points).map_err(plot_err)?;
     area.present().map_err(plot_err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chatter_counts_only_consecutive_tracking_rows_of_gate_one() {
+        let state: Vec<String> = ["search", "track", "track", "track", "avoid", "track"].map(String::from).to_vec();
+        let gate = [1.0, 1.0, 1.0, 1.0, 1.0, 2.0];
+        let right = [5.0, 0.1, -0.1, 0.1, 9.0, -9.0];
+        let yaw = [0.0, 0.0, 0.0, 0.3, 0.0, 0.0];
+        let c = chatter(&state, &gate, &right, &yaw).expect("two steps");
+        assert_eq!(c.steps, 2);
+        assert!((c.right_rms_m_s - 0.2).abs() < 1e-12, "{c:?}");
+        assert!((c.right_max_m_s - 0.2).abs() < 1e-12);
+        assert!((c.yaw_rate_rms_rad_s - (0.09f64 / 2.0).sqrt()).abs() < 1e-12);
+        assert!((c.yaw_rate_max_rad_s - 0.3).abs() < 1e-12);
+        assert_eq!(chatter(&state[..1], &gate, &right, &yaw), None);
+    }
 }

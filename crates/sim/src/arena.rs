@@ -13,6 +13,8 @@
 //! within 4 m, then two cylinders on the way to gate 2 with tag 1, off to the left.
 
 use nalgebra::Vector3;
+
+use crate::estimator::EstimatorParams;
 use serde::{Deserialize, Serialize};
 
 /// A problem in an arena file: which field, and why.
@@ -185,6 +187,10 @@ pub struct Arena {
     pub gates: Vec<Gate>,
     #[serde(default)]
     pub obstacles: Vec<Cylinder>,
+    /// What the autopilot's GPS-denied estimator gets wrong (see [`crate::estimator`]);
+    /// without the table, the defaults.
+    #[serde(default)]
+    pub estimator: EstimatorParams,
 }
 
 /// The default arena as TOML (also shipped as `config/arena.default.toml`).
@@ -201,6 +207,7 @@ impl Arena {
             light: Light::default(),
             gates: vec![],
             obstacles: vec![],
+            estimator: EstimatorParams::default(),
         })
     }
 
@@ -233,6 +240,9 @@ impl Arena {
         let inside = |p: [f64; 2]| p[0] > r.x_m[0] && p[0] < r.x_m[1] && p[1] > r.y_m[0] && p[1] < r.y_m[1];
         if !finite(&self.takeoff.position_m) || !inside(self.takeoff.position_m) || !self.takeoff.yaw_rad.is_finite() {
             return bad("takeoff.position_m".into(), "must lie inside the room".into());
+        }
+        if let Err((field, reason)) = self.estimator.check() {
+            return bad(field, reason);
         }
         let l = &self.light;
         let norm = (l.direction[0].powi(2) + l.direction[1].powi(2) + l.direction[2].powi(2)).sqrt();

@@ -12,7 +12,7 @@ use common::frames::CameraMount;
 use common::link::LinkAddress;
 use sim::arena::Arena;
 use sim::endpoint::Endpoint;
-use sim::px4::{OffboardLossAction, Px4Params, Px4Sim};
+use sim::px4::{EstimatorChoice, OffboardLossAction, Px4Params, Px4Sim};
 use sim::render::{CameraPose, Effects, Renderer};
 use sim::vehicle::VehicleParams;
 
@@ -57,30 +57,42 @@ enum Command {
     },
     /// Run the simulated vehicle in real time behind a PX4-like MAVLink endpoint
     /// (HEARTBEAT, COMMAND_LONG arm/mode/takeoff/land with acks, offboard setpoints,
-    /// COM_OF_LOSS_T failsafe, attitude/position/battery telemetry).
-    Px4 {
-        /// MAVLink address: udpin:HOST:PORT listens and answers every sender (like PX4
-        /// SITL on 14540); udpout:HOST:PORT sends to one address.
-        #[arg(long, default_value = "udpin:127.0.0.1:14540")]
-        mavlink: String,
-        /// Arena file (TOML); default: the built-in paper arena.
-        #[arg(long, value_name = "FILE")]
-        arena: Option<PathBuf>,
-        /// Stop after this many seconds (default: run until killed).
-        #[arg(long, value_name = "SECONDS")]
-        duration_s: Option<f64>,
-        /// What the offboard failsafe does when setpoints stop for COM_OF_LOSS_T.
-        #[arg(long, value_enum, default_value_t = LossAction::Hold)]
-        offboard_loss: LossAction,
-        /// COM_OF_LOSS_T, seconds.
-        #[arg(long, default_value_t = 1.0)]
-        com_of_loss_t: f64,
-        /// Seconds of setpoint stream before OFFBOARD is accepted. 0, as PX4: a live
-        /// stream is enough (MAVSDK sets one setpoint, then starts offboard). More makes
-        /// the simulated autopilot stricter than PX4.
-        #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
-        offboard_min_stream_s: f64,
-    },
+    /// COM_OF_LOSS_T failsafe, attitude/position/battery telemetry). It flies on, and
+    /// reports, the estimate of a GPS-denied estimator (the arena's `[estimator]`); the
+    /// truth goes out only in SIM_STATE, for a simulated camera.
+    Px4(Px4Args),
+}
+
+#[derive(Debug, clap::Args)]
+struct Px4Args {
+    /// MAVLink address: udpin:HOST:PORT listens and answers every sender (like PX4
+    /// SITL on 14540); udpout:HOST:PORT sends to one address.
+    #[arg(long, default_value = "udpin:127.0.0.1:14540")]
+    mavlink: String,
+    /// Arena file (TOML); default: the built-in paper arena.
+    #[arg(long, value_name = "FILE")]
+    arena: Option<PathBuf>,
+    /// Stop after this many seconds (default: run until killed).
+    #[arg(long, value_name = "SECONDS")]
+    duration_s: Option<f64>,
+    /// What the offboard failsafe does when setpoints stop for COM_OF_LOSS_T.
+    #[arg(long, value_enum, default_value_t = LossAction::Hold)]
+    offboard_loss: LossAction,
+    /// COM_OF_LOSS_T, seconds.
+    #[arg(long, default_value_t = 1.0)]
+    com_of_loss_t: f64,
+    /// Seconds of setpoint stream before OFFBOARD is accepted. 0, as PX4: a live
+    /// stream is enough (MAVSDK sets one setpoint, then starts offboard). More makes
+    /// the simulated autopilot stricter than PX4.
+    #[arg(long, default_value_t = 0.0, value_name = "SECONDS")]
+    offboard_min_stream_s: f64,
+    /// Fly on, and report, the true state instead of the estimate (a kinder world,
+    /// for comparison).
+    #[arg(long)]
+    no_estimator: bool,
+    /// Seed of the estimator's noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -89,19 +101,13 @@ enum LossAction {
     Land,
 }
 
-fn px4(
-    address: &str,
-    arena: Option<&Path>,
-    duration_s: Option<f64>,
-    loss: LossAction,
-    com_of_loss_t: f64,
-    offboard_min_stream_s: f64,
-) -> Result<()> {
+fn px4(a: &Px4Args) -> Result<()> {
+    let (duration_s, com_of_loss_t, offboard_min_stream_s) = (a.duration_s, a.com_of_loss_t, a.offboard_min_stream_s);
     if !(0.0..=60.0).contains(&offboard_min_stream_s) {
         bail!("--offboard-min-stream-s = {offboard_min_stream_s} must lie in [0, 60] s (0 is PX4's rule)");
     }
-    let address: LinkAddress = address.parse()?;
-    let arena = load_arena(arena)?;
+    let address: LinkAddress = a.mavlink.parse()?;
+    let arena = load_arena(a.arena.as_deref())?;
     if let Some(d) = duration_s
         && !(d > 0.0 && d.is_finite())
     {
@@ -113,10 +119,12 @@ fn px4(
     let params = Px4Params {
         com_of_loss_t_s: com_of_loss_t,
         offboard_min_stream_s,
-        offboard_loss_action: match loss {
+        offboard_loss_action: match a.offboard_loss {
             LossAction::Hold => OffboardLossAction::Hold,
             LossAction::Land => OffboardLossAction::Land,
         },
+        estimator: if a.no_estimator { EstimatorChoice::Off } else { EstimatorChoice::Arena },
+        estimator_seed: common::rng::Stream::Estimator.seed(a.seed),
         ..Px4Params::default()
     };
     let mut sim = Px4Sim::new(arena, VehicleParams::default(), params);
@@ -225,9 +233,7 @@ fn main() -> ExitCode {
         Command::Render { arena, pose, intrinsics, out, depth_out, noise, exposure, seed } => {
             render(arena.as_deref(), pose, intrinsics.as_deref(), out, depth_out.as_deref(), *noise, *exposure, *seed)
         }
-        Command::Px4 { mavlink, arena, duration_s, offboard_loss, com_of_loss_t, offboard_min_stream_s } => {
-            px4(mavlink, arena.as_deref(), *duration_s, *offboard_loss, *com_of_loss_t, *offboard_min_stream_s)
-        }
+        Command::Px4(a) => px4(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

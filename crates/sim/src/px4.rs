@@ -23,6 +23,10 @@
 //!   `COM_OF_LOSS_T` trigger the failsafe (hold, or land).
 //! - Arming is refused while the estimator warms up and in OFFBOARD without a stream;
 //!   PX4 disarms on its own after landing and when armed on the ground without taking off.
+//! - Everything it does with the vehicle's state (its position and velocity loops, hold
+//!   and land, the body frame of a setpoint, the LOCAL_POSITION_NED and ATTITUDE it sends)
+//!   uses the estimate of a GPS-denied estimator ([`crate::estimator`]), not the truth;
+//!   the truth goes out only in SIM_STATE, for a simulated camera.
 
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
@@ -32,6 +36,7 @@ use mavlink::dialects::common::{
 use nalgebra::Vector3;
 
 use crate::arena::Arena;
+use crate::estimator::{Estimator, EstimatorParams};
 use crate::vehicle::{ControlTarget, Vehicle, VehicleParams, YawTarget};
 
 pub use groundlink::px4::{FORCE_DISARM, auto_mode as auto_sub_mode, main_mode};
@@ -98,6 +103,21 @@ pub struct Px4Params {
     pub takeoff_altitude_m: f64,
     /// MPC_LAND_SPEED, m/s.
     pub land_speed_m_s: f64,
+    /// The estimator's error model: the arena's `[estimator]` table, or none (the truth).
+    pub estimator: EstimatorChoice,
+    /// Seed of the estimator's noise.
+    pub estimator_seed: u64,
+}
+
+/// Which estimator the autopilot flies on.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EstimatorChoice {
+    /// The arena's `[estimator]` table (its defaults where it has none).
+    Arena,
+    /// These parameters, whatever the arena says.
+    Given(EstimatorParams),
+    /// The truth: for comparison with a world that is kinder than the real one.
+    Off,
 }
 
 impl Default for Px4Params {
@@ -114,6 +134,8 @@ impl Default for Px4Params {
             disarm_preflight_s: 10.0,
             takeoff_altitude_m: 2.5,
             land_speed_m_s: 0.7,
+            estimator: EstimatorChoice::Arena,
+            estimator_seed: 1,
         }
     }
 }
@@ -127,9 +149,12 @@ struct OffboardSetpoint {
 }
 
 /// Telemetry streams and their rates, Hz (PX4's "onboard" MAVLink mode is similar).
-pub const STREAMS: [(&str, f64); 7] = [
+pub const STREAMS: [(&str, f64); 8] = [
     ("HEARTBEAT", 1.0),
     ("ATTITUDE", 50.0),
+    // The truth, for a simulated camera in another process (`air run --camera sim`);
+    // the flight software does not read it.
+    ("SIM_STATE", 50.0),
     ("ATTITUDE_QUATERNION", 50.0),
     ("LOCAL_POSITION_NED", 30.0),
     ("EXTENDED_SYS_STATE", 5.0),
@@ -168,7 +193,13 @@ pub struct Px4Sim {
 
 impl Px4Sim {
     pub fn new(arena: Arena, vehicle_params: VehicleParams, params: Px4Params) -> Px4Sim {
-        let vehicle = Vehicle::on_ground(vehicle_params, arena.takeoff.position_m, arena.takeoff.yaw_rad, &arena);
+        let mut vehicle = Vehicle::on_ground(vehicle_params, arena.takeoff.position_m, arena.takeoff.yaw_rad, &arena);
+        let estimator = match &params.estimator {
+            EstimatorChoice::Arena => arena.estimator.clone(),
+            EstimatorChoice::Given(p) => p.clone(),
+            EstimatorChoice::Off => EstimatorParams::off(),
+        };
+        vehicle.estimator = Estimator::new(estimator, params.estimator_seed);
         let hold_position = vehicle.body.position;
         let hold_yaw = arena.takeoff.yaw_rad;
         Px4Sim {
@@ -210,8 +241,9 @@ impl Px4Sim {
 
     fn enter_mode(&mut self, mode: FlightMode) {
         if matches!(mode, FlightMode::Position | FlightMode::Loiter | FlightMode::Land | FlightMode::Takeoff { .. }) {
-            self.hold_position = self.vehicle.body.position;
-            self.hold_yaw = self.vehicle.euler().2;
+            let nav = self.vehicle.nav();
+            self.hold_position = nav.position;
+            self.hold_yaw = nav.euler().2;
         }
         self.mode = mode;
     }
@@ -279,7 +311,8 @@ impl Px4Sim {
         } else {
             None
         };
-        let (_, _, yaw_now) = self.vehicle.euler();
+        let nav = self.vehicle.nav();
+        let (_, _, yaw_now) = nav.euler();
         let (c, s) = (yaw_now.cos(), yaw_now.sin());
         let rot = |v: Vector3<f64>| Vector3::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
         let pos = Vector3::new(f64::from(sp.x), f64::from(sp.y), f64::from(sp.z));
@@ -288,12 +321,11 @@ impl Px4Sim {
             MavFrame::MAV_FRAME_LOCAL_NED => {
                 Some((use_pos.then_some(pos), if use_vel { vel } else { Vector3::zeros() }))
             }
-            MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED => Some((
-                use_pos.then(|| self.vehicle.body.position + rot(pos)),
-                if use_vel { rot(vel) } else { Vector3::zeros() },
-            )),
+            MavFrame::MAV_FRAME_BODY_NED | MavFrame::MAV_FRAME_BODY_OFFSET_NED => {
+                Some((use_pos.then(|| nav.position + rot(pos)), if use_vel { rot(vel) } else { Vector3::zeros() }))
+            }
             MavFrame::MAV_FRAME_LOCAL_OFFSET_NED => {
-                Some((use_pos.then(|| self.vehicle.body.position + pos), if use_vel { vel } else { Vector3::zeros() }))
+                Some((use_pos.then(|| nav.position + pos), if use_vel { vel } else { Vector3::zeros() }))
             }
             _ => None,
         };
@@ -413,8 +445,9 @@ impl Px4Sim {
         self.armed_at_s = self.now_s;
         self.has_flown = false;
         self.landed_since_s = None;
-        self.hold_position = self.vehicle.body.position;
-        self.hold_yaw = self.vehicle.euler().2;
+        let nav = self.vehicle.nav();
+        self.hold_position = nav.position;
+        self.hold_yaw = nav.euler().2;
         self.status_text(MavSeverity::MAV_SEVERITY_INFO, "Armed by external command");
         MavResult::MAV_RESULT_ACCEPTED
     }
@@ -434,6 +467,7 @@ impl Px4Sim {
         if !self.armed {
             return ControlTarget::OFF;
         }
+        let nav = self.vehicle.nav();
         let hold = ControlTarget {
             position: Some(self.hold_position),
             velocity: Vector3::zeros(),
@@ -449,7 +483,7 @@ impl Px4Sim {
             }
             FlightMode::Land => {
                 let mut p = self.hold_position;
-                p.z = self.vehicle.body.position.z;
+                p.z = nav.position.z;
                 ControlTarget {
                     position: Some(p),
                     velocity: Vector3::new(0.0, 0.0, self.params.land_speed_m_s),
@@ -467,8 +501,7 @@ impl Px4Sim {
             },
         };
         // On the ground, spin up only when asked to climb.
-        let wants_up =
-            target.velocity.z < -0.05 || target.position.is_some_and(|p| p.z < self.vehicle.body.position.z - 0.05);
+        let wants_up = target.velocity.z < -0.05 || target.position.is_some_and(|p| p.z < nav.position.z - 0.05);
         if self.vehicle.landed && !wants_up {
             return ControlTarget { motors_off: true, ..target };
         }
@@ -491,7 +524,7 @@ impl Px4Sim {
             }
         }
         if let FlightMode::Takeoff { altitude_m } = self.mode
-            && self.vehicle.altitude_m() > altitude_m - 0.1
+            && self.vehicle.nav().altitude_m() > altitude_m - 0.1
         {
             self.enter_mode(FlightMode::Loiter);
         }

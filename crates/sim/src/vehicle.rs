@@ -12,6 +12,7 @@ use nalgebra::{Matrix3, Matrix4, UnitQuaternion, Vector3, Vector4};
 use common::rng::SplitMix64;
 
 use crate::arena::Arena;
+use crate::estimator::{Estimator, Nav};
 
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
@@ -137,6 +138,9 @@ pub use common::truth::{Collision, GateCrossing};
 pub struct Vehicle {
     pub params: VehicleParams,
     pub body: RigidBody,
+    /// What the autopilot believes of `body`; the cascade flies on it (the truth unless
+    /// the autopilot sets one, see [`crate::px4::Px4Sim::new`]).
+    pub estimator: Estimator,
     pub wind: Wind,
     motors_n: Vector4<f64>,
     mixer_inv: Matrix4<f64>,
@@ -179,6 +183,7 @@ impl Vehicle {
                 acceleration: Vector3::zeros(),
             },
             params,
+            estimator: Estimator::truth(),
             wind: Wind::calm(),
             motors_n: Vector4::zeros(),
             mixer_inv,
@@ -201,6 +206,11 @@ impl Vehicle {
         self.body.attitude.euler_angles()
     }
 
+    /// The state as the autopilot's estimator has it.
+    pub fn nav(&self) -> Nav {
+        self.estimator.nav(&self.body)
+    }
+
     pub fn max_thrust_n(&self) -> f64 {
         self.params.thrust_to_weight * self.params.mass_kg * GRAVITY_M_S2
     }
@@ -216,10 +226,12 @@ impl Vehicle {
         (rel.dot(&n), rel.dot(&u), -self.body.position.z)
     }
 
-    /// The cascade: target → motor thrust commands.
+    /// The cascade: target → motor thrust commands, flown on the estimate (the gyros'
+    /// body rates are exact).
     fn control(&mut self, target: &ControlTarget, dt: f64) -> Vector4<f64> {
         let p = &self.params;
-        let b = &self.body;
+        let b = &self.estimator.nav(&self.body);
+        let rates = self.body.rates;
         if target.motors_off || self.crashed {
             self.vel_integral = Vector3::zeros();
             self.rate_integral = Vector3::zeros();
@@ -295,12 +307,12 @@ impl Vehicle {
 
         // Rate loop (PI) to torques, with the gyroscopic term.
         let j = p.inertia_kg_m2;
-        let ew = w_sp - b.rates;
+        let ew = w_sp - rates;
         self.rate_integral += ew * dt;
         self.rate_integral = self.rate_integral.map(|v| v.clamp(-0.5, 0.5));
         let k_rate = Vector3::new(28.0, 28.0, 14.0);
         let tau = j.component_mul(&(k_rate.component_mul(&ew) + 4.0 * self.rate_integral))
-            + b.rates.cross(&j.component_mul(&b.rates));
+            + rates.cross(&j.component_mul(&rates));
 
         // Collective thrust along the current body z, then the mixer.
         let z_b = r * Vector3::new(0.0, 0.0, 1.0);
@@ -362,6 +374,7 @@ impl Vehicle {
             b.attitude = UnitQuaternion::from_euler_angles(0.0, 0.0, yaw);
         }
         self.landed = b.position.z >= -0.02 && thrust < 0.95 * p.mass_kg * GRAVITY_M_S2;
+        self.estimator.update(dt, &self.body, self.landed);
         self.contacts(now_s, arena);
     }
 

@@ -371,7 +371,7 @@ fn frame_step(
     st.rates.frame(clock.now_s(), obstacle.is_some());
     let (vehicle, tilt, measured, position) = {
         let l = lock(&th.link);
-        (l.vehicle_state(), l.tilt(), control::measured(&l), l.autopilot.position_ned)
+        (l.vehicle_state(), l.tilt(), (control::measured(&l), control::estimate(&l)), l.autopilot.position_ned)
     };
     let gray = frame.gray();
     let mut view = GrayView { data: &gray, width: frame.width, height: frame.height };
@@ -396,7 +396,7 @@ fn frame_step(
         depth: taped_depth,
         row: &row,
     });
-    row.measured = Some(measured);
+    (row.measured, row.estimate) = (Some(measured.0), Some(measured.1));
     if let Some((pose, velocity)) = ctx.truth.and_then(TruthProbe::state) {
         (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
     }

@@ -28,8 +28,9 @@ use common::config::Config;
 use common::mission::{GatePlan, SearchHint};
 use common::rng::SplitMix64;
 use sim::arena::{Arena, Cylinder, Gate, Light, Room, TagSpec, Takeoff};
+use sim::estimator::EstimatorParams;
 
-use crate::eval::spec::{DepthTiming, Range, Spec};
+use crate::eval::spec::{DepthTiming, EstimatorSpec, Range, Spec};
 
 /// Where the vehicle is after passing a gate, along its heading, m.
 const EXIT_BEYOND_M: f64 = 1.0;
@@ -342,6 +343,22 @@ fn mission(c: &Course) -> Config {
     cfg
 }
 
+/// The estimator's errors of case `seed`, from a stream of their own, so that adding
+/// them left every other draw of a case as it was.
+fn estimator(seed: u64, spec: &EstimatorSpec) -> EstimatorParams {
+    let mut rng = SplitMix64::new(common::rng::Stream::Estimator.seed(seed) ^ 0xA7E4);
+    let sign = |rng: &mut SplitMix64| if rng.next_u64() & 1 == 0 { 1.0 } else { -1.0 };
+    EstimatorParams {
+        flow_noise_rad_s: draw(&mut rng, spec.flow_noise_rad_s),
+        scale_error: draw(&mut rng, spec.scale_error),
+        velocity_bias_m_s: draw(&mut rng, spec.velocity_bias_m_s),
+        delay_s: draw(&mut rng, spec.delay_s),
+        range_dropout_per_s: draw(&mut rng, spec.range_dropout_per_s),
+        yaw_drift_rad_s: sign(&mut rng) * draw(&mut rng, spec.yaw_drift_rad_s),
+        ..EstimatorParams::default()
+    }
+}
+
 /// The case of seed `seed`: its layout, in the first flyable placement.
 pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
     let mut rng = SplitMix64::new(common::rng::Stream::Arena.seed(seed));
@@ -384,6 +401,7 @@ pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
             light,
             gates: c.gates.clone(),
             obstacles: cylinders,
+            estimator: estimator(seed, &spec.estimator),
         };
         return Ok(Generated { case, mission: mission(&c), arena, rejected: why });
     }

@@ -90,6 +90,10 @@ pub struct ResultLine {
     pub seed: u64,
     /// "avoidance" or "ibvs-only".
     pub variant: String,
+    /// The autopilot flew on its simulated GPS-denied estimate (`false`: on the true
+    /// state; lines written before the estimator existed have none and were).
+    #[serde(default)]
+    pub estimator: bool,
     pub within_assumptions: bool,
     pub gates: usize,
     pub obstacles: usize,
@@ -225,6 +229,8 @@ pub struct FlyOptions<'a> {
     /// Draw the frames no decision reads too (see [`SimOptions::lazy_frames`]; the flight
     /// is the same).
     pub every_frame: bool,
+    /// Fly on the arena's estimator (`false`: on the true state).
+    pub estimator: bool,
     /// A fault to inject.
     pub fault: Option<&'a Fault>,
 }
@@ -241,12 +247,13 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     let (mission_text, mission_path) = read("mission.toml")?;
     let config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
     let variant = if avoidance { "avoidance" } else { "ibvs-only" };
+    let state = if how.estimator { "" } else { "-true-state" };
     let fault = how.fault.map(|f| f.to_string()).unwrap_or_default();
     let slug: String = fault.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '-' }).collect();
     let run_dir = out_dir.join(if slug.is_empty() {
-        format!("{}-{variant}", case.name)
+        format!("{}-{variant}{state}", case.name)
     } else {
-        format!("{}-{variant}-{slug}", case.name)
+        format!("{}-{variant}{state}-{slug}", case.name)
     });
     let mut opts = SimOptions::new(arena, config, case.seed);
     opts.avoidance = avoidance;
@@ -257,6 +264,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     opts.wind_mean_m_s = case.wind_m_s;
     opts.gust_sigma_m_s = case.gust_sigma_m_s;
     opts.noise_sigma = case.noise_sigma;
+    opts.estimator = how.estimator;
     opts.threads = how.threads;
     opts.lazy_frames = !how.every_frame;
     opts.replace_run_dir = true;
@@ -267,6 +275,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         arena: case.name.clone(),
         seed: case.seed,
         variant: variant.into(),
+        estimator: how.estimator,
         within_assumptions: case.within_assumptions,
         gates: case.gates,
         obstacles: case.obstacles,
@@ -299,6 +308,8 @@ pub struct Batch {
     pub dir: PathBuf,
     pub shard: Shard,
     pub avoidance: bool,
+    /// Fly on the arenas' estimators (`false`: on the true state).
+    pub estimator: bool,
     pub out: PathBuf,
     /// Flights at once in this process.
     pub jobs: usize,
@@ -311,12 +322,13 @@ pub struct Batch {
     pub scenarios: Vec<Option<Fault>>,
 }
 
-/// The (arena, variant, fault) flights already in a results file, so a rerun resumes.
-fn done_in(out: &Path) -> Vec<(String, String, String)> {
+/// The (arena, variant, estimator, fault) flights already in a results file, so a rerun
+/// resumes.
+fn done_in(out: &Path) -> Vec<(String, String, bool, String)> {
     let text = std::fs::read_to_string(out).unwrap_or_default();
     text.lines()
         .filter_map(|l| serde_json::from_str::<ResultLine>(l).ok())
-        .map(|r| (r.arena, r.variant, r.fault))
+        .map(|r| (r.arena, r.variant, r.estimator, r.fault))
         .collect()
 }
 
@@ -326,7 +338,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let variant = if b.avoidance { "avoidance" } else { "ibvs-only" };
     let done = done_in(&b.out);
     let key = |c: &Case, f: &Option<Fault>| {
-        (c.name.clone(), variant.to_string(), f.map(|f| f.to_string()).unwrap_or_default())
+        (c.name.clone(), variant.to_string(), b.estimator, f.map(|f| f.to_string()).unwrap_or_default())
     };
     let mine: Vec<(&(PathBuf, Case), Option<Fault>)> = all
         .iter()
@@ -361,6 +373,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                         avoidance: b.avoidance,
                         threads,
                         every_frame: b.every_frame,
+                        estimator: b.estimator,
                         fault: fault.as_ref(),
                     };
                     match fly(dir, case, how, &b.runs_dir) {

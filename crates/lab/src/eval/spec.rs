@@ -52,6 +52,40 @@ pub struct Spec {
     pub noise_sigma: Range,
     /// The depth source's rate (Hz) and latency (s): one pair drawn per arena.
     pub depth: Vec<DepthTiming>,
+    /// What the autopilot's GPS-denied estimator gets wrong, drawn per arena (the rest of
+    /// `sim::estimator::EstimatorParams` keeps its defaults).
+    pub estimator: EstimatorSpec,
+}
+
+/// Ranges of the estimator's errors (see `sim::estimator`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorSpec {
+    /// Optical flow's noise (EKF2_OF_N_MIN is 0.15; a poor floor texture more), rad/s.
+    pub flow_noise_rad_s: Range,
+    /// Horizontal velocity scale error (drawn over the range as written).
+    pub scale_error: Range,
+    /// Wandering horizontal velocity bias, 1σ, m/s.
+    pub velocity_bias_m_s: Range,
+    /// Age of the estimate, s.
+    pub delay_s: Range,
+    /// Range sensor dropouts per second.
+    pub range_dropout_per_s: Range,
+    /// Heading drift, rad/s, by magnitude (its sign at random).
+    pub yaw_drift_rad_s: Range,
+}
+
+impl Default for EstimatorSpec {
+    fn default() -> Self {
+        EstimatorSpec {
+            flow_noise_rad_s: [0.15, 0.3],
+            scale_error: [-0.05, 0.05],
+            velocity_bias_m_s: [0.0, 0.04],
+            delay_s: [0.01, 0.04],
+            range_dropout_per_s: [0.0, 0.1],
+            yaw_drift_rad_s: [0.0, 0.001],
+        }
+    }
 }
 
 /// How fast and how late depth results come.
@@ -86,6 +120,7 @@ impl Default for Spec {
             gust_sigma_m_s: [0.05, 0.25],
             noise_sigma: [1.5, 3.0],
             depth: vec![DepthTiming { rate_hz: 10.0, latency_s: 0.1 }, DepthTiming { rate_hz: 4.0, latency_s: 0.25 }],
+            estimator: EstimatorSpec::default(),
         }
     }
 }
@@ -113,7 +148,8 @@ impl Spec {
 
     fn validate(&self, file: &str) -> Result<(), SpecError> {
         let bad = |field: &str, reason: String| Err(SpecError { file: file.into(), field: field.into(), reason });
-        let ranges: [(&str, Range, f64, f64); 17] = [
+        let e = &self.estimator;
+        let ranges: [(&str, Range, f64, f64); 23] = [
             ("first_distance_m", self.first_distance_m, 1.5, 8.0),
             ("first_offset_m", self.first_offset_m, -2.0, 2.0),
             ("distance_m", self.distance_m, 1.5, 8.0),
@@ -131,6 +167,12 @@ impl Spec {
             ("gust_sigma_m_s", self.gust_sigma_m_s, 0.0, 1.5),
             ("noise_sigma", self.noise_sigma, 0.0, 10.0),
             ("beyond_share", [self.beyond_share, self.beyond_share], 0.0, 1.0),
+            ("estimator.flow_noise_rad_s", e.flow_noise_rad_s, 0.0, 2.0),
+            ("estimator.scale_error", e.scale_error, -0.5, 0.5),
+            ("estimator.velocity_bias_m_s", e.velocity_bias_m_s, 0.0, 1.0),
+            ("estimator.delay_s", e.delay_s, 0.0, 0.5),
+            ("estimator.range_dropout_per_s", e.range_dropout_per_s, 0.0, 10.0),
+            ("estimator.yaw_drift_rad_s", e.yaw_drift_rad_s, 0.0, 0.1),
         ];
         for (field, r, lo, hi) in ranges {
             if !(r[0].is_finite() && r[1].is_finite() && lo <= r[0] && r[0] <= r[1] && r[1] <= hi) {

@@ -18,6 +18,7 @@ use flight::summary::Truth;
 use flight::workers::Worker;
 use sim::endpoint::Direction;
 use sim::faults::FaultKind;
+use sim::px4::EstimatorChoice;
 
 /// Where the simulated vehicle truly is, for the simulated camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,9 +50,10 @@ pub struct SimPx4 {
 }
 
 impl SimPx4 {
-    /// Starts the simulated PX4 on a free loopback port, with the faults of `faults` (its
-    /// link, its heartbeat, its battery, a pilot, a gust) if given.
-    pub fn spawn(arena: Arena, seed: u64, faults: Option<Arc<LiveFaults>>) -> Result<Arc<SimPx4>> {
+    /// Starts the simulated PX4 on a free loopback port, flying on the arena's estimator
+    /// (or on the truth, `estimator` false), with the faults of `faults` (its link, its
+    /// heartbeat, its battery, a pilot, a gust) if given.
+    pub fn spawn(arena: Arena, seed: u64, estimator: bool, faults: Option<Arc<LiveFaults>>) -> Result<Arc<SimPx4>> {
         let address = LinkAddress::UdpIn { host: "127.0.0.1".into(), port: 0 };
         let mut endpoint = sim::endpoint::Endpoint::open(&address)?;
         let port = endpoint.local_addr()?.port();
@@ -66,7 +68,12 @@ impl SimPx4 {
         }
         let live = faults.clone();
         let worker = Worker::spawn("sim-px4", move || {
-            let mut px4 = sim::px4::Px4Sim::new(arena, Default::default(), Default::default());
+            let params = sim::px4::Px4Params {
+                estimator: if estimator { EstimatorChoice::Arena } else { EstimatorChoice::Off },
+                estimator_seed: Stream::Estimator.seed(seed),
+                ..Default::default()
+            };
+            let mut px4 = sim::px4::Px4Sim::new(arena, Default::default(), params);
             let wind_mean = Vector3::zeros();
             px4.vehicle.wind = sim::vehicle::Wind::new(wind_mean, 0.15, 2.0, Stream::Wind.seed(seed));
             let mut gust_direction = None;

@@ -6,10 +6,11 @@ use mavlink::dialects::common::{
     ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, BATTERY_STATUS_DATA, COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA,
     HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavBatteryFunction, MavBatteryType, MavCmd, MavFrame,
     MavLandedState, MavMessage, MavModeFlag, MavState, MavSysStatusSensor, MavType, MavVtolState,
-    SET_POSITION_TARGET_LOCAL_NED_DATA, SYS_STATUS_DATA,
+    SET_POSITION_TARGET_LOCAL_NED_DATA, SIM_STATE_DATA, SYS_STATUS_DATA,
 };
 
 use super::{FlightMode, Px4Sim, STREAMS};
+use groundlink::px4::SIM_STATE_M_PER_DEG;
 
 impl Px4Sim {
     /// Telemetry due at the current time, at each stream's rate.
@@ -30,10 +31,12 @@ impl Px4Sim {
         self.header()
     }
 
-    /// One telemetry message by name.
+    /// One telemetry message by name: what the estimator believes, but for SIM_STATE
+    /// (the truth).
     pub fn telemetry(&self, name: &str) -> MavMessage {
-        let b = &self.vehicle.body;
-        let (roll, pitch, yaw) = self.vehicle.euler();
+        let b = &self.vehicle.nav();
+        let rates = self.vehicle.body.rates;
+        let (roll, pitch, yaw) = b.euler();
         let t_ms = (self.now_s * 1000.0) as u32;
         match name {
             "HEARTBEAT" => self.heartbeat(),
@@ -42,10 +45,11 @@ impl Px4Sim {
                 roll: roll as f32,
                 pitch: pitch as f32,
                 yaw: yaw as f32,
-                rollspeed: b.rates.x as f32,
-                pitchspeed: b.rates.y as f32,
-                yawspeed: b.rates.z as f32,
+                rollspeed: rates.x as f32,
+                pitchspeed: rates.y as f32,
+                yawspeed: rates.z as f32,
             }),
+            "SIM_STATE" => sim_state(&self.vehicle.body),
             "ATTITUDE_QUATERNION" => {
                 let q = b.attitude.quaternion();
                 MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
@@ -54,9 +58,9 @@ impl Px4Sim {
                     q2: q.i as f32,
                     q3: q.j as f32,
                     q4: q.k as f32,
-                    rollspeed: b.rates.x as f32,
-                    pitchspeed: b.rates.y as f32,
-                    yawspeed: b.rates.z as f32,
+                    rollspeed: rates.x as f32,
+                    pitchspeed: rates.y as f32,
+                    yawspeed: rates.z as f32,
                 })
             }
             "LOCAL_POSITION_NED" => {
@@ -176,6 +180,38 @@ impl Px4Sim {
             mavlink_version: 3,
         })
     }
+}
+
+/// The true state as SIM_STATE: the arena's NED position as latitude and longitude
+/// around 0°, 0° (flat: north = lat · [`SIM_STATE_M_PER_DEG`], east likewise; floats,
+/// which near 0° resolve far below a millimetre), height above the floor as `alt`, true
+/// attitude, rates and velocity.
+pub fn sim_state(b: &crate::vehicle::RigidBody) -> MavMessage {
+    let q = b.attitude.quaternion();
+    let (roll, pitch, yaw) = b.attitude.euler_angles();
+    MavMessage::SIM_STATE(SIM_STATE_DATA {
+        q1: q.w as f32,
+        q2: q.i as f32,
+        q3: q.j as f32,
+        q4: q.k as f32,
+        roll: roll as f32,
+        pitch: pitch as f32,
+        yaw: yaw as f32,
+        xacc: b.acceleration.x as f32,
+        yacc: b.acceleration.y as f32,
+        zacc: b.acceleration.z as f32,
+        xgyro: b.rates.x as f32,
+        ygyro: b.rates.y as f32,
+        zgyro: b.rates.z as f32,
+        lat: (b.position.x / SIM_STATE_M_PER_DEG) as f32,
+        lon: (b.position.y / SIM_STATE_M_PER_DEG) as f32,
+        alt: (-b.position.z) as f32,
+        std_dev_horz: 0.0,
+        std_dev_vert: 0.0,
+        vn: b.velocity.x as f32,
+        ve: b.velocity.y as f32,
+        vd: b.velocity.z as f32,
+    })
 }
 
 /// A setpoint as a companion computer sends it: BODY_NED velocity and yaw rate

@@ -33,6 +33,7 @@ use common::supervisor::{Observed, Supervisor};
 use sim::arena::Arena;
 use sim::faults::{FaultKind, FaultPlan};
 use sim::lockstep::{Frame, Lockstep, LockstepOptions, SimCamera};
+use sim::px4::EstimatorChoice;
 use vision::obstacles::ObstacleDetector;
 
 use crate::sim::midas::{MidasLike, MidasLikeParams};
@@ -68,6 +69,9 @@ pub struct SimOptions {
     pub gust_sigma_m_s: f64,
     /// Camera sensor noise, grey levels (standard deviation).
     pub noise_sigma: f64,
+    /// The autopilot flies on, and reports, the estimate of the arena's `[estimator]`
+    /// (`false`: on the truth, a kinder world kept for comparison).
+    pub estimator: bool,
     /// Threads of the run's pool (0: one per core, at most four).
     pub threads: usize,
     /// Draw a frame only when something reads its pixels: the mission's search and
@@ -100,6 +104,7 @@ impl SimOptions {
             wind_mean_m_s: [0.0, 0.0],
             gust_sigma_m_s: LockstepOptions::default().gust_sigma_m_s,
             noise_sigma: 2.0,
+            estimator: true,
             threads: 0,
             lazy_frames: false,
             replace_run_dir: false,
@@ -204,6 +209,11 @@ impl World {
                     seed: opts.seed,
                     wind_mean_m_s: nalgebra::Vector3::new(opts.wind_mean_m_s[0], opts.wind_mean_m_s[1], 0.0),
                     gust_sigma_m_s: opts.gust_sigma_m_s,
+                    px4: sim::px4::Px4Params {
+                        estimator: if opts.estimator { EstimatorChoice::Arena } else { EstimatorChoice::Off },
+                        estimator_seed: Stream::Estimator.seed(opts.seed),
+                        ..Default::default()
+                    },
                     ..LockstepOptions::default()
                 },
             ),
@@ -451,6 +461,7 @@ fn write_step(
     let (pose, velocity) = super::truth_of(&world.ls.px4.vehicle);
     (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
     row.measured = Some(control::measured(&world.link));
+    row.estimate = Some(control::estimate(&world.link));
     let vs = world.link.vehicle_state();
     (row.armed, row.offboard, row.altitude_m) = (vs.armed, vs.offboard, vs.altitude_m);
     out.row(&row, sup.mission(), &output)?;
