@@ -377,6 +377,7 @@ impl Config {
         c.positive(s.vertical_m_s, 3.0, "ibvs.saturation.vertical_m_s", "m/s")?;
         c.positive(s.forward_m_s, 5.0, "ibvs.saturation.forward_m_s", "m/s")?;
         c.positive(s.yaw_rate_rad_s, 3.0, "ibvs.saturation.yaw_rate_rad_s", "rad/s")?;
+        c.range(self.ibvs.yaw_filter_s, 0.0, 2.0, "ibvs.yaw_filter_s", "s")?;
 
         self.validate_mission(&c)?;
         self.validate_avoidance(&c)?;

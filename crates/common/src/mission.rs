@@ -16,7 +16,7 @@
 
 use crate::avoidance::{AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, ObstacleReport};
 use crate::frames::BodyVelocitySetpoint;
-use crate::ibvs::{ConvergenceMonitor, IbvsController, IbvsError, IbvsParams};
+use crate::ibvs::{ConvergenceMonitor, IbvsController, IbvsError, IbvsParams, YawFilter};
 
 pub use types::*;
 
@@ -30,6 +30,8 @@ pub struct Refused(pub String);
 pub struct Mission {
     params: MissionParams,
     controllers: Vec<IbvsController>,
+    /// Smooths the tracked tag's yaw feature (restarts by itself between sightings).
+    yaw_filter: YawFilter,
     avoidance: AvoidancePolicy,
     avoidance_enabled: bool,
     state: MissionState,
@@ -101,6 +103,7 @@ impl Mission {
             converge: ConvergenceMonitor::new(params.converge_threshold, params.converge_hold_s),
             params,
             controllers,
+            yaw_filter: YawFilter::new(ibvs.yaw_filter_s),
             avoidance: AvoidancePolicy::new(decision, manoeuvre),
             avoidance_enabled,
             state: MissionState::Idle,

@@ -242,7 +242,9 @@ impl Mission {
         gate: usize,
         last_seen_s: f64,
     ) -> BodyVelocitySetpoint {
-        let servo = self.visible(gate, input).and_then(|t| self.controllers[gate].step(&t.corners).ok());
+        let servo = self
+            .visible(gate, input)
+            .and_then(|t| self.controllers[gate].step_filtered(now_s, &t.corners, &mut self.yaw_filter).ok());
         let Some(servo) = servo else {
             if now_s - last_seen_s > self.params.lost_target_s {
                 let hint = match self.last_xg {
