@@ -389,6 +389,8 @@ impl Config {
         c.range(m.takeoff_altitude_m, 0.3, 20.0, "mission.takeoff_altitude_m", "m")?;
         c.positive(m.vertical_speed_m_s, 3.0, "mission.vertical_speed_m_s", "m/s")?;
         c.positive(m.pass_speed_m_s, 5.0, "mission.pass_speed_m_s", "m/s")?;
+        c.positive(m.relocate_speed_m_s, 5.0, "mission.relocate_speed_m_s", "m/s")?;
+        c.positive(m.pass_climb_speed_m_s, 3.0, "mission.pass_climb_speed_m_s", "m/s")?;
         c.positive(m.search_yaw_rate_rad_s, 3.0, "mission.search_yaw_rate_rad_s", "rad/s")?;
         c.range(m.hint_turn_rad, 0.0, std::f64::consts::TAU, "mission.hint_turn_rad", "rad")?;
         c.range(m.hint_vertical_m, 0.0, 10.0, "mission.hint_vertical_m", "m")?;

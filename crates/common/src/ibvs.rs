@@ -349,6 +349,10 @@ impl IbvsController {
         &self.desired
     }
 
+    pub fn params(&self) -> &IbvsParams {
+        &self.params
+    }
+
     /// Computes the saturated twist for the tag seen at `corners`.
     pub fn step(&self, corners: &Corners) -> Result<IbvsOutput, IbvsError> {
         self.law(corners, features(corners, &self.desired)?)

@@ -345,7 +345,7 @@ impl Mission {
                 Some(self.avoid(now_s, gate))
             }
             MissionState::Pass { gate, phase, since_s, start_altitude_m } => {
-                Some(self.pass(now_s, v, gate, phase, since_s, start_altitude_m))
+                Some(self.pass(now_s, input, gate, phase, since_s, start_altitude_m))
             }
             MissionState::Hold { .. } => Some(BodyVelocitySetpoint::HOLD),
             MissionState::Land { outcome } => {

@@ -216,7 +216,7 @@ impl Mission {
         if waiting && now_s - leg.since_s > RELOCATION_DEPTH_WAIT_S {
             end = Some("no depth map for the relocation leg: turning here".into());
         }
-        let progress = if waiting { progress } else { progress + self.params.pass_speed_m_s * dt };
+        let progress = if waiting { progress } else { progress + self.params.relocate_speed_m_s * dt };
         if end.is_some() || progress >= self.params.search_relocate_m {
             if let Some(why) = end {
                 self.event(now_s, why);
@@ -231,7 +231,7 @@ impl Mission {
         if waiting {
             BodyVelocitySetpoint::HOLD
         } else {
-            BodyVelocitySetpoint { forward_m_s: self.params.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD }
+            BodyVelocitySetpoint { forward_m_s: self.params.relocate_speed_m_s, ..BodyVelocitySetpoint::HOLD }
         }
     }
 
@@ -280,7 +280,7 @@ impl Mission {
                 now_s,
                 MissionState::Pass { gate, phase: PassPhase::Climb, since_s: now_s, start_altitude_m },
             );
-            return self.pass(now_s, input.vehicle, gate, PassPhase::Climb, now_s, start_altitude_m);
+            return self.pass(now_s, input, gate, PassPhase::Climb, now_s, start_altitude_m);
         }
         let mut sp: BodyVelocitySetpoint = servo.twist.into();
         if self.avoidance_enabled && far_enough {
@@ -321,21 +321,25 @@ impl Mission {
     pub(super) fn pass(
         &mut self,
         now_s: f64,
-        v: VehicleState,
+        input: &StepInput,
         gate: usize,
         phase: PassPhase,
         since_s: f64,
         start_altitude_m: f64,
     ) -> BodyVelocitySetpoint {
+        let v = input.vehicle;
         let g = &self.params.gates[gate];
         let (climb, distance) = (g.climb_m, g.pass_distance_m);
         let p = &self.params;
         let elapsed = now_s - since_s;
         // Vertical legs end on altitude, with a time cap in case the estimate stalls.
-        let vertical_cap_s = 3.0 * climb / p.vertical_speed_m_s + 1.0;
+        let vertical_cap_s = 3.0 * climb / p.vertical_speed_m_s.min(p.pass_climb_speed_m_s) + 1.0;
+        let pass_altitude_m = start_altitude_m + climb;
         let next = match phase {
             PassPhase::Climb
-                if climb <= 0.0 || v.altitude_m >= start_altitude_m + climb || elapsed > vertical_cap_s =>
+                if climb <= 0.0
+                    || v.altitude_m >= pass_altitude_m - PASS_ALTITUDE_TOLERANCE_M
+                    || elapsed > vertical_cap_s =>
             {
                 Some(PassPhase::Forward)
             }
@@ -365,13 +369,49 @@ impl Mission {
             None => phase,
         };
         let p = &self.params;
+        // The climb slows as it nears the pass altitude and the forward leg holds it, both
+        // on PX4's height estimate (range-aided, so it does not wander): a climb at full
+        // speed to the altitude and then zero vertical velocity overshot by about 0.13 m
+        // (PX4's velocity loop lags) and let the vertical velocity estimate's error carry
+        // the vehicle up or down through the leg, into the opening's top bar.
+        let error_m = pass_altitude_m - v.altitude_m;
+        let v_max = p.vertical_speed_m_s;
         match phase {
-            PassPhase::Climb => vertical(-p.vertical_speed_m_s),
-            PassPhase::Forward => BodyVelocitySetpoint { forward_m_s: p.pass_speed_m_s, ..BodyVelocitySetpoint::HOLD },
+            PassPhase::Climb if climb > 0.0 => {
+                let up_max = p.pass_climb_speed_m_s;
+                let mut sp = vertical(-(PASS_ALTITUDE_GAIN * error_m).clamp(PASS_MIN_CLIMB_M_S.min(up_max), up_max));
+                // While the tag is still in view (it slides down the image as the vehicle
+                // climbs), its centroid holds the vehicle on the gate's axis: the estimate's
+                // sideways drift is seen and undone, not flown blind.
+                if let Some(servo) = self
+                    .visible(gate, input)
+                    .and_then(|t| self.controllers[gate].step_filtered(now_s, &t.corners, &mut self.yaw_filter).ok())
+                {
+                    let limit = self.controllers[gate].params().saturation.lateral_m_s;
+                    sp.right_m_s = (PASS_LATERAL_GAIN * servo.error[0]).clamp(-limit, limit);
+                }
+                sp
+            }
+            PassPhase::Climb => BodyVelocitySetpoint::HOLD,
+            PassPhase::Forward => BodyVelocitySetpoint {
+                forward_m_s: p.pass_speed_m_s,
+                down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
+                ..BodyVelocitySetpoint::HOLD
+            },
             PassPhase::Descend => vertical(p.vertical_speed_m_s),
         }
     }
 }
+
+/// Gain of the gate pass's altitude law on the height estimate, 1/s.
+const PASS_ALTITUDE_GAIN: f64 = 1.5;
+/// Gain of the climb's lateral hold on the tag's centroid (`e_xn`, m), 1/s: faster than
+/// the servo's λ, since the tag is in view for only part of the climb.
+const PASS_LATERAL_GAIN: f64 = 1.5;
+/// The climb ends this close to the pass altitude, m.
+const PASS_ALTITUDE_TOLERANCE_M: f64 = 0.03;
+/// The slowest the climb gets near its end, m/s (so that it ends).
+const PASS_MIN_CLIMB_M_S: f64 = 0.1;
 
 /// Yaw rate per normalized unit of centroid offset while a search centres a found tag,
 /// rad/s (an offset of 0.5, near the image edge, turns at the search rate or more).

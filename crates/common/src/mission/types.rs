@@ -113,8 +113,16 @@ pub struct MissionParams {
     pub takeoff_altitude_m: f64,
     /// Vertical speed for takeoff, climb and descent, m/s.
     pub vertical_speed_m_s: f64,
-    /// Forward speed through a gate, m/s.
+    /// Forward speed through a gate, m/s. The leg is blind (the tag is below the view), so
+    /// the estimate's sideways drift grows with its duration: at 0.5 m/s, with PX4 on a
+    /// modelled optical-flow estimate, 35 of 91 failed development arenas still hit a post,
+    /// at 1.0 m/s 14 (docs/eval/README.md).
     pub pass_speed_m_s: f64,
+    /// Climb speed of a gate pass, m/s: blind for most of the climb, so faster drifts less.
+    pub pass_climb_speed_m_s: f64,
+    /// Forward speed of the search's relocation leg, m/s (toward what the depth network
+    /// has only just judged clear).
+    pub relocate_speed_m_s: f64,
     /// Yaw rate while searching, rad/s.
     pub search_yaw_rate_rad_s: f64,
     /// How far to turn toward a left/right hint before a full turn, radians.
@@ -168,7 +176,9 @@ impl Default for MissionParams {
         MissionParams {
             takeoff_altitude_m: 1.0,
             vertical_speed_m_s: 0.4,
-            pass_speed_m_s: 0.5,
+            pass_speed_m_s: 1.0,
+            relocate_speed_m_s: 0.5,
+            pass_climb_speed_m_s: 0.8,
             search_yaw_rate_rad_s: 0.4,
             hint_turn_rad: std::f64::consts::FRAC_PI_2,
             hint_vertical_m: 0.5,

@@ -200,6 +200,19 @@ fn builds_section(results: &[ResultLine]) -> String {
 
 /// The report's Markdown; the plots are written into `out` when given.
 pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> {
+    // A flight on the true state is its own variant: "avoidance, true state" beside
+    // "avoidance" (on the estimator). Lines from before the estimator flew on the truth.
+    let labelled: Vec<ResultLine> = all_results
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            if !r.estimator {
+                r.variant = format!("{}, true state", r.variant);
+            }
+            r
+        })
+        .collect();
+    let all_results = &labelled[..];
     let faulted: Vec<&ResultLine> = all_results.iter().filter(|r| !r.fault.is_empty()).collect();
     let clean: Vec<ResultLine> = all_results.iter().filter(|r| r.fault.is_empty()).cloned().collect();
     if clean.is_empty() {
