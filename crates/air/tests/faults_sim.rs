@@ -11,8 +11,8 @@ fn fly(fault: &str) -> Flight {
     fly_with(fault, &[])
 }
 
-/// On the true state (`--no-estimator`): for the rows timed to the paper's timeline (tag 1
-/// tracked from about 16.6 s after takeoff). With the estimator, seed 1's first gate pass
+/// On the true state (`--no-estimator`): for the row timed to the paper's timeline (tag 1
+/// tracked from about 14 s after takeoff). With the estimator, seed 1's first gate pass
 /// drifts about 0.3 m to the right, tag 1 hides behind the first cylinder, and the search
 /// finds it only after its full turn and relocation (README, "The simulated autopilot's
 /// estimator"), so at 16 s the vehicle is searching, not tracking.
@@ -50,10 +50,11 @@ fn px4_link_lost_lands_by_the_failsafe_and_resends_the_land() {
 }
 
 /// The heartbeat failsafe while the vehicle flies through the first gate (its forward leg
-/// is 10.2-14.6 s after takeoff): the landing waits until it is through, not on the gate.
+/// is 9.7-12.0 s after takeoff, on the estimate and on the truth; the failsafe fires 3 s
+/// into the outage): the landing waits until it is through, not on the gate.
 #[test]
 fn heartbeat_lost_in_a_gate_lands_once_through() {
-    let f = fly("px4-heartbeat@9+5");
+    let f = fly("px4-heartbeat@7+5");
     assert_outcome(&f, "failsafe");
     assert_event(&f, "landing once through gate 1");
     assert_eq!(f.summary["gates_passed"], 1, "{}", f.summary);
@@ -81,9 +82,11 @@ fn dark_frames_lose_the_tag_and_the_search_finds_it_again() {
     assert_event(&f, "lost tag 0");
 }
 
+/// While tag 0 is tracked (2.6-8.3 s after takeoff): held still after 1 s without a depth
+/// result, landed after 3 s.
 #[test]
 fn a_stalled_depth_network_holds_then_lands() {
-    let f = fly_on_truth("depth-stall@16+5");
+    let f = fly("depth-stall@3+5");
     assert_outcome(&f, "failsafe");
     assert_eq!(f.summary["failsafes"], serde_json::json!(["DepthStalled"]), "{}", f.summary);
     assert_event(&f, "depth late: holding still while tracking");
@@ -92,17 +95,19 @@ fn a_stalled_depth_network_holds_then_lands() {
 
 #[test]
 fn garbage_depth_is_rejected_counted_and_never_steers() {
-    let f = fly_on_truth("depth-garbage@16+2");
+    // From just before tag 1, behind the cylinders, is first tracked (about 14 s after
+    // takeoff on the true state) until after the first cylinder would have been decided.
+    let f = fly_on_truth("depth-garbage@13.5+2.5");
     assert_outcome(&f, "completed");
     let rejected = f.summary["depth_maps_rejected"].as_u64().expect("count");
-    assert!((15..=25).contains(&rejected), "2 s at 10 Hz: {rejected}");
+    assert!((18..=30).contains(&rejected), "2.5 s at 10 Hz: {rejected}");
     assert_event(&f, "depth map rejected");
     assert_event(&f, "depth late: holding still while tracking");
-    // No manoeuvre was decided while the maps were garbage (takeoff at 5 s: 21-23 s).
+    // No manoeuvre was decided while the maps were garbage (takeoff at 5 s: 18.5-21 s).
     let events = f.file("events.log");
     let decided_in_window = events.lines().filter(|l| l.contains("LOCKED")).any(|l| {
         let t: f64 = l.split_whitespace().next().and_then(|t| t.parse().ok()).unwrap_or(0.0);
-        (21.0..23.0).contains(&t)
+        (18.5..21.0).contains(&t)
     });
     assert!(!decided_in_window, "{events}");
 }

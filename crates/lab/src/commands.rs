@@ -52,8 +52,8 @@ fn midas(seed: u64) -> Box<dyn DepthEngine> {
 
 /// `air run --camera sim`: frames rendered from the true pose an external `sim px4` sends
 /// in SIM_STATE (not the estimate it reports as its state), and the MiDaS-like depth that
-/// goes with them. An autopilot that sends no SIM_STATE gets no frames: the camera says so.
-
+/// goes with them. An autopilot that sends no SIM_STATE gets no frames (and the supervisor's
+/// camera-stall row acts).
 pub fn telemetry_camera(
     arena: Option<&Path>,
     config: &Config,

@@ -45,7 +45,7 @@ use serde::{Deserialize, Serialize};
 
 use common::rng::SplitMix64;
 
-use crate::vehicle::RigidBody;
+use crate::body::RigidBody;
 
 /// The estimator's error model (the `[estimator]` table of an arena file).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -5,6 +5,7 @@
 //! | [`arena`] | the arena file: room, gates and tags, cylinders, takeoff, light |
 //! | [`render`] | ray-cast camera frames (distortion, supersampled tags, noise, blur) and depth |
 //! | [`vehicle`] | 6-DoF quadrotor with PX4-like cascaded control, collisions, gate crossings |
+//! | [`body`] | the vehicle's true state as a rigid body |
 //! | [`estimator`] | what a GPS-denied PX4 believes: flow velocity, range height, drifting heading |
 //! | [`px4`] | a PX4-like autopilot for the offboard subset (modes, arming, failsafes) |
 //! | [`endpoint`] | that autopilot behind a real UDP MAVLink socket |
@@ -19,6 +20,7 @@
 //! camera optical frame as in `common`.
 
 pub mod arena;
+pub mod body;
 pub mod endpoint;
 pub mod estimator;
 pub mod faults;

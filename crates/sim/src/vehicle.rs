@@ -119,17 +119,7 @@ impl ControlTarget {
     };
 }
 
-/// The rigid body's state.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RigidBody {
-    pub position: Vector3<f64>,
-    pub velocity: Vector3<f64>,
-    pub attitude: UnitQuaternion<f64>,
-    /// Body rates (FRD), rad/s.
-    pub rates: Vector3<f64>,
-    /// Acceleration of the last step (world), m/s².
-    pub acceleration: Vector3<f64>,
-}
+pub use crate::body::RigidBody;
 
 pub use common::truth::{Collision, GateCrossing};
 

@@ -46,7 +46,8 @@ pub struct GatePlan {
 
 impl GatePlan {
     /// A gate of the paper's kind: stop 1.2 m in front of the tag, centred, then climb
-    /// 0.6 m and fly 2.2 m through.
+    /// 0.75 m (from a tag centred 1.0 m up to the middle of an opening 1.35-2.15 m up, as in
+    /// the paper's arena) and fly 2.2 m through.
     pub fn standard(tag_id: u32, tag_size_m: f64, search: SearchHint) -> GatePlan {
         GatePlan {
             tag_id,
@@ -55,7 +56,7 @@ impl GatePlan {
             a_star: None,
             xg_star: 0.0,
             yg_star: 0.0,
-            climb_m: 0.6,
+            climb_m: 0.75,
             pass_distance_m: 2.2,
             search,
         }
