@@ -48,6 +48,13 @@ fn main() {
             watched.push(c.join(b));
         }
     }
+    // And an edit to a tracked file without a commit makes the build `-dirty`: the
+    // workspace's sources and settings are watched too (a folder counts as changed when
+    // any file under it does). Without them, a binary built from an edited tree named
+    // itself after its commit, clean, as long as the git index had not moved.
+    if let Some(root) = git(&["rev-parse", "--show-toplevel"]).map(PathBuf::from) {
+        watched.extend(["crates", "config", "Cargo.toml", "Cargo.lock"].map(|p| root.join(p)));
+    }
     for f in watched.into_iter().filter(|f| f.exists()) {
         println!("cargo:rerun-if-changed={}", f.display());
     }
