@@ -4,7 +4,7 @@ flies PX4: heartbeat as ONBOARD_CONTROLLER, stream BODY_NED velocity setpoints, 
 OFFBOARD, arm, climb, fly 1 m/s forward for 2 s, land. With `failsafe` it stops the stream
 in OFFBOARD instead and times how long PX4 takes to leave OFFBOARD.
 
-Usage: px4_offboard.py PORT fly|failsafe   -> prints one JSON object on stdout.
+Usage: px4_offboard.py PORT|ADDRESS fly|failsafe   -> prints one JSON object on stdout.
 """
 import json
 import math
@@ -15,9 +15,10 @@ import time
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
-port = int(sys.argv[1])
+# A port (UDP on loopback) or a whole pymavlink address (tcp:127.0.0.1:PORT).
+address = sys.argv[1] if ":" in sys.argv[1] else f"udpout:127.0.0.1:{sys.argv[1]}"
 scenario = sys.argv[2]
-m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=191, dialect="common")
+m = mavutil.mavlink_connection(address, source_system=1, source_component=191, dialect="common")
 mav = mavutil.mavlink
 state = {"acks": [], "texts": []}
 last_hb = [0.0]

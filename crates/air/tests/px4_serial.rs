@@ -1,20 +1,21 @@
 //! PX4 on a serial port, as a Jetson reaches it (TELEM2 at 921600 baud): `air run --mavlink
-//! serial:DEVICE:BAUD` flies the default mission with the simulated PX4 on the other end
-//! of a pseudo-terminal pair (posix_openpt). `air` opens the pty's slave as its serial port, as
-//! it would /dev/ttyTHS1; the test's middle (a fake cable: the pty's master on one side,
-//! UDP to `sim px4`'s endpoint on the other) carries the bytes and reads what the companion
-//! sends, so the wire rules of `px4_wire.rs` are checked over the serial transport too.
+//! serial:DEVICE:BAUD` flies the default mission with the simulated PX4 on a serial port
+//! too, the two joined by pseudo-terminals (posix_openpt) as by a null-modem cable. `air`
+//! opens one pty's slave as it would /dev/ttyTHS1, the simulated PX4 the other's, each
+//! through the same serial transport; the test is the cable between the two masters (it
+//! copies bytes, changes nothing) and reads what the companion sends as a byte stream, so
+//! the wire rules of `px4_wire.rs` are checked over the serial transport too.
 
 use std::io::{Read, Write};
-use std::net::UdpSocket;
 use std::os::fd::AsRawFd;
 use std::process::Stdio;
 use std::time::{Duration, Instant};
 
+use groundlink::transport::Deframer;
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavlinkReader, MavlinkVersion};
 use nix::fcntl::{FcntlArg, OFlag, fcntl};
 use nix::pty::{PtyMaster, grantpt, posix_openpt, ptsname_r, unlockpt};
+use nix::sys::termios;
 
 use flight::runtime::TruthProbe;
 use tests::{Killed, TempDir};
@@ -25,18 +26,40 @@ fn open_pty() -> (PtyMaster, String) {
     grantpt(&master).expect("grantpt");
     unlockpt(&master).expect("unlockpt");
     let slave = ptsname_r(&master).expect("ptsname");
+    // Raw from the start, as a UART is: no echo, no newline translation, before either
+    // program opens its end (a cooked pty would echo and mangle the first frames).
+    let tty = std::fs::OpenOptions::new().read(true).write(true).open(&slave).expect("the pty's slave");
+    let mut t = termios::tcgetattr(tty.as_raw_fd()).expect("tcgetattr");
+    termios::cfmakeraw(&mut t);
+    termios::tcsetattr(tty.as_raw_fd(), termios::SetArg::TCSANOW, &t).expect("tcsetattr");
     // Non-blocking reads of the master, so one thread can carry both directions.
     fcntl(master.as_raw_fd(), FcntlArg::F_SETFL(OFlag::O_NONBLOCK)).expect("O_NONBLOCK");
     (master, slave)
 }
 
+/// Writes all of `bytes` into a non-blocking master, waiting while the other end's input
+/// queue is full (a cable does not lose bytes; a reader that stops for a second is a bug
+/// the test should see as a failed flight, not as a lost write here).
+fn carry(to: &mut PtyMaster, mut bytes: &[u8]) {
+    let deadline = Instant::now() + Duration::from_secs(1);
+    while !bytes.is_empty() {
+        match to.write(bytes) {
+            Ok(n) => bytes = &bytes[n..],
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            Err(e) => panic!("writing into the pty: {e}"),
+        }
+    }
+}
+
 #[test]
 fn the_default_mission_flies_over_a_serial_link() {
-    let px4 = lab::sim::px4::SimPx4::spawn(sim::arena::Arena::paper_default(), 1, true, None).expect("simulated PX4");
-    let p_sim = px4.port();
     let (mut master, slave) = open_pty();
-    let udp = UdpSocket::bind("127.0.0.1:0").expect("cable's UDP end");
-    udp.set_read_timeout(Some(Duration::from_millis(1))).expect("timeout");
+    let (mut px4_master, px4_slave) = open_pty();
+    let px4_port = format!("serial:{px4_slave}:921600").parse().expect("address");
+    let px4 = lab::sim::px4::SimPx4::spawn_on(&px4_port, sim::arena::Arena::paper_default(), 1, true, None)
+        .expect("simulated PX4 on a serial port");
     let dir = TempDir::new("serial");
     let summary = dir.path().join("run/summary.json");
     let mut air = Killed(
@@ -51,20 +74,21 @@ fn the_default_mission_flies_over_a_serial_link() {
     // Carry bytes both ways until air ends; read the companion's side as a stream.
     let start = Instant::now();
     let mut buf = [0u8; 4096];
+    let mut from_air = Deframer::default();
     let (mut beats, mut setpoints) = (Vec::new(), 0usize);
     let status = loop {
         if let Some(s) = air.0.try_wait().expect("wait") {
             break s;
         }
         assert!(start.elapsed() < Duration::from_secs(200), "air did not end");
+        let mut idle = true;
         if let Ok(n) = master.read(&mut buf)
             && n > 0
         {
-            // Each read goes on as one datagram (air writes a frame in one write, so a
-            // read holds whole frames), and is read for the wire rules.
-            let _ = udp.send_to(&buf[..n], ("127.0.0.1", p_sim));
-            let mut reader = MavlinkReader::new(&buf[..n]);
-            while let Ok((_, m)) = reader.read_message::<MavMessage>(MavlinkVersion::V2) {
+            idle = false;
+            carry(&mut px4_master, &buf[..n]);
+            from_air.buffer().extend_from_slice(&buf[..n]);
+            while let Some((_, m)) = from_air.next_message() {
                 match m {
                     MavMessage::HEARTBEAT(_) => beats.push(start.elapsed().as_secs_f64()),
                     MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => setpoints += 1,
@@ -72,8 +96,14 @@ fn the_default_mission_flies_over_a_serial_link() {
                 }
             }
         }
-        while let Ok((n, _)) = udp.recv_from(&mut buf) {
-            master.write_all(&buf[..n]).expect("to air's serial port");
+        if let Ok(n) = px4_master.read(&mut buf)
+            && n > 0
+        {
+            idle = false;
+            carry(&mut master, &buf[..n]);
+        }
+        if idle {
+            std::thread::sleep(Duration::from_micros(300));
         }
     };
     let mut err = String::new();
@@ -81,6 +111,7 @@ fn the_default_mission_flies_over_a_serial_link() {
         let _ = e.read_to_string(&mut err);
     }
     assert!(status.success(), "{err}");
+    assert_eq!(from_air.skipped_bytes, 0, "the serial stream from air held bytes outside valid frames");
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary.json")).expect("json");
     assert_eq!(s["outcome"], "completed", "{s}");

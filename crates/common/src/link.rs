@@ -1,5 +1,6 @@
 //! Link addresses as MAVLink tools write them: `udpin:HOST:PORT`, `udpout:HOST:PORT`,
-//! `serial:DEVICE:BAUD`. Parsing only; the sockets live in `air` and `sim`.
+//! `tcpout:HOST:PORT`, `tcpin:HOST:PORT`, `serial:DEVICE:BAUD`. Parsing only; the
+//! transports behind them are `groundlink::transport`.
 
 use std::fmt;
 
@@ -10,13 +11,19 @@ pub enum LinkAddress {
     UdpIn { host: String, port: u16 },
     /// Send to HOST:PORT from an ephemeral port.
     UdpOut { host: String, port: u16 },
+    /// Connect to a MAVLink TCP server at HOST:PORT (and again when it drops).
+    TcpOut { host: String, port: u16 },
+    /// Listen on HOST:PORT for one TCP client at a time.
+    TcpIn { host: String, port: u16 },
     /// A serial device at a baud rate.
     Serial { device: String, baud: u32 },
 }
 
 /// Why an address string is not usable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("link address `{text}`: {reason}; use udpin:HOST:PORT, udpout:HOST:PORT or serial:DEVICE:BAUD")]
+#[error(
+    "link address `{text}`: {reason}; use udpin:HOST:PORT, udpout:HOST:PORT, tcpout:HOST:PORT, tcpin:HOST:PORT or serial:DEVICE:BAUD"
+)]
 pub struct AddressError {
     pub text: String,
     pub reason: String,
@@ -33,13 +40,16 @@ impl std::str::FromStr for LinkAddress {
             return Err(err("missing the host or device"));
         }
         match scheme {
-            "udpin" | "udpout" | "udp" => {
+            "udpin" | "udpout" | "udp" | "tcpout" | "tcp" | "tcpin" => {
                 let port: u16 = tail.parse().map_err(|_| err("the port must be a number 0..=65535"))?;
                 let host = head.to_string();
-                Ok(if scheme == "udpout" {
-                    LinkAddress::UdpOut { host, port }
-                } else {
-                    LinkAddress::UdpIn { host, port }
+                // `udp:` and `tcp:` are the older spellings (MAVProxy, pymavlink) of
+                // `udpin:` and `tcpout:`.
+                Ok(match scheme {
+                    "udpout" => LinkAddress::UdpOut { host, port },
+                    "tcpout" | "tcp" => LinkAddress::TcpOut { host, port },
+                    "tcpin" => LinkAddress::TcpIn { host, port },
+                    _ => LinkAddress::UdpIn { host, port },
                 })
             }
             "serial" => {
@@ -59,6 +69,8 @@ impl fmt::Display for LinkAddress {
         match self {
             LinkAddress::UdpIn { host, port } => write!(f, "udpin:{host}:{port}"),
             LinkAddress::UdpOut { host, port } => write!(f, "udpout:{host}:{port}"),
+            LinkAddress::TcpOut { host, port } => write!(f, "tcpout:{host}:{port}"),
+            LinkAddress::TcpIn { host, port } => write!(f, "tcpin:{host}:{port}"),
             LinkAddress::Serial { device, baud } => write!(f, "serial:{device}:{baud}"),
         }
     }
@@ -69,10 +81,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn parses_the_three_forms_and_round_trips() {
+    fn parses_every_form_and_round_trips() {
         for (text, want) in [
             ("udpin:0.0.0.0:14540", LinkAddress::UdpIn { host: "0.0.0.0".into(), port: 14540 }),
             ("udpout:127.0.0.1:14580", LinkAddress::UdpOut { host: "127.0.0.1".into(), port: 14580 }),
+            ("tcpout:192.168.1.4:5760", LinkAddress::TcpOut { host: "192.168.1.4".into(), port: 5760 }),
+            ("tcpin:0.0.0.0:5760", LinkAddress::TcpIn { host: "0.0.0.0".into(), port: 5760 }),
             ("serial:/dev/ttyTHS1:921600", LinkAddress::Serial { device: "/dev/ttyTHS1".into(), baud: 921600 }),
         ] {
             let got: LinkAddress = text.parse().expect(text);
@@ -88,7 +102,7 @@ mod tests {
             ("udpin:14540", "missing the port"),
             ("udpin::14540", "missing the host"),
             ("udpin:0.0.0.0:99999", "port must be a number"),
-            ("tcp:1.2.3.4:5", "unknown scheme `tcp`"),
+            ("tpc:1.2.3.4:5", "unknown scheme `tpc`"),
             ("serial:/dev/ttyUSB0:fast", "baud rate must be a number"),
         ] {
             let e = text.parse::<LinkAddress>().expect_err(text).to_string();

@@ -10,6 +10,7 @@
 //! | [`key`] | key files: 64 hex digits, mode 0600 |
 //! | [`px4`] | PX4's protocol constants: component ids, modes, force disarm, setpoint type mask |
 //! | [`status`] | mission state and avoidance decision <-> the dialect's enums |
+//! | [`transport`] | one byte transport for every wire (UDP, TCP, serial) and the frame finder for streams |
 //!
 //! Standard messages are used wherever one fits (HEARTBEAT, SYS_STATUS, ATTITUDE,
 //! LOCAL_POSITION_NED, EXTENDED_SYS_STATE, STATUSTEXT, COMMAND_LONG, COMMAND_ACK), so a stock
@@ -26,6 +27,7 @@ pub mod key;
 pub mod message;
 pub mod px4;
 pub mod status;
+pub mod transport;
 
 /// The generated dialect; see mavlink/ibvs_drone.xml for the documentation of each field.
 #[allow(unexpected_cfgs, missing_docs, clippy::all)]

@@ -1,16 +1,19 @@
-//! The real-time MAVLink endpoint: the simulated PX4 behind a real UDP socket.
+//! The real-time MAVLink endpoint: the simulated PX4 behind a real wire.
 //!
-//! The codec is the `mavlink` crate's; the transport is a plain `UdpSocket`, so one
-//! datagram may carry several frames and nothing blocks the physics: each loop turn reads
-//! what has arrived, advances the vehicle to the wall clock in 2 ms steps, and sends the
-//! replies and the telemetry that fell due. With `udpin` it answers every peer that has
-//! sent it something (as PX4 SITL does on 14540); with `udpout` it sends to one address.
+//! The codec is the `mavlink` crate's; the wire is any of `groundlink::transport`'s (UDP,
+//! TCP or a serial port, the same transports `air` flies on), so one read may carry
+//! several frames or part of one and nothing blocks the physics: each loop turn reads what
+//! has arrived (waiting at most a few milliseconds), advances the vehicle to the wall clock
+//! in 2 ms steps, and sends the replies and the telemetry that fell due. With `udpin` it
+//! answers every peer that has sent it something (as PX4 SITL does on 14540); with
+//! `udpout` it sends to one address; with `tcpin` it serves one client at a time.
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
+use groundlink::transport::{self, Deframer, Transport, TransportError};
+use mavlink::MavHeader;
 use mavlink::dialects::common::MavMessage;
-use mavlink::{MavHeader, MavlinkReader, MavlinkVersion};
 
 use common::link::LinkAddress;
 
@@ -24,7 +27,8 @@ pub const PHYSICS_DT_S: f64 = 0.002;
 pub struct EndpointStats {
     pub received: u64,
     pub sent: u64,
-    pub bad_datagrams: u64,
+    /// Bytes that were not part of a valid frame (line noise, a corrupted frame).
+    pub skipped_bytes: u64,
 }
 
 /// Which way a message goes through the endpoint.
@@ -39,11 +43,10 @@ pub enum Direction {
 /// Decides whether a message passes (true) or is lost (false): fault injection.
 pub type LinkFilter = Box<dyn FnMut(Direction, &MavMessage) -> bool + Send>;
 
-/// A PX4-like vehicle on a UDP socket.
+/// A PX4-like vehicle on a MAVLink wire.
 pub struct Endpoint {
-    socket: UdpSocket,
-    fixed_peer: Option<SocketAddr>,
-    peers: Vec<SocketAddr>,
+    wire: Box<dyn Transport>,
+    frames: Deframer,
     sequence: u8,
     pub stats: EndpointStats,
     /// Messages it refuses pass neither way (see [`Endpoint::set_filter`]).
@@ -51,47 +54,17 @@ pub struct Endpoint {
 }
 
 /// Why the endpoint could not open.
-#[derive(Debug, thiserror::Error)]
-pub enum EndpointError {
-    #[error(transparent)]
-    Address(#[from] groundlink::AddressError),
-    #[error("cannot {what} (is another simulator running?)")]
-    Socket {
-        what: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("the simulator serves UDP only; use udpin:HOST:PORT or udpout:HOST:PORT")]
-    NotUdp,
-}
+pub type EndpointError = TransportError;
 
 type Result<T> = std::result::Result<T, EndpointError>;
 
-fn socket_error(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> EndpointError {
-    let what = what.into();
-    move |source| EndpointError::Socket { what, source }
-}
-
 impl Endpoint {
-    /// Opens the socket for `udpin:` (bind) or `udpout:` (send to).
+    /// Opens the wire the address names (`udpin:`, `udpout:`, `tcpin:`, `tcpout:`,
+    /// `serial:`).
     pub fn open(address: &LinkAddress) -> Result<Endpoint> {
-        let (socket, fixed_peer) = match address {
-            LinkAddress::UdpIn { host, port } => {
-                let a = groundlink::resolve(host, *port)?;
-                (UdpSocket::bind(a).map_err(socket_error(format!("listen on {address}")))?, None)
-            }
-            LinkAddress::UdpOut { host, port } => {
-                let a = groundlink::resolve(host, *port)?;
-                let bind = if a.is_ipv4() { "0.0.0.0:0" } else { "[::]:0" };
-                (UdpSocket::bind(bind).map_err(socket_error("open a UDP socket"))?, Some(a))
-            }
-            LinkAddress::Serial { .. } => return Err(EndpointError::NotUdp),
-        };
-        socket.set_nonblocking(true).map_err(socket_error("make the socket non-blocking"))?;
         Ok(Endpoint {
-            socket,
-            fixed_peer,
-            peers: Vec::new(),
+            wire: transport::open(address)?,
+            frames: Deframer::default(),
             sequence: 0,
             stats: EndpointStats::default(),
             filter: None,
@@ -108,58 +81,35 @@ impl Endpoint {
         self.filter.as_mut().is_none_or(|f| f(direction, msg))
     }
 
-    /// The bound local address.
-    pub fn local_addr(&self) -> Result<SocketAddr> {
-        self.socket.local_addr().map_err(socket_error("read the local address"))
+    /// The bound local address (none on a serial port).
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.wire.local_addr()
     }
 
-    /// Reads every datagram waiting and hands each frame to the autopilot.
+    /// Reads what has arrived and hands each whole frame to the autopilot.
     fn receive(&mut self, px4: &mut Px4Sim) {
-        let mut buf = [0u8; 2048];
-        loop {
-            match self.socket.recv_from(&mut buf) {
-                Ok((n, from)) => {
-                    if self.fixed_peer.is_none() && !self.peers.contains(&from) {
-                        self.peers.push(from);
-                        if self.peers.len() > 8 {
-                            self.peers.remove(0);
-                        }
-                    }
-                    let mut reader = MavlinkReader::new(&buf[..n]);
-                    let mut any = false;
-                    while let Ok((header, msg)) = reader.read_message::<MavMessage>(MavlinkVersion::V2) {
-                        any = true;
-                        self.stats.received += 1;
-                        if self.passes(Direction::In, &msg) {
-                            px4.handle(&header, &msg);
-                        }
-                    }
-                    if !any {
-                        self.stats.bad_datagrams += 1;
-                    }
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => break,
-                // ICMP "port unreachable" from a peer that went away shows up here: ignore.
-                Err(_) => break,
+        // A failed read (a serial adapter unplugged) is a silent link to the vehicle, as
+        // on the real one: the companion's messages stop arriving.
+        let _ = self.wire.read(self.frames.buffer());
+        while let Some((header, msg)) = self.frames.next_message() {
+            self.stats.received += 1;
+            if self.passes(Direction::In, &msg) {
+                px4.handle(&header, &msg);
             }
         }
+        self.stats.skipped_bytes = self.frames.skipped_bytes;
     }
 
     fn send(&mut self, header: MavHeader, msg: &MavMessage) {
         if !self.passes(Direction::Out, msg) {
             return;
         }
-        let mut out = Vec::with_capacity(280);
         let header = MavHeader { sequence: self.sequence, ..header };
         self.sequence = self.sequence.wrapping_add(1);
-        if mavlink::write_v2_msg(&mut out, header, msg).is_err() {
-            return;
-        }
-        let targets: Vec<SocketAddr> = self.fixed_peer.into_iter().chain(self.peers.iter().copied()).collect();
-        for t in targets {
-            if self.socket.send_to(&out, t).is_ok() {
-                self.stats.sent += 1;
-            }
+        if let Some(bytes) = transport::encode(header, msg)
+            && matches!(self.wire.write(&bytes), Ok(true))
+        {
+            self.stats.sent += 1;
         }
     }
 
@@ -197,7 +147,7 @@ impl Endpoint {
             if stop(px4) || duration.is_some_and(|d| start.elapsed() >= d) {
                 break;
             }
-            std::thread::sleep(Duration::from_micros(500));
+            // No sleep: the next read waits for bytes, at most `transport::READ_WAIT`.
         }
     }
 }

@@ -66,12 +66,19 @@ enum Command {
 #[derive(Debug, clap::Args)]
 struct Px4Args {
     /// MAVLink address: udpin:HOST:PORT listens and answers every sender (like PX4
-    /// SITL on 14540); udpout:HOST:PORT sends to one address.
+    /// SITL on 14540); udpout:HOST:PORT sends to one address; tcpin:HOST:PORT serves one
+    /// TCP client at a time (for `air run --mavlink tcpout:...`); serial:DEVICE:BAUD is
+    /// a serial port (one end of a null-modem cable or of a pty pair).
     #[arg(long, default_value = "udpin:127.0.0.1:14540")]
     mavlink: String,
     /// Arena file (TOML); default: the built-in paper arena.
     #[arg(long, value_name = "FILE")]
     arena: Option<PathBuf>,
+    /// Set one of PX4's parameters, as its parameter protocol would (repeatable), for
+    /// example `--param COM_OF_LOSS_T=10`; they are read and written over MAVLink with
+    /// PX4's names, types and defaults (sim::px4::params lists them).
+    #[arg(long = "param", value_name = "NAME=VALUE")]
+    params: Vec<String>,
     /// Stop after this many seconds (default: run until killed).
     #[arg(long, value_name = "SECONDS")]
     duration_s: Option<f64>,
@@ -128,8 +135,15 @@ fn px4(a: &Px4Args) -> Result<()> {
         ..Px4Params::default()
     };
     let mut sim = Px4Sim::new(arena, VehicleParams::default(), params);
+    for p in &a.params {
+        sim.parameters.apply(p)?;
+    }
+    sim.follow_parameters();
     let mut endpoint = Endpoint::open(&address)?;
-    eprintln!("sim px4: simulated PX4 (system 1) on {} ({}); Ctrl-C to stop", address, endpoint.local_addr()?);
+    match endpoint.local_addr() {
+        Some(local) => eprintln!("sim px4: simulated PX4 (system 1) on {address} ({local}); Ctrl-C to stop"),
+        None => eprintln!("sim px4: simulated PX4 (system 1) on {address}; Ctrl-C to stop"),
+    }
     let mut last = (sim.armed, sim.mode);
     endpoint.run(
         &mut sim,
@@ -153,7 +167,7 @@ fn px4(a: &Px4Args) -> Result<()> {
         |text| eprintln!("[status] {text}"),
     );
     let s = &endpoint.stats;
-    eprintln!("sim px4: done: {} messages in, {} out, {} bad datagrams", s.received, s.sent, s.bad_datagrams);
+    eprintln!("sim px4: done: {} messages in, {} out, {} bytes skipped", s.received, s.sent, s.skipped_bytes);
     Ok(())
 }
 

@@ -189,6 +189,9 @@ pub struct Px4Sim {
     pub ignored_setpoints: u64,
     /// Times the offboard failsafe fired.
     pub offboard_failsafes: u64,
+    /// PX4's parameters over MAVLink ([`params`]); COM_OF_LOSS_T and COM_OBL_RC_ACT
+    /// written there change `params` too.
+    pub parameters: params::Params,
 }
 
 impl Px4Sim {
@@ -202,7 +205,9 @@ impl Px4Sim {
         vehicle.estimator = Estimator::new(estimator, params.estimator_seed);
         let hold_position = vehicle.body.position;
         let hold_yaw = arena.takeoff.yaw_rad;
+        let parameters = params::Params::of(&params);
         Px4Sim {
+            parameters,
             params,
             vehicle,
             arena,
@@ -289,8 +294,11 @@ impl Px4Sim {
                 }
                 let result = self.on_command(cmd);
                 self.outbox.push(MavMessage::COMMAND_ACK(COMMAND_ACK_DATA { command: cmd.command, result }));
+                if result == MavResult::MAV_RESULT_ACCEPTED && params::asks_for_version(cmd) {
+                    self.outbox.push(params::autopilot_version());
+                }
             }
-            _ => {}
+            other => self.on_param_message(other),
         }
     }
 
@@ -400,6 +408,7 @@ impl Px4Sim {
                 self.enter_mode(FlightMode::Land);
                 MavResult::MAV_RESULT_ACCEPTED
             }
+            _ if params::asks_for_version(cmd) => MavResult::MAV_RESULT_ACCEPTED,
             _ => MavResult::MAV_RESULT_UNSUPPORTED,
         }
     }
@@ -568,6 +577,7 @@ impl Px4Sim {
 /// The simulated battery's capacity, mAh.
 pub(crate) const BATTERY_MAH: f64 = 5000.0;
 
+pub mod params;
 mod telemetry;
 
 pub use telemetry::{body_velocity_setpoint, command_long};

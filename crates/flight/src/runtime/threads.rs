@@ -1,14 +1,13 @@
-//! The runtime's worker threads besides the camera: the PX4 link's socket loop and the
+//! The runtime's worker threads besides the camera: the PX4 link's wire loop and the
 //! depth network on the newest frame.
 
-use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use anyhow::{Context, Result, bail};
-use mavlink::dialects::common::MavMessage;
-use mavlink::{MavConnection, MavHeader, MavlinkReader, MavlinkVersion};
+use anyhow::{Context, Result};
+use groundlink::transport::{self, Deframer};
+use mavlink::MavHeader;
 
 use common::avoidance::{ObstacleReport, Region};
 use common::link::LinkAddress;
@@ -28,112 +27,50 @@ pub fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// The `px4-link` thread: socket I/O around the shared [`Px4Link`].
+/// The `px4-link` thread: the wire's I/O around the shared [`Px4Link`], on whatever
+/// transport the address names (UDP, TCP or a serial port: `groundlink::transport`).
+/// Each turn reads what has arrived (waiting at most a few milliseconds), hands every
+/// whole frame to the link, and sends what the link asks for.
 pub fn spawn_link(
     address: &LinkAddress,
     link: Arc<Mutex<Px4Link>>,
     clock: Arc<dyn Clock>,
     stop: Arc<AtomicBool>,
 ) -> Result<Worker> {
-    let (socket, mut peer) = match address {
-        LinkAddress::UdpOut { host, port } => {
-            (UdpSocket::bind("0.0.0.0:0").context("opening a UDP socket")?, Some(groundlink::resolve(host, *port)?))
-        }
-        LinkAddress::UdpIn { host, port } => {
-            // Note: on udpin nothing is sent until the autopilot has sent something.
-            let at = groundlink::resolve(host, *port)?;
-            (UdpSocket::bind(at).with_context(|| format!("cannot listen on {address}"))?, None)
-        }
-        LinkAddress::Serial { .. } => return spawn_serial_link(address, link, clock, stop),
-    };
-    socket.set_read_timeout(Some(Duration::from_millis(2)))?;
+    let mut wire = transport::open(address).with_context(|| format!("cannot open the PX4 link {address}"))?;
     let system_id = u32::from(lock(&link).params.link.target_system);
     Worker::spawn("px4-link", move || {
-        let mut buf = [0u8; 2048];
+        let mut frames = Deframer::default();
         let mut seq = 0u8;
+        let mut last_error: Option<std::io::ErrorKind> = None;
         while !stop.load(Ordering::Relaxed) {
-            while let Ok((n, from)) = socket.recv_from(&mut buf) {
-                if peer.is_none() {
-                    peer = Some(from);
+            match wire.read(frames.buffer()) {
+                Ok(_) => last_error = None,
+                Err(e) => {
+                    // The wire went away (a USB adapter pulled out): the link's heartbeat
+                    // watchdog reports the loss; this says why, once.
+                    if last_error != Some(e.kind()) {
+                        eprintln!("air: reading {}: {e}", wire.describe());
+                        last_error = Some(e.kind());
+                    }
+                    std::thread::sleep(Duration::from_millis(100));
                 }
-                let mut reader = MavlinkReader::new(&buf[..n]);
-                let now = clock.now_s();
+            }
+            let now = clock.now_s();
+            {
                 let mut l = lock(&link);
-                while let Ok((h, msg)) = reader.read_message::<MavMessage>(MavlinkVersion::V2) {
+                while let Some((h, msg)) = frames.next_message() {
                     l.on_message(now, h.component_id, &msg);
                 }
             }
-            let out = lock(&link).poll(clock.now_s());
-            if let Some(p) = peer {
-                for m in out {
-                    let header = MavHeader { system_id, component_id: COMPANION_COMPONENT, sequence: seq };
-                    seq = seq.wrapping_add(1);
-                    let mut bytes = Vec::with_capacity(280);
-                    if mavlink::write_v2_msg(&mut bytes, header, &m).is_ok() {
-                        let _ = socket.send_to(&bytes, p);
-                    }
-                }
-            }
-        }
-    })
-}
-
-/// The `px4-link` thread on a serial port (a Jetson's UART to PX4's TELEM2, or a USB
-/// adapter): the same [`Px4Link`] as over UDP, through MAVLink's serial transport. A
-/// reader thread of its own blocks on the port; the link thread sends what the link
-/// asks for at the same rates.
-fn spawn_serial_link(
-    address: &LinkAddress,
-    link: Arc<Mutex<Px4Link>>,
-    clock: Arc<dyn Clock>,
-    stop: Arc<AtomicBool>,
-) -> Result<Worker> {
-    let LinkAddress::Serial { device, .. } = address else { bail!("{address} is not a serial address") };
-    if !std::path::Path::new(device).exists() {
-        bail!(
-            "cannot open {address}: {device} does not exist (on a Jetson, TELEM2 is usually /dev/ttyTHS1; a USB adapter /dev/ttyUSB0 or /dev/ttyACM0)"
-        );
-    }
-    let mut conn = mavlink::connect::<MavMessage>(&address.to_string())
-        .with_context(|| format!("cannot open {address} (is this user in the dialout group?)"))?;
-    conn.set_protocol_version(MavlinkVersion::V2);
-    let conn = Arc::new(conn);
-    let (rx_conn, rx_link, rx_clock, rx_stop) =
-        (Arc::clone(&conn), Arc::clone(&link), Arc::clone(&clock), Arc::clone(&stop));
-    // Detached: a read blocked on a silent port must not hold up the shutdown.
-    std::thread::Builder::new()
-        .name("px4-serial-rx".into())
-        .spawn(move || {
-            while !rx_stop.load(Ordering::Relaxed) {
-                match rx_conn.recv() {
-                    Ok((h, msg)) => lock(&rx_link).on_message(rx_clock.now_s(), h.component_id, &msg),
-                    Err(mavlink::error::MessageReadError::Io(e))
-                        if !matches!(
-                            e.kind(),
-                            std::io::ErrorKind::TimedOut
-                                | std::io::ErrorKind::WouldBlock
-                                | std::io::ErrorKind::Interrupted
-                        ) =>
-                    {
-                        // The port went away: the link's heartbeat watchdog reports it.
-                        std::thread::sleep(Duration::from_millis(100));
-                    }
-                    Err(_) => {}
-                }
-            }
-        })
-        .context("cannot start the px4-serial-rx thread")?;
-    let system_id = u32::from(lock(&link).params.link.target_system);
-    Worker::spawn("px4-link", move || {
-        let mut seq = 0u8;
-        while !stop.load(Ordering::Relaxed) {
-            let out = lock(&link).poll(clock.now_s());
-            for m in out {
+            for m in lock(&link).poll(clock.now_s()) {
                 let header = MavHeader { system_id, component_id: COMPANION_COMPONENT, sequence: seq };
                 seq = seq.wrapping_add(1);
-                let _ = conn.send(&header, &m);
+                if let Some(bytes) = transport::encode(header, &m) {
+                    // No peer yet (udpin before PX4 spoke): nothing to do until it does.
+                    let _ = wire.write(&bytes);
+                }
             }
-            std::thread::sleep(Duration::from_millis(2));
         }
     })
 }

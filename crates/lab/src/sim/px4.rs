@@ -55,8 +55,20 @@ impl SimPx4 {
     /// heartbeat, its battery, a pilot, a gust) if given.
     pub fn spawn(arena: Arena, seed: u64, estimator: bool, faults: Option<Arc<LiveFaults>>) -> Result<Arc<SimPx4>> {
         let address = LinkAddress::UdpIn { host: "127.0.0.1".into(), port: 0 };
-        let mut endpoint = sim::endpoint::Endpoint::open(&address)?;
-        let port = endpoint.local_addr()?.port();
+        SimPx4::spawn_on(&address, arena, seed, estimator, faults)
+    }
+
+    /// As [`SimPx4::spawn`], on the wire `address` names (a serial port, a TCP listener);
+    /// [`SimPx4::port`] is 0 where the wire has no port.
+    pub fn spawn_on(
+        address: &LinkAddress,
+        arena: Arena,
+        seed: u64,
+        estimator: bool,
+        faults: Option<Arc<LiveFaults>>,
+    ) -> Result<Arc<SimPx4>> {
+        let mut endpoint = sim::endpoint::Endpoint::open(address)?;
+        let port = endpoint.local_addr().map_or(0, |a| a.port());
         let stop = Arc::new(AtomicBool::new(false));
         let shared = Arc::new(Shared::default());
         let (s, sh) = (Arc::clone(&stop), Arc::clone(&shared));
