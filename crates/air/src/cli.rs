@@ -31,6 +31,11 @@ pub enum Command {
     /// Closed-loop IBVS on an ideal camera that moves exactly as commanded: prints the
     /// feature error decaying from one start pose. The first thing to run.
     IbvsDemo(IbvsDemoArgs),
+    /// Check, before a flight, everything that is not the algorithm: the config, the camera
+    /// (size against the intrinsics, rate, exposure, a tag in view), the intrinsics, the
+    /// depth model and ONNX Runtime, PX4 heard and its parameters read over MAVLink. One
+    /// line each, ok / warn / FAIL with the fix; exit status 1 on any FAIL.
+    Doctor(DoctorArgs),
     /// Check a mission file and print it with every default filled in.
     CheckConfig(CheckConfigArgs),
     /// Feed a recorded flight (--record-frames) back through detection, avoidance and the
@@ -243,6 +248,39 @@ impl GroundArgs {
             disabled: self.no_ground,
         }
     }
+}
+
+#[derive(Debug, Args)]
+pub struct DoctorArgs {
+    /// Mission file (TOML), as `air run --config`.
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// The camera to check, as `air run --camera` (a device, a video file, a GStreamer
+    /// pipeline, a folder, or `sim` for the simulated camera of a `sim px4`). Without it
+    /// the camera lines are warnings.
+    #[arg(long, value_name = "SOURCE")]
+    pub camera: Option<String>,
+    /// Arena file for `--camera sim` (default: the built-in arena).
+    #[arg(long, value_name = "FILE")]
+    pub arena: Option<PathBuf>,
+    /// MiDaS ONNX model, as `air run --model`.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// The flight will be IBVS alone (`air run --no-avoidance`): no model is needed.
+    #[arg(long)]
+    pub no_avoidance: bool,
+    /// MAVLink address of PX4, as `air run --mavlink`.
+    #[arg(long, value_name = "ADDRESS", default_value = "udpin:0.0.0.0:14540")]
+    pub mavlink: String,
+    /// How long to listen for PX4's heartbeat before the PX4 line fails, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 5.0)]
+    pub px4_timeout_s: f64,
+    /// How long to look at the camera, s.
+    #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
+    pub camera_s: f64,
+    /// One JSON object instead of the lines (for scripts).
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// The ground link to `gcs-tui`.

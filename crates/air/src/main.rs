@@ -3,6 +3,7 @@
 //! evaluation, figures and replay are the `lab` crate (feature `sim`).
 
 mod cli;
+mod doctor;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -315,6 +316,14 @@ fn main() -> ExitCode {
                 println!("{line}");
             }
         })),
+        Command::Doctor(a) => doctor::doctor(&a).map(|report| {
+            if a.json {
+                println!("{}", serde_json::json!({ "worst": report.worst(), "lines": report.lines }));
+            } else {
+                print!("{}", report.text());
+            }
+            if report.worst() == flight::doctor::Verdict::Fail { ExitCode::FAILURE } else { ExitCode::SUCCESS }
+        }),
         Command::CheckConfig(a) => ok(check_config(&a.config)),
         #[cfg(feature = "sim")]
         Command::Replay(a) => replay(&a),

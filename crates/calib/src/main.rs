@@ -178,7 +178,11 @@ fn intrinsics_cmd(board: &Path, dir: &Path, out: &Path, min_views: usize, model:
             c.coverage * 100.0
         );
     }
-    std::fs::write(out, k.to_opencv_yaml()).with_context(|| format!("writing {}", out.display()))?;
+    // The fit travels with the matrix (OpenCV's calibration sample writes the same RMS
+    // key); `air doctor` warns on a poor one.
+    let yaml =
+        format!("{}avg_reprojection_error: {:.6}\ncalib_coverage: {:.4}\n", k.to_opencv_yaml(), c.rms_px, c.coverage);
+    std::fs::write(out, yaml).with_context(|| format!("writing {}", out.display()))?;
     let stem = out.file_stem().and_then(|s| s.to_str()).unwrap_or("camera");
     let ros = out.with_file_name(format!("{stem}_ros.yaml"));
     std::fs::write(&ros, k.to_ros_yaml(stem)).with_context(|| format!("writing {}", ros.display()))?;

@@ -11,6 +11,7 @@
 //! | [`workers`] | named threads whose panics are reported, never swallowed |
 //! | [`camera`] | the camera worker thread around a `vision` camera source |
 //! | [`depth`] | the depth engine trait (MiDaS through ONNX Runtime implements it) |
+//! | [`doctor`] | `air doctor`: the pre-flight checks, their verdicts and the PX4 probe |
 //! | [`px4_link`] | the PX4 offboard link rules as a state machine |
 //! | [`control`] | one control step: detect, normalize, de-rotate, supervised mission |
 //! | [`outputs`] | progress lines, the run folder and the ground station, for both loops |
@@ -34,6 +35,7 @@ pub mod commands;
 pub mod control;
 pub mod demo;
 pub mod depth;
+pub mod doctor;
 pub mod ground;
 pub mod loops;
 pub mod outputs;

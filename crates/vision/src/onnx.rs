@@ -59,6 +59,55 @@ pub fn environment(library: &Path) -> Result<&'static ort::environment::Environm
     env.as_ref().map_err(Error::clone_first_failure)
 }
 
+/// The ONNX Runtime library in use and its version ("1.22.0"), loading it if needed.
+pub fn runtime_version(library: &Path) -> Result<(PathBuf, String)> {
+    let path = resolve_library(library)?;
+    environment(library)?;
+    // The library's file name carries the version (libonnxruntime.so.1.22.0, the link's
+    // target); a release build's info string does too ("git-branch=rel-1.22.0").
+    let file = std::fs::canonicalize(&path).unwrap_or_else(|_| path.clone());
+    let from_name = file
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.split_once(".so."))
+        .map(|(_, v)| v.to_string())
+        .filter(|v| v.split('.').all(|p| p.parse::<u32>().is_ok()));
+    let info = ort::info();
+    let from_info = info
+        .split(|c: char| c == ',' || c.is_whitespace())
+        .find_map(|w| w.strip_prefix("git-branch=rel-"))
+        .map(str::to_string);
+    let version = from_name.or(from_info).unwrap_or_else(|| format!("unknown ({info})"));
+    Ok((path, version))
+}
+
+/// The execution provider sessions will run on: the first of `providers` this ONNX
+/// Runtime library was built with (CPU, always there, last).
+pub fn provider_in_use(providers: &[Provider]) -> &'static str {
+    for p in providers {
+        match p {
+            Provider::Cpu => return "CPU",
+            #[cfg(feature = "cuda")]
+            Provider::Cuda => {
+                use ort::ep::ExecutionProvider as _;
+                if ort::ep::CUDA::is_available().unwrap_or(false) {
+                    return "CUDA";
+                }
+            }
+            #[cfg(feature = "cuda")]
+            Provider::Tensorrt => {
+                use ort::ep::ExecutionProvider as _;
+                if ort::ep::TensorRT::is_available().unwrap_or(false) {
+                    return "TensorRT";
+                }
+            }
+            #[cfg(not(feature = "cuda"))]
+            Provider::Cuda | Provider::Tensorrt => {}
+        }
+    }
+    "CPU"
+}
+
 /// The checked signature of a depth model.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Signature {

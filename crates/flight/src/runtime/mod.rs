@@ -17,6 +17,9 @@
 
 mod threads;
 
+/// The `px4-link` thread on any transport (`air doctor` runs one for a simulated camera).
+pub use threads::spawn_link;
+
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
