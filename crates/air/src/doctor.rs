@@ -67,6 +67,20 @@ pub fn doctor(a: &DoctorArgs) -> Result<Report> {
     Ok(report)
 }
 
+/// What `air run` checks before it flies (the camera and the model are already open, and
+/// failed loudly if they could not be): PX4 heard and its parameters. Printed, and told
+/// to each ground station that connects.
+pub fn preflight(config_file: &Path, link: &LinkAddress, config: &Config) -> Report {
+    let mut report = Report::default();
+    report.ok("config", format!("{}: {} gates", config_file.display(), config.mission.gates.len()));
+    probe(link, config, PREFLIGHT_PX4_TIMEOUT_S, &mut report);
+    report
+}
+
+/// How long `air run` listens for PX4 before it reports it unheard and starts anyway (its
+/// link keeps listening; the mission waits for it).
+pub const PREFLIGHT_PX4_TIMEOUT_S: f64 = 3.0;
+
 fn probe(link: &LinkAddress, config: &Config, timeout_s: f64, report: &mut Report) {
     let timeout = Duration::from_secs_f64(timeout_s.clamp(0.1, 120.0));
     match probe_px4(link, timeout) {

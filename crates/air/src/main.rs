@@ -115,9 +115,15 @@ fn run(a: &cli::RunArgs) -> Result<()> {
         }
     };
     let run_dir = a.run_dir.clone().unwrap_or_else(|| new_run_dir("run"));
-    let ground = flight::ground::GroundOptions::open(&a.ground.settings(), false, false)?;
+    let mut ground = flight::ground::GroundOptions::open(&a.ground.settings(), false, false)?;
     if !a.start && ground.is_none() {
         anyhow::bail!("nothing could start the mission: without the ground link (--no-ground), pass --start");
+    }
+    // The pre-flight doctor (PX4 and its parameters); its verdict goes to the ground station.
+    let preflight = doctor::preflight(&a.config, &link, &config);
+    eprint!("{}", preflight.text());
+    if let Some(g) = ground.as_mut() {
+        g.greeting = preflight.greeting();
     }
     let rt = Realtime {
         config,

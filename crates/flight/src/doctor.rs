@@ -13,7 +13,7 @@ use anyhow::{Context, Result};
 use groundlink::transport::{self, Deframer};
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavAutopilot, MavCmd, MavMessage, MavParamType, PARAM_REQUEST_READ_DATA,
+    COMMAND_LONG_DATA, MavAutopilot, MavCmd, MavMessage, MavParamType, MavSeverity, PARAM_REQUEST_READ_DATA,
 };
 use serde::Serialize;
 
@@ -101,14 +101,29 @@ impl Report {
         self.lines.iter().filter(|l| l.verdict == v).count()
     }
 
-    /// The one-line summary the ground station shows: the worst verdict and the first
-    /// line that has it.
+    /// The one-line summary the ground station shows (short: a STATUSTEXT holds 50
+    /// bytes): the worst verdict and the first check that has it.
     pub fn verdict_line(&self) -> String {
         let worst = self.worst();
         match self.lines.iter().find(|l| l.verdict == worst && worst != Verdict::Ok) {
-            Some(l) => format!("doctor {}: {}: {}", worst.word(), l.check, l.found),
+            Some(l) => format!("doctor {}: {}", worst.word(), l.check),
             None => format!("doctor ok: {} checks", self.lines.len()),
         }
+    }
+
+    /// What a ground station is told when it connects: the verdict, then each warn and
+    /// FAIL line ("check: found", cut to a STATUSTEXT by the link), at their severities.
+    pub fn greeting(&self) -> Vec<(MavSeverity, String)> {
+        let severity = |v: Verdict| match v {
+            Verdict::Ok => MavSeverity::MAV_SEVERITY_INFO,
+            Verdict::Warn => MavSeverity::MAV_SEVERITY_WARNING,
+            Verdict::Fail => MavSeverity::MAV_SEVERITY_CRITICAL,
+        };
+        let mut out = vec![(severity(self.worst()), self.verdict_line())];
+        for l in self.lines.iter().filter(|l| l.verdict != Verdict::Ok) {
+            out.push((severity(l.verdict), format!("{}: {}", l.check, l.found)));
+        }
+        out
     }
 }
 
@@ -590,7 +605,10 @@ mod tests {
         assert_eq!(l.verdict, Verdict::Fail);
         assert!(l.found.contains("10.0 s") && l.found.contains("10.0 m at 1.0 m/s"), "{}", l.found);
         assert!(l.fix.contains("COM_OF_LOSS_T 1"), "{}", l.fix);
-        assert!(r.verdict_line().contains("FAIL: PX4 COM_OF_LOSS_T"), "{}", r.verdict_line());
+        assert_eq!(r.verdict_line(), "doctor FAIL: PX4 COM_OF_LOSS_T");
+        let g = r.greeting();
+        assert_eq!(g[0], (MavSeverity::MAV_SEVERITY_CRITICAL, "doctor FAIL: PX4 COM_OF_LOSS_T".to_string()));
+        assert!(g[1].1.starts_with("PX4 COM_OF_LOSS_T: 10.0 s"), "{g:?}");
         p[0].1 = 1.5;
         assert_eq!(line(&judged(&p, "udpin:0.0.0.0:14540"), "PX4 COM_OF_LOSS_T").verdict, Verdict::Warn);
     }

@@ -48,6 +48,9 @@ pub struct GroundOptions {
     /// While this says so, the link neither hears nor sends anything (the simulator's
     /// `ground-link` fault: a radio out of range).
     pub silence: Option<Silence>,
+    /// STATUSTEXTs sent to each ground station when it first connects: the pre-flight
+    /// doctor's verdict (`air run`).
+    pub greeting: Vec<(MavSeverity, String)>,
 }
 
 /// A condition under which the ground link is silent.
@@ -102,7 +105,7 @@ impl GroundOptions {
                     .context("the ground link needs a key: `air keygen`, or --insecure, or --no-ground")
             })?)
         };
-        Ok(Some(GroundOptions { listen, key, silence: None }))
+        Ok(Some(GroundOptions { listen, key, silence: None, greeting: Vec::new() }))
     }
 }
 
@@ -135,6 +138,8 @@ struct Shared {
     tx_dropped: u64,
     peer: Option<SocketAddr>,
     last_rejection: Option<(SocketAddr, groundlink::Rejection)>,
+    /// The ground station the greeting went to last.
+    greeted: Option<SocketAddr>,
 }
 
 /// The runtime's handle on the ground link.
@@ -181,6 +186,7 @@ impl GroundLink {
             next_slow_s: 0.0,
             relayed: None,
             silence: opts.silence.clone(),
+            greeting: opts.greeting.clone(),
         };
         let thread = crate::workers::Worker::spawn("ground-link", move || {
             while !stop.load(Ordering::Relaxed) {
@@ -256,6 +262,7 @@ struct Server {
     /// Armed, modes and landed state last relayed: a change goes out at once.
     relayed: Option<(bool, u8, u8, bool)>,
     silence: Option<Silence>,
+    greeting: Vec<(MavSeverity, String)>,
 }
 
 impl Server {
@@ -281,6 +288,18 @@ impl Server {
             while self.outgoing.try_recv().is_ok() {}
             return;
         };
+        // A ground station that just connected hears the pre-flight verdict first.
+        let new_peer = {
+            let mut sh = lock(&self.shared);
+            let new = sh.greeted != Some(peer);
+            sh.greeted = Some(peer);
+            new
+        };
+        if new_peer {
+            for (severity, text) in self.greeting.clone() {
+                self.send(peer, AIR_COMPONENT, status_text(severity, &text).into());
+            }
+        }
         while let Ok(o) = self.outgoing.try_recv() {
             let msg = match o {
                 Outgoing::Ack { command, accepted } => command.ack(accepted),

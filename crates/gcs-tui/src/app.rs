@@ -29,6 +29,8 @@ pub enum Overlay {
     Help,
     /// Asks y/n before a dangerous command (arm, kill).
     Confirm(GroundCommand),
+    /// Asks again before arming past a FAIL of `air doctor` (the line it failed on).
+    ConfirmPastFail(GroundCommand),
 }
 
 /// The autopilot as relayed by `air`.
@@ -106,6 +108,9 @@ pub struct App {
     sequences: HashMap<u8, SequenceTrack>,
     pending: HashMap<&'static str, (GroundCommand, Pending)>,
     link_up: bool,
+    /// The FAIL line of the pre-flight doctor `air` sent when this station connected
+    /// (`doctor FAIL: ...`); arming past it asks twice.
+    pub doctor_fail: Option<String>,
 }
 
 impl App {
@@ -127,6 +132,7 @@ impl App {
             sequences: HashMap::new(),
             pending: HashMap::new(),
             link_up: false,
+            doctor_fail: None,
         }
     }
 
@@ -169,13 +175,22 @@ impl App {
             return self.command(GroundCommand::Abort, now_s);
         }
         match self.overlay {
-            Overlay::Confirm(c) => {
+            Overlay::Confirm(c) | Overlay::ConfirmPastFail(c) => {
+                let first = matches!(self.overlay, Overlay::Confirm(_));
                 self.overlay = Overlay::None;
-                if matches!(key, Key::Char('y') | Key::Char('Y')) {
-                    return self.command(c, now_s);
+                if !matches!(key, Key::Char('y') | Key::Char('Y')) {
+                    self.log(now_s, format!("{} cancelled", c.name()), false);
+                    return None;
                 }
-                self.log(now_s, format!("{} cancelled", c.name()), false);
-                None
+                // Past a doctor FAIL, arming takes a second yes.
+                if first && c == GroundCommand::Arm && self.doctor_fail.is_some() {
+                    self.overlay = Overlay::ConfirmPastFail(c);
+                    return None;
+                }
+                if !first {
+                    self.log(now_s, format!("{} confirmed twice past the doctor's FAIL", c.name()), true);
+                }
+                self.command(c, now_s)
             }
             Overlay::Help => {
                 if matches!(key, Key::Char('?') | Key::Esc | Key::Char('q')) {
@@ -315,6 +330,10 @@ impl App {
             MavMessage::STATUSTEXT(t) => {
                 let text = t.text.to_str().unwrap_or("(not UTF-8)").trim_end_matches('\0').to_string();
                 let warning = (t.severity as u8) <= 4; // WARNING or worse
+                // The pre-flight doctor's verdict, sent by air when this station connects.
+                if let Some(rest) = text.strip_prefix("doctor ") {
+                    self.doctor_fail = rest.starts_with("FAIL").then(|| text.clone());
+                }
                 self.log(now_s, text, warning);
             }
             MavMessage::COMMAND_ACK(a) => {
@@ -348,7 +367,7 @@ pub enum Key {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::common::{COMMAND_ACK_DATA, HEARTBEAT_DATA};
+    use mavlink::dialects::common::{COMMAND_ACK_DATA, HEARTBEAT_DATA, MavSeverity};
 
     fn app() -> App {
         App::new("udp:127.0.0.1:14600", true)
@@ -376,6 +395,40 @@ mod tests {
             assert_eq!(a.overlay, overlay, "{key:?}");
             assert_eq!(a.quit, quits, "{key:?}");
         }
+    }
+
+    fn text(severity: MavSeverity, text: &str) -> GroundMessage {
+        MavMessage::STATUSTEXT(mavlink::dialects::common::STATUSTEXT_DATA { severity, text: text.into() }).into()
+    }
+
+    #[test]
+    fn arming_past_a_doctor_fail_asks_twice() {
+        let mut a = app();
+        a.on_message(
+            0.0,
+            AIR_COMPONENT,
+            1,
+            &text(MavSeverity::MAV_SEVERITY_CRITICAL, "doctor FAIL: PX4 COM_OF_LOSS_T"),
+        );
+        assert!(a.doctor_fail.as_deref().is_some_and(|t| t.contains("COM_OF_LOSS_T")), "{:?}", a.doctor_fail);
+        assert!(a.events.back().expect("logged").warning, "the FAIL is a warning line in the events panel");
+        a.on_key(Key::Char('a'), 1.0);
+        assert_eq!(a.on_key(Key::Char('y'), 1.1), None, "one yes is not enough past a FAIL");
+        assert_eq!(a.overlay, Overlay::ConfirmPastFail(GroundCommand::Arm));
+        assert_eq!(a.on_key(Key::Char('y'), 1.2), Some(GroundCommand::Arm));
+        // A no at the second question cancels.
+        a.on_key(Key::Char('a'), 2.0);
+        a.on_key(Key::Char('y'), 2.1);
+        assert_eq!(a.on_key(Key::Char('n'), 2.2), None);
+        assert_eq!(a.overlay, Overlay::None);
+        // Kill is never held back by the doctor.
+        a.on_key(Key::Char('K'), 3.0);
+        assert_eq!(a.on_key(Key::Char('y'), 3.1), Some(GroundCommand::Kill));
+        // A later ok verdict (air restarted, fixed) clears it.
+        a.on_message(4.0, AIR_COMPONENT, 2, &text(MavSeverity::MAV_SEVERITY_INFO, "doctor ok: 9 checks"));
+        assert!(a.doctor_fail.is_none());
+        a.on_key(Key::Char('a'), 4.1);
+        assert_eq!(a.on_key(Key::Char('y'), 4.2), Some(GroundCommand::Arm));
     }
 
     #[test]

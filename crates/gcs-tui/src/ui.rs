@@ -91,7 +91,8 @@ pub fn draw(f: &mut Frame, app: &App, now_s: f64, theme: Theme) {
     match app.overlay {
         Overlay::None => {}
         Overlay::Help => draw_help(f, area),
-        Overlay::Confirm(c) => draw_confirm(f, area, c, theme),
+        Overlay::Confirm(c) => draw_confirm(f, area, c, None, theme),
+        Overlay::ConfirmPastFail(c) => draw_confirm(f, area, c, app.doctor_fail.as_deref(), theme),
     }
 }
 
@@ -339,18 +340,22 @@ fn draw_help(f: &mut Frame, area: Rect) {
     f.render_widget(Paragraph::new(text).block(Block::bordered().title(" Help ")), r);
 }
 
-fn draw_confirm(f: &mut Frame, area: Rect, c: GroundCommand, theme: Theme) {
+/// The y/n question before a dangerous command; `past_fail`: the second question, after a
+/// FAIL of `air doctor`, with its line.
+fn draw_confirm(f: &mut Frame, area: Rect, c: GroundCommand, past_fail: Option<&str>, theme: Theme) {
     let what = match c {
         GroundCommand::Kill => "KILL: force disarm now? The motors stop and the vehicle falls.",
         GroundCommand::Arm => "Arm the vehicle on the ground?",
         _ => "Send this command?",
     };
-    let text = vec![
-        Line::from(Span::styled(format!(" {what}"), theme.alarm())),
-        Line::from(""),
-        Line::from("  y  yes, send it        any other key: cancel"),
-    ];
-    let r = centered(area, 66, 5);
+    let mut text = vec![Line::from(Span::styled(format!(" {what}"), theme.alarm()))];
+    if let Some(fail) = past_fail {
+        text.push(Line::from(Span::styled(format!(" {fail}"), theme.alarm())));
+        text.push(Line::from(" The pre-flight check FAILED. Arm anyway? (second confirmation)"));
+    }
+    text.push(Line::from(""));
+    text.push(Line::from("  y  yes, send it        any other key: cancel"));
+    let r = centered(area, 66, text.len() as u16 + 2);
     f.render_widget(Clear, r);
     f.render_widget(Paragraph::new(text).block(Block::bordered().title(format!(" Confirm {} ", c.name()))), r);
 }

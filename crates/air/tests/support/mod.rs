@@ -1,6 +1,8 @@
 //! What the ground-link tests share: a ground station driven by `gcs_tui`'s own state
 //! machine and link session (`gcs_tui::net::Session`), on a plain non-blocking socket
 //! instead of the binary's tokio one, the terminal left out.
+// Each test file that includes this uses part of it.
+#![allow(dead_code)]
 
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};
