@@ -7,7 +7,8 @@
 #   - Debian packages: OpenCV (dev headers), clang + libclang (for the opencv crate's bindgen),
 #     pkg-config, cmake, python3-pip (to fetch the onnxruntime wheel), DejaVu fonts (text in
 #     `air report`'s PNGs); for the tests also python3-venv, tmux (scripts/try-gcs.sh and its
-#     test) and GNU parallel (docs/eval/parallel.sh).
+#     test), GNU parallel (docs/eval/parallel.sh) and systemd (`systemd-analyze verify` of
+#     deploy/air.service).
 #   - The ONNX Runtime shared library, taken from the `onnxruntime` PyPI wheel and unpacked
 #     into .local/onnxruntime/lib/ inside this checkout (no download at build or run time).
 #   - For the tests: a project-local Python venv (.local/venv) with the peers and helpers
@@ -41,7 +42,7 @@ fi
 
 # --- Debian packages --------------------------------------------------------------------
 apt_pkgs=(libopencv-dev clang libclang-dev pkg-config cmake python3-pip fonts-dejavu-core)
-[ "$main_only" = 1 ] || apt_pkgs+=(python3-venv tmux parallel)
+[ "$main_only" = 1 ] || apt_pkgs+=(python3-venv tmux parallel systemd)
 if [ "${SETUP_SKIP_APT:-0}" != "1" ] && command -v apt-get >/dev/null 2>&1; then
   missing=()
   for p in "${apt_pkgs[@]}"; do

@@ -174,6 +174,11 @@ pub struct RunArgs {
     /// is used; with --no-avoidance and no model, no depth network runs).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// ONNX Runtime execution providers for the model, most wanted first, comma-separated:
+    /// cpu, cuda, tensorrt (the GPU ones need `--features cuda` and ONNX Runtime's GPU
+    /// build, as on a Jetson); CPU is always the fallback.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "cpu")]
+    pub providers: Vec<vision::depth::Provider>,
     /// Fly IBVS alone, without obstacle avoidance (the paper's baseline): needs no model.
     #[arg(long)]
     pub no_avoidance: bool,
@@ -266,6 +271,9 @@ pub struct DoctorArgs {
     /// MiDaS ONNX model, as `air run --model`.
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// ONNX Runtime execution providers, most wanted first, as `air run --providers`.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "cpu")]
+    pub providers: Vec<vision::depth::Provider>,
     /// The flight will be IBVS alone (`air run --no-avoidance`): no model is needed.
     #[arg(long)]
     pub no_avoidance: bool,

@@ -308,6 +308,7 @@ fn check_intrinsics(a: &DoctorArgs, config: &Config, k: &Result<CameraIntrinsics
 fn check_depth(a: &DoctorArgs, report: &mut Report) {
     let cfg = vision::depth::DepthConfig {
         model: a.model.clone().unwrap_or_else(|| vision::depth::DepthConfig::default().model),
+        providers: a.providers.clone(),
         ..Default::default()
     };
     if a.no_avoidance {

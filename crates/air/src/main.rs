@@ -108,6 +108,7 @@ fn run(a: &cli::RunArgs) -> Result<()> {
         (_, model) => {
             let cfg = vision::depth::DepthConfig {
                 model: model.clone().unwrap_or_else(|| vision::depth::DepthConfig::default().model),
+                providers: a.providers.clone(),
                 ..Default::default()
             };
             // Loaded here so that a bad model stops the program before it flies.
@@ -181,6 +182,25 @@ fn sim(a: &cli::SimArgs) -> Result<()> {
 /// `air replay RUN_DIR [--config FILE]`.
 #[cfg(feature = "sim")]
 fn replay(a: &cli::ReplayArgs) -> Result<ExitCode> {
+    let what_it_is = "a run folder is what `air run` and `air sim` write (config.toml, telemetry.csv, events.log, summary.json); replay reads the frame tape a flight with --record-frames adds (replay/tape.jsonl): fly, for example, `air sim --record-frames --run-dir runs/r1`, then `air replay runs/r1`";
+    let tape = a.run_dir.join(flight::tape::DIR).join(flight::tape::FILE);
+    if !a.run_dir.is_dir() {
+        anyhow::bail!("{} is not a folder: {what_it_is}", a.run_dir.display());
+    }
+    if !a.run_dir.join("config.toml").exists() && !tape.exists() {
+        anyhow::bail!(
+            "{} is not a run folder (no config.toml, no {}): {what_it_is}",
+            a.run_dir.display(),
+            tape.display()
+        );
+    }
+    if !tape.exists() {
+        anyhow::bail!(
+            "{} is a run folder without a frame tape ({} is missing): the flight was not recorded with --record-frames; {what_it_is}",
+            a.run_dir.display(),
+            tape.display()
+        );
+    }
     let own = a.run_dir.join("config.toml");
     let path = a.config.clone().unwrap_or(own);
     let config = load_config(Some(&path))?;

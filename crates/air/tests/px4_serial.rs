@@ -4,7 +4,8 @@
 //! opens one pty's slave as it would /dev/ttyTHS1, the simulated PX4 the other's, each
 //! through the same serial transport; the test is the cable between the two masters (it
 //! copies bytes, changes nothing) and reads what the companion sends as a byte stream, so
-//! the wire rules of `px4_wire.rs` are checked over the serial transport too.
+//! the wire rules of `px4_wire.rs` are checked over the serial transport too. The same
+//! mission flies over TCP (`tcpout:`) as well.
 
 use std::io::{Read, Write};
 use std::os::fd::AsRawFd;
@@ -91,7 +92,12 @@ fn the_default_mission_flies_over_a_serial_link() {
             while let Some((_, m)) = from_air.next_message() {
                 match m {
                     MavMessage::HEARTBEAT(_) => beats.push(start.elapsed().as_secs_f64()),
-                    MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => setpoints += 1,
+                    MavMessage::SET_POSITION_TARGET_LOCAL_NED(sp) => {
+                        // The same setpoint as over UDP: BODY_NED velocity and yaw rate.
+                        assert_eq!(sp.coordinate_frame as u32, 8, "BODY_NED");
+                        assert_eq!(sp.type_mask.bits(), 1479, "velocity and yaw rate only");
+                        setpoints += 1;
+                    }
                     _ => {}
                 }
             }
@@ -125,4 +131,29 @@ fn the_default_mission_flies_over_a_serial_link() {
     let flight = beats.last().copied().unwrap_or(0.0) - beats.first().copied().unwrap_or(0.0);
     assert!(beats.len() as f64 >= 0.9 * flight && flight > 30.0, "{} heartbeats over {flight:.0} s", beats.len());
     assert!(setpoints as f64 >= 20.0 * (flight - 5.0), "{setpoints} setpoints over {flight:.0} s");
+}
+
+#[test]
+fn the_default_mission_flies_over_tcp() {
+    // `air run --mavlink tcpout:` against the simulated PX4 listening on TCP (as a MAVLink
+    // TCP server, mavlink-router's or PX4 SITL's 5760, would).
+    let port = tests::free_udp_port();
+    let serve = format!("tcpin:127.0.0.1:{port}").parse().expect("address");
+    let px4 = lab::sim::px4::SimPx4::spawn_on(&serve, sim::arena::Arena::paper_default(), 1, true, None)
+        .expect("simulated PX4 on TCP");
+    let dir = TempDir::new("tcp");
+    let summary = dir.path().join("run/summary.json");
+    let out =
+        tests::air_run_sim_camera(env!("CARGO_BIN_EXE_air"), &format!("tcpout:127.0.0.1:{port}"), &dir.arg("run"))
+            .args(["--max-time-s", "150"])
+            .output()
+            .expect("air run");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary.json")).expect("json");
+    assert_eq!(s["outcome"], "completed", "{s}");
+    let truth = px4.finish().expect("the simulated PX4's record");
+    let through: Vec<usize> = truth.crossings.iter().filter(|c| c.through_opening).map(|c| c.gate).collect();
+    assert_eq!(through, vec![0, 1], "{:?}", truth.crossings);
+    assert!(truth.collisions.is_empty(), "{:?}", truth.collisions);
 }

@@ -2,7 +2,8 @@
 //! same endpoint `sim px4` serves, started in this test) through a UDP proxy (the test's
 //! fake middle of the link), which records every message the companion sends: heartbeat,
 //! setpoint rate, frame and type_mask, and OFFBOARD asked only after more than 1 s of
-//! setpoints.
+//! setpoints. The rules are checked on the link's own socket: before it opens, `air run`'s
+//! pre-flight doctor reads PX4's parameters from a socket of its own and closes it.
 
 use std::net::UdpSocket;
 use std::process::Stdio;
@@ -34,7 +35,7 @@ fn companion_traffic_follows_the_px4_offboard_rules() {
     // Forward both ways for 14 s and keep what the companion sends, with arrival times.
     let start = Instant::now();
     let mut air_addr = None;
-    let mut sent: Vec<(f64, MavHeader, MavMessage)> = Vec::new();
+    let mut heard: Vec<(f64, std::net::SocketAddr, MavHeader, MavMessage)> = Vec::new();
     let mut buf = [0u8; 2048];
     while start.elapsed() < Duration::from_secs(14) {
         if let Ok((n, from)) = front.recv_from(&mut buf) {
@@ -42,7 +43,7 @@ fn companion_traffic_follows_the_px4_offboard_rules() {
             let _ = back.send_to(&buf[..n], ("127.0.0.1", p_sim));
             let mut r = MavlinkReader::new(&buf[..n]);
             while let Ok((h, m)) = r.read_message::<MavMessage>(MavlinkVersion::V2) {
-                sent.push((start.elapsed().as_secs_f64(), h, m));
+                heard.push((start.elapsed().as_secs_f64(), from, h, m));
             }
         }
         if let Ok((n, _)) = back.recv_from(&mut buf)
@@ -51,6 +52,18 @@ fn companion_traffic_follows_the_px4_offboard_rules() {
             let _ = front.send_to(&buf[..n], a);
         }
     }
+
+    // The doctor's socket spoke first (parameter reads), then only the link's.
+    let link = air_addr.expect("air spoke");
+    let probe_end = heard.iter().filter(|(_, f, ..)| *f != link).map(|(t, ..)| *t).fold(0.0, f64::max);
+    let link_start = heard.iter().find(|(_, f, ..)| *f == link).map(|(t, ..)| *t).expect("the link spoke");
+    assert!(probe_end <= link_start, "the doctor's probe ({probe_end:.2} s) overlapped the link ({link_start:.2} s)");
+    assert!(
+        heard.iter().any(|(_, f, _, m)| *f != link && matches!(m, MavMessage::PARAM_REQUEST_READ(_))),
+        "the pre-flight doctor read PX4's parameters"
+    );
+    let sent: Vec<(f64, MavHeader, MavMessage)> =
+        heard.into_iter().filter(|(_, f, ..)| *f == link).map(|(t, _, h, m)| (t, h, m)).collect();
 
     // Heartbeat: ONBOARD_CONTROLLER, autopilot INVALID, component 191, system 1, 1 Hz.
     let beats: Vec<f64> = sent
@@ -65,7 +78,8 @@ fn companion_traffic_follows_the_px4_offboard_rules() {
             _ => None,
         })
         .collect();
-    assert!(beats.len() >= 12, "about 1 Hz over 14 s: {}", beats.len());
+    let span = 14.0 - link_start;
+    assert!(beats.len() as f64 >= span - 1.5 && span > 10.0, "about 1 Hz over {span:.1} s: {}", beats.len());
     for w in beats.windows(2) {
         assert!((0.8..=1.3).contains(&(w[1] - w[0])), "heartbeat gap {} s", w[1] - w[0]);
     }

@@ -142,3 +142,21 @@ fn replay_refuses_a_run_without_a_tape_and_a_spoilt_tape_with_the_line() {
     assert_eq!(code, 1, "{text}");
     assert!(text.contains("/nonexistent/other.toml"), "{text}");
 }
+
+#[test]
+fn a_folder_that_is_not_a_run_folder_says_what_one_is_and_how_to_make_one() {
+    let tmp = tests::TempDir::new("replay-not-a-run");
+    let (code, text) = replay(&[tmp.path().to_str().unwrap()]);
+    assert_eq!(code, 1, "{text}");
+    assert!(
+        text.contains("is not a run folder") && text.contains("--record-frames") && text.contains("air sim"),
+        "{text}"
+    );
+    std::fs::write(tmp.join("config.toml"), "").expect("config");
+    let (code, text) = replay(&[tmp.path().to_str().unwrap()]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("not recorded with --record-frames"), "{text}");
+    let (code, text) = replay(&["/nonexistent/run"]);
+    assert_eq!(code, 1, "{text}");
+    assert!(text.contains("is not a folder"), "{text}");
+}

@@ -27,6 +27,20 @@ pub enum Provider {
     Tensorrt,
 }
 
+impl std::str::FromStr for Provider {
+    type Err = String;
+
+    /// `cpu`, `cuda` or `tensorrt` (the command line's `--providers tensorrt,cuda,cpu`).
+    fn from_str(s: &str) -> Result<Provider, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "cpu" => Ok(Provider::Cpu),
+            "cuda" => Ok(Provider::Cuda),
+            "tensorrt" | "trt" => Ok(Provider::Tensorrt),
+            other => Err(format!("unknown execution provider `{other}`: use cpu, cuda or tensorrt")),
+        }
+    }
+}
+
 /// Depth settings (the `[depth]` table of the runtime config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
