@@ -118,15 +118,7 @@ fn the_default_mission_flies_over_a_serial_link() {
     }
     assert!(status.success(), "{err}");
     assert_eq!(from_air.skipped_bytes, 0, "the serial stream from air held bytes outside valid frames");
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary.json")).expect("json");
-    assert_eq!(s["outcome"], "completed", "{s}");
-    // Judged by the simulator's truth, which air run cannot see here: every gate's opening
-    // in order, nothing touched.
-    let truth = px4.finish().expect("the simulated PX4's record");
-    let through: Vec<usize> = truth.crossings.iter().filter(|c| c.through_opening).map(|c| c.gate).collect();
-    assert_eq!(through, vec![0, 1], "{:?}", truth.crossings);
-    assert!(truth.collisions.is_empty(), "{:?}", truth.collisions);
+    completed_by_truth(&summary, &px4);
     // The wire rules over serial: air's heartbeat at 1 Hz, setpoints streamed at 20 Hz or more.
     let flight = beats.last().copied().unwrap_or(0.0) - beats.first().copied().unwrap_or(0.0);
     assert!(beats.len() as f64 >= 0.9 * flight && flight > 30.0, "{} heartbeats over {flight:.0} s", beats.len());
@@ -149,8 +141,14 @@ fn the_default_mission_flies_over_tcp() {
             .output()
             .expect("air run");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    completed_by_truth(&summary, &px4);
+}
+
+/// The flight completed, as `air run` believed and as the simulator's truth (which air run
+/// cannot see here) judges it: every gate's opening in order, nothing touched.
+fn completed_by_truth(summary: &std::path::Path, px4: &lab::sim::px4::SimPx4) {
     let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).expect("summary.json")).expect("json");
+        serde_json::from_str(&std::fs::read_to_string(summary).expect("summary.json")).expect("json");
     assert_eq!(s["outcome"], "completed", "{s}");
     let truth = px4.finish().expect("the simulated PX4's record");
     let through: Vec<usize> = truth.crossings.iter().filter(|c| c.through_opening).map(|c| c.gate).collect();
