@@ -323,7 +323,17 @@ fn check_depth(a: &DoctorArgs, report: &mut Report) {
                 let start = Instant::now();
                 let inferred = net.infer_tensor(input);
                 let ms = start.elapsed().as_secs_f64() * 1e3;
+                let used = vision::onnx::provider_in_use(&cfg.providers);
+                let wanted = cfg.providers.first().copied().unwrap_or(vision::depth::Provider::Cpu);
                 match inferred {
+                    Ok(_) if used == "CPU" && wanted != vision::depth::Provider::Cpu => report.warn(
+                        "depth model",
+                        format!(
+                            "{}: --providers asks for {wanted:?} first, but this ONNX Runtime library has no such provider: it runs on the CPU ({ms:.1} ms for one inference)",
+                            cfg.model.display()
+                        ),
+                        "install ONNX Runtime's GPU build (on a Jetson, NVIDIA's onnxruntime-gpu wheel) and point ORT_DYLIB_PATH at its library; build air with --features cuda",
+                    ),
                     Ok(_) => report.ok(
                         "depth model",
                         format!(
@@ -333,7 +343,7 @@ fn check_depth(a: &DoctorArgs, report: &mut Report) {
                             s.input_width,
                             s.input_height,
                             s.output_name,
-                            vision::onnx::provider_in_use(&cfg.providers)
+                            used
                         ),
                     ),
                     Err(e) => report.fail(

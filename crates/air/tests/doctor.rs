@@ -157,3 +157,37 @@ fn the_text_form_prints_one_line_per_check_and_the_fix() {
     assert!(text.lines().any(|l| l.starts_with("warn camera: not checked")), "{text}");
     assert!(text.trim_end().ends_with("1 FAIL"), "{text}");
 }
+
+#[test]
+fn the_model_line_times_one_inference_and_names_the_provider() {
+    let tmp = TempDir::new("doctor-model");
+    let status = Command::new(tests::python())
+        .arg(root().join("tests/py/make_models.py"))
+        .arg(tmp.path())
+        .status()
+        .expect("python");
+    assert!(status.success());
+    let model = tmp.join("tiny_depth.onnx");
+    let dead = format!("udpout:127.0.0.1:{}", free_udp_port());
+    let base = ["--config", &default_config(), "--mavlink", &dead, "--px4-timeout-s", "0.3"];
+    let (_, lines, out) = doctor(&[&base[..], &["--model", model.to_str().unwrap()]].concat());
+    let l = line(&lines, "depth model");
+    assert_eq!(l["verdict"], "ok", "{out}");
+    let found = l["found"].as_str().unwrap();
+    assert!(
+        found.contains("input `image` 32x24") && found.contains("one inference") && found.contains("on CPU"),
+        "{found}"
+    );
+    assert!(line(&lines, "ONNX Runtime")["found"].as_str().unwrap().contains("version 1."), "{out}");
+    // The GPU providers on a build without them: a FAIL that says how to get them.
+    let (_, lines, out) =
+        doctor(&[&base[..], &["--model", model.to_str().unwrap(), "--providers", "cuda,cpu"]].concat());
+    let l = line(&lines, "depth model");
+    assert_eq!(l["verdict"], "fail", "{out}");
+    assert!(l["found"].as_str().unwrap().contains("--features cuda"), "{l}");
+    // A missing model names the way out.
+    let (_, lines, out) = doctor(&[&base[..], &["--model", "/nonexistent/m.onnx"]].concat());
+    let l = line(&lines, "depth model");
+    assert_eq!(l["verdict"], "fail", "{out}");
+    assert!(l["fix"].as_str().unwrap().contains("--no-avoidance"), "{l}");
+}
