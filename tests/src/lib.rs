@@ -105,3 +105,10 @@ impl Drop for Killed {
 pub fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("a free port")
 }
+
+/// Writes the small ONNX models of tests/py/make_models.py (a tiny depth network and
+/// models of the wrong shapes) into `dir`.
+pub fn make_models(dir: &Path) {
+    let status = Command::new(python()).arg(root().join("tests/py/make_models.py")).arg(dir).status().expect("python");
+    assert!(status.success(), "tests/py/make_models.py failed");
+}

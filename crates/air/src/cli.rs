@@ -26,6 +26,10 @@ pub enum Command {
     Detect(DetectArgs),
     /// Run the MiDaS depth network on an image and write a coloured depth map and mask.
     Depth(DepthArgs),
+    /// Find the raw depth threshold (the paper's tau) that marks an obstacle nearer than a
+    /// wanted distance, for a given model: from images of an obstacle at known distances
+    /// (captures from the drone's camera, or rendered), print the config line.
+    DepthThreshold(DepthThresholdArgs),
     /// Write a new 32-byte MAVLink signing key for the ground link (mode 0600).
     Keygen(KeygenArgs),
     /// Closed-loop IBVS on an ideal camera that moves exactly as commanded: prints the
@@ -253,6 +257,41 @@ impl GroundArgs {
             disabled: self.no_ground,
         }
     }
+}
+
+/// Hold an obstacle (a box, a person, a cylinder) in the middle of the camera's view at a
+/// few measured distances, say 0.8, 1.5 and 3 m from the lens to its nearest surface, save
+/// one image at each, and pass them as FILE=METRES; the fit `raw = a / z + b` over the
+/// obstacle's pixels gives the threshold for `--distance-m`.
+#[derive(Debug, Args)]
+pub struct DepthThresholdArgs {
+    /// Images with the obstacle's distance, FILE=METRES (two distances or more).
+    #[arg(value_name = "FILE=METRES")]
+    pub captures: Vec<String>,
+    /// The distance an obstacle must be nearer than to be marked, m.
+    #[arg(long, value_name = "METRES", default_value_t = 1.5)]
+    pub distance_m: f64,
+    /// The MiDaS-like ONNX model the threshold is for.
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Where the obstacle is in each capture: X,Y,W,H as fractions of the image (default: a
+    /// small box in the middle).
+    #[arg(long, value_name = "X,Y,W,H")]
+    pub roi: Option<flight::threshold::Roi>,
+    /// Instead of captures: render a cylinder at 0.8 to 4 m with the simulator's camera.
+    #[cfg(feature = "sim")]
+    #[arg(long, conflicts_with = "captures")]
+    pub render: bool,
+    /// With --render: the simulator's MiDaS-like depth source instead of a model.
+    #[cfg(feature = "sim")]
+    #[arg(long, requires = "render", conflicts_with = "model")]
+    pub sim_depth: bool,
+    /// Mission file whose camera (intrinsics, tilt) renders the views (default: built-in).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// ONNX Runtime execution providers, as `air run --providers`.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "cpu")]
+    pub providers: Vec<vision::depth::Provider>,
 }
 
 #[derive(Debug, Args)]

@@ -4,6 +4,7 @@
 
 mod cli;
 mod doctor;
+mod threshold;
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -329,6 +330,7 @@ fn main() -> ExitCode {
         Command::Sim(a) => ok(sim(&a)),
         Command::Detect(a) => detect(&a),
         Command::Depth(a) => ok(flight::commands::depth(&a.options()).map(|text| print!("{text}"))),
+        Command::DepthThreshold(a) => ok(threshold::depth_threshold(&a).map(|text| print!("{text}"))),
         Command::Keygen(a) => ok(keygen(&a)),
         Command::IbvsDemo(a) => ok(flight::demo::run(&a.options()).map(|text| print!("{text}"))),
         #[cfg(feature = "sim")]

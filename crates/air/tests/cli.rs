@@ -8,7 +8,7 @@ const AIR: &str = env!("CARGO_BIN_EXE_air");
 fn help_names_every_command() {
     let (code, out, _) = run(AIR, &["--help"]);
     assert_eq!(code, 0);
-    for w in ["ibvs-demo", "sim", "run", "detect", "depth", "check-config", "keygen"] {
+    for w in ["ibvs-demo", "sim", "run", "doctor", "detect", "depth", "depth-threshold", "check-config", "keygen"] {
         assert!(out.contains(w), "air --help mentions {w}:\n{out}");
     }
 }

@@ -161,12 +161,7 @@ fn the_text_form_prints_one_line_per_check_and_the_fix() {
 #[test]
 fn the_model_line_times_one_inference_and_names_the_provider() {
     let tmp = TempDir::new("doctor-model");
-    let status = Command::new(tests::python())
-        .arg(root().join("tests/py/make_models.py"))
-        .arg(tmp.path())
-        .status()
-        .expect("python");
-    assert!(status.success());
+    tests::make_models(tmp.path());
     let model = tmp.join("tiny_depth.onnx");
     let dead = format!("udpout:127.0.0.1:{}", free_udp_port());
     let base = ["--config", &default_config(), "--mavlink", &dead, "--px4-timeout-s", "0.3"];

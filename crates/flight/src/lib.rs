@@ -12,6 +12,7 @@
 //! | [`camera`] | the camera worker thread around a `vision` camera source |
 //! | [`depth`] | the depth engine trait (MiDaS through ONNX Runtime implements it) |
 //! | [`doctor`] | `air doctor`: the pre-flight checks, their verdicts and the PX4 probe |
+//! | [`threshold`] | `air depth-threshold`: the raw threshold for an obstacle distance, fitted to a model's maps |
 //! | [`px4_link`] | the PX4 offboard link rules as a state machine |
 //! | [`control`] | one control step: detect, normalize, de-rotate, supervised mission |
 //! | [`outputs`] | progress lines, the run folder and the ground station, for both loops |
@@ -47,6 +48,7 @@ pub mod setup;
 pub mod slot;
 pub mod summary;
 pub mod tape;
+pub mod threshold;
 pub mod workers;
 
 /// The flight software of this binary, for every summary and results line: "commit

@@ -46,6 +46,56 @@ pub fn load_arena(path: Option<&Path>) -> Result<sim::arena::Arena> {
     }
 }
 
+/// The simulator's MiDaS-like depth source (`air depth-threshold --sim-depth`).
+pub fn sim_depth(seed: u64) -> Box<dyn DepthEngine> {
+    midas(seed)
+}
+
+/// The obstacle distances `air depth-threshold --render` views a cylinder from, m.
+pub const THRESHOLD_DISTANCES_M: [f64; 6] = [0.8, 1.0, 1.5, 2.0, 3.0, 4.0];
+
+/// `air depth-threshold --render`: frames of one cylinder straight ahead in the default
+/// room, its surface at each of [`THRESHOLD_DISTANCES_M`], seen by the configured camera at
+/// 1 m height; each with the box of the map that holds the cylinder (the middle half of its
+/// width, the middle fifth of the image's height).
+pub fn threshold_views(
+    config: &Config,
+    intrinsics: &CameraIntrinsics,
+) -> Vec<(f64, vision::camera::Frame, flight::threshold::Roi)> {
+    let mut arena = sim::arena::Arena::paper_default();
+    arena.gates.clear();
+    let (cx, radius) = (7.0, 0.25);
+    arena.obstacles = vec![sim::arena::Cylinder {
+        position_m: [cx, 0.0],
+        radius_m: radius,
+        height_m: 2.5,
+        colour: [0.55, 0.25, 0.2],
+    }];
+    let mut camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
+    THRESHOLD_DISTANCES_M
+        .iter()
+        .enumerate()
+        .map(|(k, &d)| {
+            let position = nalgebra::Vector3::new(cx - radius - d, 0.0, -1.0);
+            let f = camera.capture_at(position, [0.0; 3], nalgebra::Vector3::zeros(), k as f64, k as u64);
+            let c = f.canvas;
+            let frame = vision::camera::Frame {
+                sequence: k as u64,
+                time_s: k as f64,
+                width: c.rgb.width,
+                height: c.rgb.height,
+                rgb: c.rgb.data,
+                luma: Some(c.luma),
+                depth_m: Some(c.depth.data),
+            };
+            // The cylinder's half-width as a fraction of the image width.
+            let half = (radius / (d + radius)).atan() * intrinsics.fx / f64::from(intrinsics.width);
+            let roi = flight::threshold::Roi { x: 0.5 - half / 2.0, y: 0.4, w: half, h: 0.2 };
+            (d, frame, roi)
+        })
+        .collect()
+}
+
 fn midas(seed: u64) -> Box<dyn DepthEngine> {
     Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
 }
