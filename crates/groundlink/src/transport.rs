@@ -31,6 +31,8 @@ pub const READ_WAIT: Duration = Duration::from_millis(2);
 const MAX_UDP_PEERS: usize = 8;
 /// How often a dropped `tcpout` connection is tried again.
 const TCP_RETRY: Duration = Duration::from_secs(1);
+/// How long one try to connect again may take.
+const TCP_RECONNECT_WAIT: Duration = Duration::from_millis(250);
 
 /// Bytes in and out over one wire.
 pub trait Transport: Send {
@@ -222,7 +224,9 @@ impl Tcp {
             && self.retry_at.is_none_or(|t| Instant::now() >= t)
         {
             self.retry_at = Some(Instant::now() + TCP_RETRY);
-            if let Ok(s) = TcpStream::connect_timeout(&to, READ_WAIT * 5) {
+            // Long enough for a handshake over a radio or Wi-Fi link; the link is down anyway
+            // while this waits.
+            if let Ok(s) = TcpStream::connect_timeout(&to, TCP_RECONNECT_WAIT) {
                 self.stream = prepare(s).ok();
             }
         }
@@ -457,6 +461,35 @@ mod tests {
                 assert!(server.write(&heartbeat(2)).unwrap());
                 client.read(at_client.buffer()).unwrap();
             }
+        }
+    }
+
+    #[test]
+    fn tcpout_connects_again_when_the_server_comes_back() {
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let mut client = open(&format!("tcpout:127.0.0.1:{port}").parse().unwrap()).unwrap();
+        let (first, _) = listener.accept().unwrap();
+        // The server goes away: the client sees the end of the stream.
+        drop(first);
+        drop(listener);
+        let mut sink = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while !client.write(&heartbeat(0)).is_ok_and(|sent| !sent) {
+            assert!(Instant::now() < deadline, "the client never noticed the server left");
+            let _ = client.read(&mut sink);
+        }
+        // It comes back on the same port: within a retry period the client is connected.
+        let listener = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+        listener.set_nonblocking(true).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            assert!(Instant::now() < deadline, "no new connection");
+            let _ = client.write(&heartbeat(1));
+            if listener.accept().is_ok() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
         }
     }
 
