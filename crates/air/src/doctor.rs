@@ -131,8 +131,7 @@ fn check_camera(
             }
             None => Err(anyhow::anyhow!("--camera sim needs a valid --mavlink address")),
         },
-        dir if Path::new(dir).is_dir() => Ok(Box::new(vision::capture::FolderSource::new(Path::new(dir)))),
-        other => Ok(Box::new(vision::capture::VideoCaptureSource::new(other))),
+        other => Ok(crate::real_camera(other)),
     };
     let result = source.and_then(|mut s| {
         s.open()?;

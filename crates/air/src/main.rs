@@ -85,6 +85,16 @@ fn sim_camera(
     anyhow::bail!("--camera sim needs the simulator: this is the flight build (built without the `sim` feature)")
 }
 
+/// A real camera source from `--camera`: a folder of images, or whatever OpenCV opens (a
+/// device, a video file, a GStreamer pipeline).
+fn real_camera(spec: &str) -> Box<dyn CameraSource> {
+    if Path::new(spec).is_dir() {
+        Box::new(vision::capture::FolderSource::new(Path::new(spec)))
+    } else {
+        Box::new(vision::capture::VideoCaptureSource::new(spec))
+    }
+}
+
 fn run(a: &cli::RunArgs) -> Result<()> {
     let config = load_config(Some(&a.config))?;
     let link: common::link::LinkAddress = a.mavlink.parse()?;
@@ -96,10 +106,7 @@ fn run(a: &cli::RunArgs) -> Result<()> {
             "--camera is required: a device (/dev/video0 or 0), a video file, a GStreamer pipeline, a folder, or `sim`"
         ),
         Some("sim") => sim_camera(a, &config, &intrinsics, &px4, &clock)?,
-        Some(dir) if Path::new(dir).is_dir() => {
-            (Box::new(vision::capture::FolderSource::new(Path::new(dir))) as Box<dyn CameraSource>, None)
-        }
-        Some(spec) => (Box::new(vision::capture::VideoCaptureSource::new(spec)) as Box<dyn CameraSource>, None),
+        Some(spec) => (real_camera(spec), None),
     };
     let depth = match (depth, &a.model) {
         (Some(d), None) => Some(d),

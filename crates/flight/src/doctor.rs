@@ -10,10 +10,11 @@ use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use groundlink::px4;
 use groundlink::transport::{self, Deframer};
 use mavlink::MavHeader;
 use mavlink::dialects::common::{
-    COMMAND_LONG_DATA, MavAutopilot, MavCmd, MavMessage, MavParamType, MavSeverity, PARAM_REQUEST_READ_DATA,
+    COMMAND_LONG_DATA, MavAutopilot, MavCmd, MavMessage, MavSeverity, PARAM_REQUEST_READ_DATA,
 };
 use serde::Serialize;
 
@@ -200,14 +201,7 @@ pub fn probe_px4(address: &LinkAddress, timeout: Duration) -> Result<Option<Px4F
                     f.firmware = Some(format!("{major}.{minor}.{patch}"));
                 }
                 (MavMessage::PARAM_VALUE(p), Some(f)) => {
-                    let bytes: &[u8] = p.param_id.as_ref();
-                    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
-                    let name = String::from_utf8_lossy(&bytes[..end]).into_owned();
-                    let value = match p.param_type {
-                        MavParamType::MAV_PARAM_TYPE_REAL32 => f64::from(p.param_value),
-                        _ => f64::from(i32::from_le_bytes(p.param_value.to_le_bytes())),
-                    };
-                    f.params.insert(name, value);
+                    f.params.insert(px4::param_name(&p.param_id), px4::param_number(p.param_value, p.param_type));
                 }
                 _ => {}
             }
@@ -258,15 +252,11 @@ fn request_version((system, component): (u8, u8)) -> MavMessage {
 }
 
 fn read_param((system, component): (u8, u8), name: &str) -> MavMessage {
-    let mut id = [0u8; 16];
-    for (b, c) in id.iter_mut().zip(name.bytes()) {
-        *b = c;
-    }
     MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
         param_index: -1,
         target_system: system,
         target_component: component,
-        param_id: mavlink::types::CharArray::new(id),
+        param_id: px4::param_id(name),
     })
 }
 

@@ -119,3 +119,43 @@ mod tests {
         assert_eq!(velocity_yaw_rate_mask().bits(), 1479);
     }
 }
+
+/// A parameter name as MAVLink's parameter messages carry it: 16 bytes, NUL-padded (no
+/// NUL when 16 long).
+pub fn param_id(name: &str) -> mavlink::types::CharArray<16> {
+    let mut bytes = [0u8; 16];
+    for (b, c) in bytes.iter_mut().zip(name.bytes()) {
+        *b = c;
+    }
+    mavlink::types::CharArray::new(bytes)
+}
+
+/// The name in a 16-byte parameter id field.
+pub fn param_name(id: &mavlink::types::CharArray<16>) -> String {
+    let bytes: &[u8] = id.as_ref();
+    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// A PARAM_VALUE's number as PX4 means it: integer types are encoded byte-wise in the
+/// float field (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), REAL32 is the float.
+pub fn param_number(value: f32, kind: mavlink::dialects::common::MavParamType) -> f64 {
+    match kind {
+        mavlink::dialects::common::MavParamType::MAV_PARAM_TYPE_REAL32 => f64::from(value),
+        _ => f64::from(i32::from_le_bytes(value.to_le_bytes())),
+    }
+}
+
+#[cfg(test)]
+mod param_tests {
+    use super::*;
+
+    #[test]
+    fn parameter_names_and_values_round_trip() {
+        assert_eq!(param_name(&param_id("COM_OF_LOSS_T")), "COM_OF_LOSS_T");
+        assert_eq!(param_name(&param_id("ABCDEFGHIJKLMNOP")), "ABCDEFGHIJKLMNOP");
+        let int = f32::from_le_bytes(101i32.to_le_bytes());
+        assert_eq!(param_number(int, mavlink::dialects::common::MavParamType::MAV_PARAM_TYPE_INT32), 101.0);
+        assert_eq!(param_number(0.5, mavlink::dialects::common::MavParamType::MAV_PARAM_TYPE_REAL32), 0.5);
+    }
+}

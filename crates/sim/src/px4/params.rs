@@ -284,21 +284,7 @@ pub fn autopilot_version() -> MavMessage {
     })
 }
 
-/// A parameter name as MAVLink carries it: 16 bytes, NUL-padded (no NUL when 16 long).
-pub fn name_field(name: &str) -> CharArray<16> {
-    let mut bytes = [0u8; 16];
-    for (b, c) in bytes.iter_mut().zip(name.bytes()) {
-        *b = c;
-    }
-    CharArray::new(bytes)
-}
-
-/// The name in a 16-byte parameter id field.
-pub fn name_of(id: &CharArray<16>) -> String {
-    let bytes: &[u8] = id.as_ref();
-    let end = bytes.iter().position(|&b| b == 0).unwrap_or(bytes.len());
-    String::from_utf8_lossy(&bytes[..end]).into_owned()
-}
+pub use groundlink::px4::{param_id as name_field, param_name as name_of};
 
 #[cfg(test)]
 mod tests {
@@ -341,10 +327,5 @@ mod tests {
         ] {
             assert!(p.apply(bad).unwrap_err().to_string().contains(want), "{bad}");
         }
-    }
-
-    #[test]
-    fn a_sixteen_character_name_round_trips_without_a_terminator() {
-        assert_eq!(name_of(&name_field("ABCDEFGHIJKLMNOP")), "ABCDEFGHIJKLMNOP");
     }
 }
