@@ -191,6 +191,66 @@ pub struct Arena {
     /// without the table, the defaults.
     #[serde(default)]
     pub estimator: EstimatorParams,
+    /// How the surfaces look (`[look]`); without the table, the lab's look.
+    #[serde(default)]
+    pub look: Look,
+}
+
+/// How the arena's surfaces look: one texture family for the floor, walls, gate frames and
+/// cylinders, so that a depth network has to read depth from different images (and one
+/// family can be kept out of its training to measure it on a look it never saw).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Look {
+    #[serde(default)]
+    pub family: TextureFamily,
+}
+
+/// The texture families the renderer draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TextureFamily {
+    /// A checker floor, fine-grained walls and cylinders, plain frames (the look every
+    /// flight had before the families).
+    #[default]
+    Lab,
+    /// A plank floor, plaster walls with broad stains, cylinders with horizontal bands.
+    Wood,
+    /// A small-tile floor, brick walls, frames and cylinders with coarse grain.
+    Brick,
+    /// Large multi-scale blotches on every surface, low contrast (held out of the depth
+    /// network's training).
+    Camo,
+}
+
+impl TextureFamily {
+    pub const ALL: [TextureFamily; 4] =
+        [TextureFamily::Lab, TextureFamily::Wood, TextureFamily::Brick, TextureFamily::Camo];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            TextureFamily::Lab => "lab",
+            TextureFamily::Wood => "wood",
+            TextureFamily::Brick => "brick",
+            TextureFamily::Camo => "camo",
+        }
+    }
+}
+
+impl std::fmt::Display for TextureFamily {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for TextureFamily {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        TextureFamily::ALL.into_iter().find(|f| f.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = TextureFamily::ALL.iter().map(|f| f.name()).collect();
+            format!("unknown texture family `{s}`: one of {}", names.join(", "))
+        })
+    }
 }
 
 /// The default arena as TOML (also shipped as `config/arena.default.toml`).
@@ -208,6 +268,7 @@ impl Arena {
             gates: vec![],
             obstacles: vec![],
             estimator: EstimatorParams::default(),
+            look: Look::default(),
         })
     }
 

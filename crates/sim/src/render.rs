@@ -19,7 +19,7 @@ use nalgebra::{Matrix3, Rotation3, Vector3};
 use common::camera::CameraIntrinsics;
 use common::frames::CameraMount;
 
-use crate::arena::{Arena, Cylinder, Gate};
+use crate::arena::{Arena, Cylinder, Gate, TextureFamily};
 use vision::detect::Window;
 use vision::image::{DepthImage, RgbImage};
 use vision::tags::TagPattern;

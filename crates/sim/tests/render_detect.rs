@@ -142,3 +142,46 @@ fn adaptive_sampling_matches_tracing_every_pixel() {
         }
     }
 }
+
+/// Every texture family draws a different picture of the same room (the surfaces change,
+/// the depth does not), and in each the real detector still finds gate 0's tag from 1.5
+/// and 3 m with its corners within a pixel: the families change how the room looks to a
+/// depth network, not what the mission can see.
+#[test]
+fn every_texture_family_keeps_the_tag_readable() {
+    use sim::arena::TextureFamily;
+    let cam = CameraIntrinsics::d435i_640x480();
+    let mut pictures = Vec::new();
+    for family in TextureFamily::ALL {
+        let mut arena = Arena::paper_default();
+        arena.look.family = family;
+        let renderer = Renderer::new(cam.clone(), &arena);
+        let truth = arena.gates[0].tag_corners_world();
+        for (k, distance) in [1.5, 3.0].into_iter().enumerate() {
+            let pose = pose_facing_tag(&arena, distance, 0.2, 0.1);
+            let fx = Effects { noise_sigma: 2.0, seed: 5 + k as u64, ..Effects::default() };
+            let (rgb, depth) = renderer.render(&pose, &fx);
+            let dets = detect(&rgb.to_gray(), rgb.width, rgb.height);
+            let d = dets
+                .iter()
+                .find(|d| d.id == arena.gates[0].tag.id as usize)
+                .unwrap_or_else(|| panic!("{family}: tag not found from {distance} m"));
+            for (c, t) in d.corners.iter().zip(truth.iter()) {
+                let (u, v) = cam.project(&pose.to_camera(t)).expect("in front");
+                let err = (c[0] - u).hypot(c[1] - v);
+                assert!(err < 1.0, "{family} at {distance} m: corner off by {err:.2} px");
+            }
+            if k == 0 {
+                pictures.push((family, rgb.data, depth.data));
+            }
+        }
+    }
+    for (a, b) in pictures.iter().zip(pictures.iter().skip(1)) {
+        let differ = a.1.iter().zip(&b.1).filter(|(x, y)| x.abs_diff(**y) > 20).count();
+        assert!(differ > a.1.len() / 10, "{} and {} look alike ({differ} values differ)", a.0, b.0);
+        // The same geometry (up to the renderer's interpolation inside blocks of pixels,
+        // which follows the texture's detail).
+        let near = a.2.iter().zip(&b.2).filter(|(x, y)| (*x - *y).abs() <= 0.02 * x.abs()).count();
+        assert!(near * 1000 >= a.2.len() * 995, "{} and {}: only {near} of {} depths agree", a.0, b.0, a.2.len());
+    }
+}

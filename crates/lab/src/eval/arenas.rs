@@ -70,6 +70,9 @@ pub struct Case {
     /// Placements tried before this one passed the checks (1: the first did).
     #[serde(default)]
     pub placements_tried: u32,
+    /// The arena's texture family.
+    #[serde(default)]
+    pub texture: sim::arena::TextureFamily,
 }
 
 /// One generated case: arena, mission, conditions, and the placements its layout rejected.
@@ -359,6 +362,19 @@ fn estimator(seed: u64, spec: &EstimatorSpec) -> EstimatorParams {
     }
 }
 
+/// The texture family of case `seed`, from a stream of its own (a spec with one family
+/// draws nothing, so that adding the families left every other draw as it was).
+fn family(seed: u64, families: &[sim::arena::TextureFamily]) -> sim::arena::TextureFamily {
+    match families {
+        [] => sim::arena::TextureFamily::default(),
+        [one] => *one,
+        many => {
+            let mut rng = SplitMix64::new(common::rng::Stream::Arena.seed(seed) ^ 0x7E87_u64);
+            many[(rng.next_u64() % many.len() as u64) as usize]
+        }
+    }
+}
+
 /// The case of seed `seed`: its layout, in the first flyable placement.
 pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
     let mut rng = SplitMix64::new(common::rng::Stream::Arena.seed(seed));
@@ -394,6 +410,7 @@ pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
             gust_sigma_m_s: draw(&mut rng, spec.gust_sigma_m_s),
             noise_sigma: draw(&mut rng, spec.noise_sigma),
             placements_tried: tried,
+            texture: family(seed, &spec.families),
         };
         let arena = Arena {
             room: room(&c, &cylinders),
@@ -402,6 +419,7 @@ pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
             gates: c.gates.clone(),
             obstacles: cylinders,
             estimator: estimator(seed, &spec.estimator),
+            look: sim::arena::Look { family: case.texture },
         };
         return Ok(Generated { case, mission: mission(&c), arena, rejected: why });
     }

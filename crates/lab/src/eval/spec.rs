@@ -55,6 +55,9 @@ pub struct Spec {
     /// What the autopilot's GPS-denied estimator gets wrong, drawn per arena (the rest of
     /// `sim::estimator::EstimatorParams` keeps its defaults).
     pub estimator: EstimatorSpec,
+    /// The texture families drawn from, one per arena, uniformly (`lab`, `wood`, `brick`,
+    /// `camo`; see `sim::arena::TextureFamily`).
+    pub families: Vec<sim::arena::TextureFamily>,
 }
 
 /// Ranges of the estimator's errors (see `sim::estimator`).
@@ -121,6 +124,7 @@ impl Default for Spec {
             noise_sigma: [1.5, 3.0],
             depth: vec![DepthTiming { rate_hz: 10.0, latency_s: 0.1 }, DepthTiming { rate_hz: 4.0, latency_s: 0.25 }],
             estimator: EstimatorSpec::default(),
+            families: vec![sim::arena::TextureFamily::Lab],
         }
     }
 }
@@ -190,6 +194,9 @@ impl Spec {
         }
         if self.depth.is_empty() || self.depth.iter().any(|d| !(d.rate_hz > 0.5 && d.rate_hz <= 30.0)) {
             return bad("depth", "must list { rate_hz in (0.5, 30], latency_s } pairs".into());
+        }
+        if self.families.is_empty() {
+            return bad("families", "must list at least one texture family (lab, wood, brick, camo)".into());
         }
         if self.depth.iter().any(|d| !(0.0..=1.0).contains(&d.latency_s)) {
             return bad("depth", "latency_s must be in [0, 1] s".into());

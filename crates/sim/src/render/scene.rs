@@ -13,6 +13,16 @@ pub(crate) enum Texture {
     Checker,
     /// Fine value noise at this scale (metres), for walls.
     Grain(f64),
+    /// Boards this wide (metres) along x on a floor, or along the height elsewhere, each a
+    /// little lighter or darker, with grain along the board.
+    Planks(f64),
+    /// Bricks (or tiles on a floor) of this width (metres; half as high) with dark mortar,
+    /// each row shifted by half a brick.
+    Bricks(f64),
+    /// Horizontal bands this tall (metres), alternating light and dark, with grain.
+    Bands(f64),
+    /// Large multi-scale blotches at this scale (metres).
+    Blotch(f64),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,6 +115,8 @@ pub struct Scene {
     pub(crate) noise: NoiseTable,
     /// Decals taken off their panels (an occluded tag), with the shape they belong to.
     pub(crate) hidden: Vec<(usize, Decal)>,
+    /// The room's and the gate frames' materials (the arena's texture family).
+    pub(crate) materials: Materials,
 }
 
 /// Value noise baked into a tileable table (64 lattice cells at 4 samples per cell),
@@ -162,6 +174,50 @@ pub(crate) const CEILING: Material = Material { colour: [0.8, 0.8, 0.8], texture
 pub(crate) const FRAME: Material = Material { colour: [0.15, 0.15, 0.17], texture: Texture::Plain };
 pub(crate) const PANEL: Material = Material { colour: [0.82, 0.82, 0.80], texture: Texture::Plain };
 
+/// The materials of one texture family (the tag's panel stays plain in every family: the
+/// tag's white border is printed on it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Materials {
+    pub(crate) floor: Material,
+    pub(crate) wall: Material,
+    pub(crate) ceiling: Material,
+    pub(crate) frame: Material,
+    /// A cylinder's texture (its colour is the arena's).
+    pub(crate) cylinder: Texture,
+}
+
+impl Materials {
+    pub(crate) fn of(family: TextureFamily) -> Materials {
+        let m = |colour, texture| Material { colour, texture };
+        match family {
+            TextureFamily::Lab => {
+                Materials { floor: FLOOR, wall: WALL, ceiling: CEILING, frame: FRAME, cylinder: Texture::Grain(0.03) }
+            }
+            TextureFamily::Wood => Materials {
+                floor: m([0.52, 0.36, 0.22], Texture::Planks(0.18)),
+                wall: m([0.78, 0.74, 0.66], Texture::Blotch(0.6)),
+                ceiling: CEILING,
+                frame: m([0.35, 0.22, 0.12], Texture::Planks(0.05)),
+                cylinder: Texture::Bands(0.12),
+            },
+            TextureFamily::Brick => Materials {
+                floor: m([0.45, 0.47, 0.50], Texture::Bricks(0.2)),
+                wall: m([0.62, 0.30, 0.22], Texture::Bricks(0.25)),
+                ceiling: m([0.7, 0.7, 0.68], Texture::Grain(0.2)),
+                frame: m([0.25, 0.27, 0.30], Texture::Grain(0.02)),
+                cylinder: Texture::Grain(0.01),
+            },
+            TextureFamily::Camo => Materials {
+                floor: m([0.42, 0.45, 0.36], Texture::Blotch(0.35)),
+                wall: m([0.55, 0.58, 0.48], Texture::Blotch(0.5)),
+                ceiling: m([0.6, 0.62, 0.55], Texture::Blotch(0.8)),
+                frame: m([0.3, 0.33, 0.26], Texture::Blotch(0.1)),
+                cylinder: Texture::Blotch(0.15),
+            },
+        }
+    }
+}
+
 impl Scene {
     /// Shows or hides the tag `id` (its panel stays, blank); an unknown id changes nothing.
     pub(crate) fn show_tag(&mut self, id: u32, shown: bool) {
@@ -186,9 +242,10 @@ impl Scene {
 
     pub fn new(arena: &Arena) -> Scene {
         let r = &arena.room;
+        let materials = Materials::of(arena.look.family);
         let mut shapes = Vec::new();
         for g in &arena.gates {
-            shapes.extend(gate_boxes(g).into_iter().map(Shape::Box));
+            shapes.extend(gate_boxes(g, materials.frame).into_iter().map(Shape::Box));
         }
         for c in &arena.obstacles {
             let Cylinder { position_m, radius_m, height_m, colour } = c;
@@ -197,7 +254,7 @@ impl Scene {
                 y: position_m[1],
                 radius: *radius_m,
                 height: *height_m,
-                material: Material { colour: *colour, texture: Texture::Grain(0.03) },
+                material: Material { colour: *colour, texture: materials.cylinder },
             });
         }
         let l = Vector3::from(arena.light.direction);
@@ -211,6 +268,7 @@ impl Scene {
             brightness: arena.light.brightness,
             noise: NoiseTable::new(),
             hidden: Vec::new(),
+            materials,
         }
     }
 
@@ -220,14 +278,16 @@ impl Scene {
         let material = match self.shapes.get(hit.shape as usize) {
             Some(Shape::Box(b)) => &b.material,
             Some(Shape::Cylinder { material, .. }) => material,
-            None if hit.surface & ROOM_FACE_BITS == FLOOR_SURFACE => &FLOOR,
-            None if hit.surface & ROOM_FACE_BITS == ROOM_SURFACE | (2 * 2) => &CEILING,
-            None => &WALL,
+            None if hit.surface & ROOM_FACE_BITS == FLOOR_SURFACE => &self.materials.floor,
+            None if hit.surface & ROOM_FACE_BITS == ROOM_SURFACE | (2 * 2) => &self.materials.ceiling,
+            None => &self.materials.wall,
         };
         match material.texture {
             Texture::Plain => f64::INFINITY,
             Texture::Checker => FLOOR_NOISE_M,
-            Texture::Grain(scale) => scale,
+            Texture::Grain(scale) | Texture::Blotch(scale) => scale,
+            // The mortar's and the seams' width.
+            Texture::Planks(w) | Texture::Bricks(w) | Texture::Bands(w) => w * 0.08,
         }
     }
 
@@ -244,16 +304,45 @@ impl Scene {
                 self.checker(p.x, p.y) * (0.92 + 0.08 * self.noise.at(p.x / FLOOR_NOISE_M, p.y / FLOOR_NOISE_M))
             }
             Texture::Grain(scale) => {
-                // Choose the two coordinates that vary on this surface.
-                let (a, b) = if normal.x.abs() > 0.5 {
-                    (p.y, p.z)
-                } else if normal.y.abs() > 0.5 {
-                    (p.x, p.z)
-                } else {
-                    (p.x, p.y)
-                };
+                let (a, b) = surface_coordinates(p, normal);
                 0.8 + 0.2 * self.noise.at(a / scale, b / scale)
                     + 0.08 * self.noise.at(a / (scale * 7.0), b / (scale * 7.0))
+            }
+            Texture::Planks(w) => {
+                // Across the boards: y on the floor, the height elsewhere.
+                let (a, b) = surface_coordinates(p, normal);
+                let (along, across) = if normal.z.abs() > 0.5 { (a, b) } else { (a, p.z) };
+                let board = floor_i64(across / w);
+                let seam = (across / w - board as f64) < 0.06;
+                let tone = 0.78 + 0.3 * hash01(board as u64, 17);
+                let grain = 0.9 + 0.1 * self.noise.at(along / (w * 2.0), across / (w * 0.15));
+                if seam { 0.45 } else { tone * grain }
+            }
+            Texture::Bricks(w) => {
+                let (a, b) = surface_coordinates(p, normal);
+                let b = if normal.z.abs() > 0.5 { b } else { p.z };
+                let h = w / 2.0;
+                let row = floor_i64(b / h);
+                let shifted = a / w + if row & 1 == 1 { 0.5 } else { 0.0 };
+                let col = floor_i64(shifted);
+                let (fu, fv) = (shifted - col as f64, b / h - row as f64);
+                let mortar = fu < 0.05 || fv < 0.1;
+                let tone = 0.8 + 0.3 * hash01(col as u64, row as u64);
+                if mortar { 1.35 } else { tone * (0.92 + 0.08 * self.noise.at(a / 0.02, b / 0.02)) }
+            }
+            Texture::Bands(h) => {
+                let (a, b) = surface_coordinates(p, normal);
+                let band = floor_i64(p.z / h);
+                let tone = if band & 1 == 0 { 1.1 } else { 0.6 };
+                tone * (0.9 + 0.1 * self.noise.at(a / 0.03, b / 0.03))
+            }
+            Texture::Blotch(scale) => {
+                let (a, b) = surface_coordinates(p, normal);
+                let n = 0.6 * self.noise.at(a / scale, b / scale)
+                    + 0.3 * self.noise.at(a / (scale * 0.3) + 11.0, b / (scale * 0.3) + 5.0)
+                    + 0.1 * self.noise.at(a / (scale * 0.07), b / (scale * 0.07));
+                // Three tones, softly stepped.
+                0.55 + 0.6 * smoothstep(0.35, 0.65, n)
             }
         };
         let diffuse = normal.dot(&self.light_dir).max(0.0);
@@ -283,9 +372,9 @@ impl Scene {
         let mut normal = Vector3::zeros();
         normal[axis] = -sign;
         let material = match (axis, sign > 0.0) {
-            (2, true) => &FLOOR,
-            (2, false) => &CEILING,
-            _ => &WALL,
+            (2, true) => &self.materials.floor,
+            (2, false) => &self.materials.ceiling,
+            _ => &self.materials.wall,
         };
         let mut surface = ROOM_SURFACE | (axis as u64 * 2 + u64::from(sign > 0.0));
         if material.texture == Texture::Checker {
@@ -377,7 +466,35 @@ impl Scene {
     }
 }
 
-pub(crate) fn gate_boxes(g: &Gate) -> Vec<YawBox> {
+/// The two coordinates that vary along a surface with this normal (the box faces, the
+/// room and the cylinders' sides, which are near enough to one of the axes for a texture).
+fn surface_coordinates(p: &Vector3<f64>, normal: &Vector3<f64>) -> (f64, f64) {
+    if normal.x.abs() > 0.5 {
+        (p.y, p.z)
+    } else if normal.y.abs() > 0.5 {
+        (p.x, p.z)
+    } else if normal.z.abs() > 0.5 {
+        (p.x, p.y)
+    } else {
+        // A cylinder's side between the axes: around it, and up.
+        (p.x + p.y, p.z)
+    }
+}
+
+/// A value in [0, 1] from two integers (a tile's or a board's own tone).
+fn hash01(a: u64, b: u64) -> f64 {
+    let mut z = a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    z = (z ^ (z >> 29)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z ^= z >> 32;
+    (z & 0xFFFF) as f64 / 65535.0
+}
+
+fn smoothstep(lo: f64, hi: f64, x: f64) -> f64 {
+    let t = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+pub(crate) fn gate_boxes(g: &Gate, frame: Material) -> Vec<YawBox> {
     let (cos, sin) = (g.yaw_rad.cos(), g.yaw_rad.sin());
     let panel_top = g.opening_bottom_m - g.frame_thickness_m;
     let decal = TagPattern::tag36h11(g.tag.id).map(|pattern| Decal {
@@ -393,7 +510,7 @@ pub(crate) fn gate_boxes(g: &Gate) -> Vec<YawBox> {
         .enumerate()
         .map(|(k, (centre, half))| {
             // The last part is the panel, which carries the tag.
-            let (material, decal) = if k == 4 { (PANEL, decal.take().flatten()) } else { (FRAME, None) };
+            let (material, decal) = if k == 4 { (PANEL, decal.take().flatten()) } else { (frame, None) };
             YawBox { centre, cos, sin, half, material, decal }
         })
         .collect()
