@@ -30,6 +30,11 @@ pub enum Command {
     /// wanted distance, for a given model: from images of an obstacle at known distances
     /// (captures from the drone's camera, or rendered), print the config line.
     DepthThreshold(DepthThresholdArgs),
+    /// Render a depth network's training or test set from the evaluation's seeded arenas:
+    /// RGB at the network's input size and true depth, along the course as it is flown
+    /// (NumPy files, see docs/depth-network.md).
+    #[cfg(feature = "sim")]
+    DepthDataset(DepthDatasetArgs),
     /// Write a new 32-byte MAVLink signing key for the ground link (mode 0600).
     Keygen(KeygenArgs),
     /// Closed-loop IBVS on an ideal camera that moves exactly as commanded: prints the
@@ -142,6 +147,8 @@ pub struct EvalRunArgs {
     /// of rates by fault kind and onset.
     #[arg(long, value_name = "FILE")]
     pub fault_matrix: Option<PathBuf>,
+    #[command(flatten)]
+    pub depth: DepthModelArgs,
 }
 
 #[cfg(feature = "sim")]
@@ -294,6 +301,62 @@ pub struct DepthThresholdArgs {
     pub providers: Vec<vision::depth::Provider>,
 }
 
+#[cfg(feature = "sim")]
+#[derive(Debug, Args)]
+pub struct DepthDatasetArgs {
+    /// Output folder (rgb.npy, depth.npy, samples.csv, recipe.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Number of samples.
+    #[arg(long, default_value_t = 4000)]
+    pub count: usize,
+    /// First arena seed (the evaluation's generator; arena k has seed SEED + k).
+    #[arg(long, default_value_t = 50_000)]
+    pub seed: u64,
+    /// Samples per arena.
+    #[arg(long, default_value_t = 20)]
+    pub per_arena: usize,
+    /// Texture families, one per arena in turn (lab, wood, brick, camo).
+    #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "lab,wood,brick")]
+    pub families: Vec<sim::arena::TextureFamily>,
+    /// The network's input size, pixels (square; the depth is written at half of it).
+    #[arg(long, default_value_t = 256)]
+    pub size: usize,
+    /// Mission file whose camera (intrinsics, tilt) renders the views (default: built-in).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// A depth network to fly the simulator on (`air sim`, `air eval run`).
+#[cfg(feature = "sim")]
+#[derive(Debug, Clone, Args)]
+pub struct DepthModelArgs {
+    /// Fly on this depth network (ONNX, MiDaS's conventions) on the rendered RGB frames,
+    /// through ONNX Runtime as `air run` does, instead of the simulator's MiDaS-like source
+    /// (an oracle made from the exact depth buffer). E.g. models/depth/tiny-depth.onnx.
+    #[arg(long, value_name = "FILE")]
+    pub depth_model: Option<PathBuf>,
+    /// ONNX Runtime threads for the network (per flight).
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "depth_model")]
+    pub depth_threads: usize,
+    /// The mask's raw threshold for this network, as `air depth-threshold` prints it
+    /// (overrides the mission's `[avoidance.mask] threshold`; the model card gives it for
+    /// the committed network).
+    #[arg(long, value_name = "RAW")]
+    pub tau: Option<f32>,
+}
+
+#[cfg(feature = "sim")]
+impl DepthModelArgs {
+    pub fn config(&self) -> Option<vision::depth::DepthConfig> {
+        self.depth_model.as_ref().map(|model| vision::depth::DepthConfig {
+            model: model.clone(),
+            threads: self.depth_threads,
+            ..vision::depth::DepthConfig::default()
+        })
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct DoctorArgs {
     /// Mission file (TOML), as `air run --config`.
@@ -397,6 +460,8 @@ pub struct SimArgs {
     /// any --fault).
     #[arg(long, value_name = "FILE")]
     pub faults: Option<PathBuf>,
+    #[command(flatten)]
+    pub depth: DepthModelArgs,
     #[command(flatten)]
     pub ground: GroundArgs,
     #[command(flatten)]

@@ -176,6 +176,8 @@ fn sim(a: &cli::SimArgs) -> Result<()> {
         ground: a.ground.settings(),
         record: a.record.options(&run_dir)?,
         record_frames: a.record.record_frames,
+        depth_model: a.depth.config(),
+        tau: a.depth.tau,
     };
     let headless = a.headless;
     let progress = |line: &str| {
@@ -281,6 +283,8 @@ fn eval(cmd: &cli::EvalCommand) -> Result<()> {
                 runs: a.runs.clone(),
                 every_frame: a.every_frame,
                 fault_matrix: a.fault_matrix.clone(),
+                depth_model: a.depth.config(),
+                tau: a.depth.tau,
             };
             let started = std::time::Instant::now();
             let (flown, ok) = lab::commands::eval_run(&command)?;
@@ -321,6 +325,34 @@ fn detect(a: &cli::DetectArgs) -> Result<ExitCode> {
     Ok(if errors.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
+/// `air depth-dataset`.
+#[cfg(feature = "sim")]
+fn depth_dataset(a: &cli::DepthDatasetArgs) -> Result<()> {
+    let config = flight::setup::load_config(a.config.as_deref())?;
+    let intrinsics =
+        flight::setup::intrinsics_of(&config, a.config.as_deref().unwrap_or(std::path::Path::new("(built-in)")))?;
+    let cmd = lab::dataset::DatasetCommand {
+        out: a.out.clone(),
+        count: a.count,
+        seed: a.seed,
+        per_arena: a.per_arena,
+        families: a.families.clone(),
+        size: a.size,
+        intrinsics,
+        mount: config.camera.mount(),
+    };
+    let summary = lab::dataset::render_dataset(&cmd, |line| eprintln!("{line}"))?;
+    let families: Vec<String> = summary.by_family.iter().map(|(f, n)| format!("{f} {n}")).collect();
+    println!(
+        "wrote {} samples from {} arenas ({}) to {}",
+        summary.samples,
+        summary.arenas,
+        families.join(", "),
+        a.out.display()
+    );
+    Ok(())
+}
+
 fn keygen(a: &cli::KeygenArgs) -> Result<()> {
     let out = a.out.clone().unwrap_or_else(groundlink::key::default_key_path);
     groundlink::key::write_key(&out, a.force)?;
@@ -338,6 +370,8 @@ fn main() -> ExitCode {
         Command::Detect(a) => detect(&a),
         Command::Depth(a) => ok(flight::commands::depth(&a.options()).map(|text| print!("{text}"))),
         Command::DepthThreshold(a) => ok(threshold::depth_threshold(&a).map(|text| print!("{text}"))),
+        #[cfg(feature = "sim")]
+        Command::DepthDataset(a) => ok(depth_dataset(&a)),
         Command::Keygen(a) => ok(keygen(&a)),
         Command::IbvsDemo(a) => ok(flight::demo::run(&a.options()).map(|text| print!("{text}"))),
         #[cfg(feature = "sim")]

@@ -74,6 +74,18 @@ pub struct Summary {
     pub mode: String,
     pub seed: u64,
     pub run_dir: Option<String>,
+    /// What made the depth maps (a network and its file, or the simulator's source).
+    #[serde(default)]
+    pub depth_source: String,
+    /// The depth network's inference time per map, median, ms (lockstep with a network).
+    #[serde(default)]
+    pub depth_inference_ms_p50: Option<f64>,
+    /// Avoidance manoeuvres begun, and those begun with no cylinder near ahead by the
+    /// simulator's truth (lockstep only).
+    #[serde(default)]
+    pub avoidance_manoeuvres: Option<u64>,
+    #[serde(default)]
+    pub false_manoeuvres: Option<u64>,
 }
 
 /// What the loop measured besides the supervisor's record.
@@ -127,6 +139,10 @@ impl Summary {
             mode: f.mode.to_string(),
             seed: f.seed,
             run_dir: f.run_dir.clone(),
+            depth_source: String::new(),
+            depth_inference_ms_p50: None,
+            avoidance_manoeuvres: None,
+            false_manoeuvres: None,
         }
     }
 
@@ -136,6 +152,11 @@ impl Summary {
             String::new()
         } else {
             format!("\nfailsafes: {}", self.failsafes.join(", "))
+        };
+        let depth = match (self.depth_source.as_str(), self.depth_inference_ms_p50) {
+            ("", _) => String::new(),
+            (source, Some(ms)) => format!(" from {source}, inference p50 {ms:.1} ms"),
+            (source, None) => format!(" from {source}"),
         };
         let gates = if self.judged_by == "truth" {
             format!(
@@ -149,7 +170,7 @@ impl Summary {
             )
         };
         format!(
-            "outcome: {} ({})\n{gates}\ncollisions: {}\nminimum obstacle clearance: {clearance}\nflight time: {:.1} s\nframe-to-setpoint latency: p50 {:.1} ms, p99 {:.1} ms\ndepth rate: {:.1} Hz{failsafes}\n{} frames, {:.1} s simulated in {:.1} s wall ({:.2}x real time, {})\nflown by: {}",
+            "outcome: {} ({})\n{gates}\ncollisions: {}\nminimum obstacle clearance: {clearance}\nflight time: {:.1} s\nframe-to-setpoint latency: p50 {:.1} ms, p99 {:.1} ms\ndepth rate: {:.1} Hz{depth}{failsafes}\n{} frames, {:.1} s simulated in {:.1} s wall ({:.2}x real time, {})\nflown by: {}",
             self.outcome,
             self.detail,
             self.collisions.len(),

@@ -7,7 +7,10 @@
 //! - depth inference on 2 threads with MiDaS v2.1 small's published layers (random
 //!   weights, built by tests/py/make_models.py --midas-small: 16.6 M parameters in the
 //!   graph, 4.6 G multiply-accumulates at 256x256): bare ONNX Runtime beside `air`'s
-//!   depth path, in one run.
+//!   depth path, in one run;
+//! - the project's own depth network (models/depth/tiny-depth.onnx) and its INT8 copy, on
+//!   one and two threads, bare ONNX Runtime beside `air`'s depth path, in one run
+//!   (`cargo bench -p lab --bench perception -- tiny_depth`).
 
 #![allow(unsafe_code)] // the bare C detector is called through apriltag-sys
 
@@ -152,27 +155,12 @@ fn midas_small_model() -> PathBuf {
 fn inference(c: &mut Criterion) {
     let model = midas_small_model();
     let config = DepthConfig { model: model.clone(), threads: 2, ..DepthConfig::default() };
-    let env = vision::onnx::environment(&config.library).expect("ONNX Runtime: run scripts/setup.sh");
-    let builder = ort::session::Session::builder(env).expect("session builder");
-    let mut bare = builder
-        .with_intra_threads(2)
-        .map_err(|e| e.to_string())
-        .expect("threads")
-        .commit_from_file(&model)
-        .expect("bare session");
+    let mut bare = bare_session(&config);
     let mut net = DepthNet::load(&config).expect("model loads");
     let f = frame();
     let input = preprocess(&f.data, f.width, f.height, 256, 256);
     let tensor = ort::value::Tensor::from_array(([1usize, 3, 256, 256], input)).expect("tensor");
-    let camera = vision::camera::Frame {
-        sequence: 0,
-        time_s: 0.0,
-        width: f.width,
-        height: f.height,
-        rgb: f.data.clone(),
-        luma: None,
-        depth_m: None,
-    };
+    let camera = camera_frame(&f);
     let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
     let mut g = c.benchmark_group("depth_midas_v21_small_256");
     g.sample_size(20);
@@ -191,5 +179,61 @@ fn inference(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, detection, depth_processing, inference);
+/// A plain ONNX Runtime session on the model, with the config's threads and nothing else.
+fn bare_session(config: &DepthConfig) -> ort::session::Session {
+    let env = vision::onnx::environment(&config.library).expect("ONNX Runtime: run scripts/setup.sh");
+    ort::session::Session::builder(env)
+        .expect("session builder")
+        .with_intra_threads(config.threads)
+        .map_err(|e| e.to_string())
+        .expect("threads")
+        .commit_from_file(&config.model)
+        .expect("bare session")
+}
+
+/// The camera frame `air`'s depth path is given.
+fn camera_frame(f: &vision::image::RgbImage) -> vision::camera::Frame {
+    vision::camera::Frame {
+        sequence: 0,
+        time_s: 0.0,
+        width: f.width,
+        height: f.height,
+        rgb: f.data.clone(),
+        luma: None,
+        depth_m: None,
+    }
+}
+
+/// The committed network (float and INT8) on 1 and 2 threads: bare ONNX Runtime on a
+/// pre-processed tensor beside `air`'s path from a 640x480 frame (pre-processing,
+/// inference, the map copied out), as [`inference`] measures MiDaS small's layers.
+fn tiny_depth(c: &mut Criterion) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let f = frame();
+    let camera = camera_frame(&f);
+    let input = preprocess(&f.data, f.width, f.height, 256, 256);
+    let mut g = c.benchmark_group("tiny_depth");
+    g.sample_size(30);
+    for (name, file) in [("float", "tiny-depth.onnx"), ("int8", "tiny-depth-int8.onnx")] {
+        let model = root.join("models/depth").join(file);
+        for threads in [1, 2] {
+            let config = DepthConfig { model: model.clone(), threads, ..DepthConfig::default() };
+            let mut bare = bare_session(&config);
+            let tensor = ort::value::Tensor::from_array(([1usize, 3, 256, 256], input.clone())).expect("tensor");
+            g.bench_function(format!("{name}_bare_onnxruntime_{threads}_threads"), |b| {
+                b.iter(|| {
+                    let out = bare.run(ort::inputs!["image" => tensor.view()]).expect("runs");
+                    black_box(out.len())
+                })
+            });
+            let mut net = DepthNet::load(&config).expect("model loads");
+            g.bench_function(format!("{name}_air_depth_path_{threads}_threads"), |b| {
+                b.iter(|| flight::depth::DepthEngine::infer(&mut net, black_box(&camera)).expect("runs"))
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, detection, depth_processing, inference, tiny_depth);
 criterion_main!(benches);

@@ -96,6 +96,17 @@ pub fn threshold_views(
         .collect()
 }
 
+/// A depth network through ONNX Runtime, as `air run` loads it.
+#[cfg(feature = "onnx")]
+fn network(model: &vision::depth::DepthConfig) -> Result<Box<dyn DepthEngine>> {
+    Ok(Box::new(vision::onnx::DepthNet::load(model)?))
+}
+
+#[cfg(not(feature = "onnx"))]
+fn network(model: &vision::depth::DepthConfig) -> Result<Box<dyn DepthEngine>> {
+    anyhow::bail!("--depth-model {}: this build has no ONNX Runtime", model.model.display())
+}
+
 fn midas(seed: u64) -> Box<dyn DepthEngine> {
     Box::new(MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(seed)))
 }
@@ -153,6 +164,10 @@ pub struct SimCommand {
     pub record: Option<RecordOptions>,
     /// Write the replay tape.
     pub record_frames: bool,
+    /// Fly on this depth network instead of the simulator's MiDaS-like source.
+    pub depth_model: Option<vision::depth::DepthConfig>,
+    /// The mask's raw threshold for it (`air depth-threshold`); `None`: the mission's.
+    pub tau: Option<f32>,
 }
 
 impl SimCommand {
@@ -182,7 +197,10 @@ impl SimCommand {
 /// operator's lines, `interrupt` is Ctrl-C (real time: land, then stop).
 pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str)) -> Result<Summary> {
     c.check()?;
-    let config = flight::setup::load_config(c.config.as_deref())?;
+    let mut config = flight::setup::load_config(c.config.as_deref())?;
+    if let Some(tau) = c.tau {
+        config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
+    }
     let arena = load_arena(c.arena.as_deref())?;
     if c.lockstep {
         let mut opts = SimOptions::new(arena, config, c.seed);
@@ -193,6 +211,7 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
         opts.faults = c.fault_plan()?;
         opts.record = c.record.clone();
         opts.record_frames = c.record_frames;
+        opts.depth_model = c.depth_model.clone();
         return run_lockstep(&opts, progress);
     }
     // Real time: the simulated PX4 on loopback, the whole stack against it over UDP.
@@ -210,9 +229,13 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
     let feed = Box::new(move || truth.pose());
     let mut source = SimCameraSource::new(camera, feed, Arc::clone(&clock), config.runtime.camera_rate_hz);
     source.faults = faults.clone();
-    let depth: Box<dyn DepthEngine> = match &faults {
-        Some(f) => Box::new(FaultyDepth { inner: midas(c.seed), faults: Arc::clone(f) }),
+    let maps = match &c.depth_model {
+        Some(model) => network(model)?,
         None => midas(c.seed),
+    };
+    let depth: Box<dyn DepthEngine> = match &faults {
+        Some(f) => Box::new(FaultyDepth { inner: maps, faults: Arc::clone(f) }),
+        None => maps,
     };
     let mut ground = GroundOptions::open(&c.ground, true, !c.wait_for_gcs)?;
     if let (Some(g), Some(f)) = (ground.as_mut(), &faults) {
@@ -299,6 +322,10 @@ pub struct EvalRunCommand {
     pub every_frame: bool,
     /// Fly every arena once per fault of this TOML list.
     pub fault_matrix: Option<PathBuf>,
+    /// Fly on this depth network instead of the simulator's source.
+    pub depth_model: Option<vision::depth::DepthConfig>,
+    /// The mask's raw threshold for it; `None`: each mission's.
+    pub tau: Option<f32>,
 }
 
 /// `air eval run`: flies one shard; returns the flights flown and how many completed.
@@ -319,6 +346,8 @@ pub fn eval_run(c: &EvalRunCommand) -> Result<(usize, usize)> {
             None => vec![None],
             Some(file) => read_fault_list(file)?.faults.into_iter().map(Some).collect(),
         },
+        depth_model: c.depth_model.clone(),
+        tau: c.tau,
     };
     run_batch(&batch)
 }

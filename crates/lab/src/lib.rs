@@ -8,9 +8,11 @@
 //! | [`eval`] | `air eval`: seeded arenas, sharded batch flights, the report |
 //! | [`report`] | `air report`: a run's figures (trajectory, velocity, IBVS error, avoidance) |
 //! | [`replay`] | `air replay`: a replay tape fed back through the flight crate's control step |
+//! | [`dataset`] | `air depth-dataset`: rendered images and true depth for a depth network |
 //! | [`commands`] | the commands above wired from plain option structs (the binary parses the flags) |
 
 pub mod commands;
+pub mod dataset;
 pub mod eval;
 pub mod replay;
 pub mod report;

@@ -129,6 +129,22 @@ pub struct ResultLine {
     /// The cases folder it was flown from (where `generation.toml` says how it was drawn).
     #[serde(default)]
     pub cases_dir: String,
+    /// What made the depth maps: `oracle` (the simulator's MiDaS-like source) or the
+    /// network's file name; empty in lines written before networks flew.
+    #[serde(default)]
+    pub depth: String,
+    /// The arena's texture family.
+    #[serde(default)]
+    pub texture: String,
+    /// Avoidance manoeuvres begun, and those begun with no cylinder within 2 m ahead
+    /// (simulator's truth).
+    #[serde(default)]
+    pub avoidance_manoeuvres: u64,
+    #[serde(default)]
+    pub false_manoeuvres: u64,
+    /// The network's inference time per map, median, ms (none for the oracle).
+    #[serde(default)]
+    pub depth_inference_ms_p50: Option<f64>,
 }
 
 impl ResultLine {
@@ -233,6 +249,10 @@ pub struct FlyOptions<'a> {
     pub estimator: bool,
     /// A fault to inject.
     pub fault: Option<&'a Fault>,
+    /// Fly on this depth network instead of the simulator's source.
+    pub depth_model: Option<&'a vision::depth::DepthConfig>,
+    /// The mask's raw threshold for it (`air depth-threshold`); `None`: the mission's.
+    pub tau: Option<f32>,
 }
 
 /// Flies one case; `out_dir` gets its run folder.
@@ -245,9 +265,17 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     let (arena_text, arena_path) = read("arena.toml")?;
     let arena = Arena::from_toml_str(&arena_text, &arena_path.display().to_string())?;
     let (mission_text, mission_path) = read("mission.toml")?;
-    let config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
+    let mut config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
+    if let Some(tau) = how.tau {
+        config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
+    }
     let variant = if avoidance { "avoidance" } else { "ibvs-only" };
-    let state = if how.estimator { "" } else { "-true-state" };
+    let state = match (how.estimator, how.depth_model) {
+        (true, None) => "",
+        (false, None) => "-true-state",
+        (true, Some(_)) => "-net",
+        (false, Some(_)) => "-true-state-net",
+    };
     let fault = how.fault.map(|f| f.to_string()).unwrap_or_default();
     let slug: String = fault.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' { c } else { '-' }).collect();
     let run_dir = out_dir.join(if slug.is_empty() {
@@ -269,6 +297,8 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     opts.lazy_frames = !how.every_frame;
     opts.replace_run_dir = true;
     opts.faults = FaultPlan { faults: how.fault.into_iter().copied().collect() };
+    opts.depth_model = how.depth_model.cloned();
+    let texture = opts.arena.look.family.to_string();
     let s = run_lockstep(&opts, |_| {})?;
     let events = std::fs::read_to_string(run_dir.join("events.log")).unwrap_or_default();
     Ok(ResultLine {
@@ -299,7 +329,20 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         fault,
         build: s.build,
         cases_dir: case_dir.parent().map(|p| p.display().to_string()).unwrap_or_default(),
+        depth: depth_name(how.depth_model),
+        texture,
+        avoidance_manoeuvres: s.avoidance_manoeuvres.unwrap_or(0),
+        false_manoeuvres: s.false_manoeuvres.unwrap_or(0),
+        depth_inference_ms_p50: s.depth_inference_ms_p50,
     })
+}
+
+/// A results line's `depth`: `oracle`, or the network's file name.
+pub fn depth_name(model: Option<&vision::depth::DepthConfig>) -> String {
+    match model {
+        None => "oracle".into(),
+        Some(m) => m.model.file_name().map_or_else(|| m.model.display().to_string(), |n| n.to_string_lossy().into()),
+    }
 }
 
 /// How a shard is flown.
@@ -320,15 +363,19 @@ pub struct Batch {
     /// Each case is flown once per entry: `None` without a fault (the default, `[None]`),
     /// or with that fault (the fault matrix).
     pub scenarios: Vec<Option<Fault>>,
+    /// Fly on this depth network instead of the simulator's source.
+    pub depth_model: Option<vision::depth::DepthConfig>,
+    /// The mask's raw threshold for it; `None`: each mission's.
+    pub tau: Option<f32>,
 }
 
-/// The (arena, variant, estimator, fault) flights already in a results file, so a rerun
+/// The (arena, variant, estimator, fault, depth) flights already in a results file, so a rerun
 /// resumes.
-fn done_in(out: &Path) -> Vec<(String, String, bool, String)> {
+fn done_in(out: &Path) -> Vec<(String, String, bool, String, String)> {
     let text = std::fs::read_to_string(out).unwrap_or_default();
     text.lines()
         .filter_map(|l| serde_json::from_str::<ResultLine>(l).ok())
-        .map(|r| (r.arena, r.variant, r.estimator, r.fault))
+        .map(|r| (r.arena, r.variant, r.estimator, r.fault, if r.depth.is_empty() { "oracle".into() } else { r.depth }))
         .collect()
 }
 
@@ -338,7 +385,8 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let variant = if b.avoidance { "avoidance" } else { "ibvs-only" };
     let done = done_in(&b.out);
     let key = |c: &Case, f: &Option<Fault>| {
-        (c.name.clone(), variant.to_string(), b.estimator, f.map(|f| f.to_string()).unwrap_or_default())
+        let fault = f.map(|f| f.to_string()).unwrap_or_default();
+        (c.name.clone(), variant.to_string(), b.estimator, fault, depth_name(b.depth_model.as_ref()))
     };
     let mine: Vec<(&(PathBuf, Case), Option<Fault>)> = all
         .iter()
@@ -375,6 +423,8 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                         every_frame: b.every_frame,
                         estimator: b.estimator,
                         fault: fault.as_ref(),
+                        depth_model: b.depth_model.as_ref(),
+                        tau: b.tau,
                     };
                     match fly(dir, case, how, &b.runs_dir) {
                         Ok(line) => {

@@ -87,6 +87,8 @@ pub(super) struct DrawPlan {
     pub(super) width: usize,
     pub(super) height: usize,
     pub(super) depth_every: u64,
+    /// The depth frames are read by a network, whole (not only their depth buffer).
+    pub(super) depth_reads_rgb: bool,
 }
 
 impl DrawPlan {
@@ -98,6 +100,7 @@ impl DrawPlan {
         let nothing = Window { u0: 0, v0: 0, u1: 0, v1: 0 };
         match (win, k.is_multiple_of(self.depth_every)) {
             _ if !self.lazy => Draw::Whole,
+            (_, true) if self.depth_reads_rgb => Draw::Whole,
             (Some(w), _) if w.is_whole(width, height) => Draw::Whole,
             (Some(w), true) => Draw::Depth(w),
             (Some(w), false) => Draw::Window(w),

@@ -85,6 +85,11 @@ pub struct SimOptions {
     pub record: Option<RecordOptions>,
     /// Write the replay tape for `air replay` (`--record-frames`; needs `run_dir`).
     pub record_frames: bool,
+    /// Fly on this depth network (ONNX, through the same ort path as `air run`) on the
+    /// rendered RGB frames, instead of the simulator's MiDaS-like source. Its maps arrive
+    /// at `depth_rate_hz` after `depth_latency_s`, as the source's do; the inference time
+    /// measured is in the summary, to check that the network keeps that rate.
+    pub depth_model: Option<vision::depth::DepthConfig>,
 }
 
 impl SimOptions {
@@ -110,6 +115,7 @@ impl SimOptions {
             replace_run_dir: false,
             record: None,
             record_frames: false,
+            depth_model: None,
         }
     }
 }
@@ -131,6 +137,15 @@ struct World {
     ls: Lockstep,
     link: Px4Link,
     midas: MidasLike,
+    /// The depth network flown on instead of `midas`, if any.
+    net: Option<Box<dyn flight::depth::DepthEngine>>,
+    /// Its inference time per map, ms.
+    inference_ms: Vec<f64>,
+    /// Avoidance manoeuvres begun, and those begun with no cylinder near ahead by the
+    /// simulator's truth (see [`false_manoeuvre`]).
+    manoeuvres: u64,
+    false_manoeuvres: u64,
+    was_locked: bool,
     obstacles: ObstacleDetector,
     outbox: VecDeque<Queued>,
     pending_depth: Vec<PendingDepth>,
@@ -200,9 +215,9 @@ impl World {
 }
 
 impl World {
-    fn new(opts: &SimOptions) -> World {
+    fn new(opts: &SimOptions) -> Result<World> {
         let cfg = &opts.config;
-        World {
+        Ok(World {
             ls: Lockstep::new(
                 opts.arena.clone(),
                 LockstepOptions {
@@ -219,6 +234,11 @@ impl World {
             ),
             link: Px4Link::new(flight::px4_link::LinkParams::of(cfg)),
             midas: MidasLike::new(MidasLikeParams::default(), Stream::Depth.seed(opts.seed)),
+            net: opts.depth_model.as_ref().map(load_network).transpose()?,
+            inference_ms: Vec::new(),
+            manoeuvres: 0,
+            false_manoeuvres: 0,
+            was_locked: false,
             obstacles: ObstacleDetector { mask: cfg.avoidance.mask, decision: cfg.avoidance.decision },
             outbox: VecDeque::new(),
             pending_depth: Vec::new(),
@@ -234,8 +254,40 @@ impl World {
             recording: opts.record.is_some(),
             recorded: Vec::new(),
             taping: opts.record_frames,
-        }
+        })
     }
+}
+
+/// The depth network of `--depth-model`, through ONNX Runtime as `air run` loads it.
+#[cfg(feature = "onnx")]
+fn load_network(config: &vision::depth::DepthConfig) -> Result<Box<dyn flight::depth::DepthEngine>> {
+    Ok(Box::new(vision::onnx::DepthNet::load(config)?))
+}
+
+#[cfg(not(feature = "onnx"))]
+fn load_network(config: &vision::depth::DepthConfig) -> Result<Box<dyn flight::depth::DepthEngine>> {
+    anyhow::bail!(
+        "--depth-model {}: this build has no ONNX Runtime (build air with its default features)",
+        config.model.display()
+    )
+}
+
+/// Half-width of the view in which a cylinder justifies an avoidance manoeuvre, rad (the
+/// simulated camera's 69° field of view, and some margin).
+const FALSE_MANOEUVRE_HALF_VIEW_RAD: f64 = 0.7;
+/// The distance within which it does, m (from the vehicle to the cylinder's surface).
+const FALSE_MANOEUVRE_RANGE_M: f64 = 2.0;
+
+/// Whether a manoeuvre begun at this true pose had nothing to avoid: no cylinder whose
+/// surface is within [`FALSE_MANOEUVRE_RANGE_M`] and whose centre is within
+/// [`FALSE_MANOEUVRE_HALF_VIEW_RAD`] of the heading.
+fn false_manoeuvre(arena: &Arena, position: &nalgebra::Vector3<f64>, yaw: f64) -> bool {
+    !arena.obstacles.iter().any(|c| {
+        let (dx, dy) = (c.position_m[0] - position.x, c.position_m[1] - position.y);
+        let bearing =
+            (dy.atan2(dx) - yaw + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        dx.hypot(dy) - c.radius_m <= FALSE_MANOEUVRE_RANGE_M && bearing.abs() <= FALSE_MANOEUVRE_HALF_VIEW_RAD
+    })
 }
 
 /// What the loop keeps between frames.
@@ -296,7 +348,7 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
     let wall = Instant::now();
     let flight = opts.flight();
     let period = 1.0 / opts.config.runtime.camera_rate_hz;
-    let mut world = World::new(opts);
+    let mut world = World::new(opts)?;
     let pool = Exec::new(opts.threads)?;
     let mut camera = camera_of(opts, &world, &pool);
     let mut perception = Perception::new(&opts.config, opts.intrinsics.clone())?;
@@ -309,7 +361,13 @@ pub fn run_lockstep(opts: &SimOptions, progress: impl FnMut(&str)) -> Result<Sum
         out.event(0.0, &format!("fault planned: {f} (seconds after takeoff)"))?;
     }
     let (width, height) = (opts.intrinsics.width as usize, opts.intrinsics.height as usize);
-    let plan = DrawPlan { lazy: opts.lazy_frames, width, height, depth_every: world.depth_every };
+    let plan = DrawPlan {
+        lazy: opts.lazy_frames,
+        width,
+        height,
+        depth_every: world.depth_every,
+        depth_reads_rgb: world.net.is_some(),
+    };
     let mut st = LoopState::default();
     let mut frame = CaptureJob::of(&world.ls.px4.vehicle, 0.0, 0).expose(&mut camera);
     let first = plan.of(0, &sup, &perception);
@@ -400,6 +458,7 @@ fn fly_one_frame(
         let gray = read.then_some((&frame.canvas.luma[..], plan.width, plan.height));
         write_step(flight, p.world, sup, out, stepped, &ctx, sequence, gray)?;
     }
+    count_manoeuvres(p.world, sup, &opts.arena);
     for item in p.world.recorded.drain(..) {
         out.record(item);
     }
@@ -507,7 +566,10 @@ fn perceive(
     st.last_frame_s = Some(t);
     let depth_stalled = world.faults.is(ctx.since_takeoff, FaultKind::DepthStall);
     if st.frames.is_multiple_of(world.depth_every) && !depth_stalled {
-        let mut map = world.midas.map(frame.camera.develop_network_depth(frame.frame));
+        let mut map = match network_map(world, &mut frame) {
+            Some(map) => map,
+            None => world.midas.map(frame.camera.develop_network_depth(frame.frame)),
+        };
         if world.faults.is(ctx.since_takeoff, FaultKind::DepthGarbage) {
             spoil(&mut map.data);
         }
@@ -545,6 +607,45 @@ fn perceive(
     st.latencies_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
     let row = step.row(t, sup.mission(), obstacle.as_ref(), ctx.reported.0);
     Some(Stepped { row, output: step.output, detections: step.detections, depth })
+}
+
+/// Counts the avoidance manoeuvres begun in this step, and those begun with nothing to
+/// avoid by the simulator's truth.
+fn count_manoeuvres(world: &mut World, sup: &Supervisor, arena: &Arena) {
+    let locked = sup.mission().lock_state().is_locked();
+    if locked && !world.was_locked {
+        world.manoeuvres += 1;
+        let v = &world.ls.px4.vehicle;
+        if false_manoeuvre(arena, &v.body.position, v.euler().2) {
+            world.false_manoeuvres += 1;
+        }
+    }
+    world.was_locked = locked;
+}
+
+/// The depth network's map of the frame, when one is flown on (an inference error counts
+/// as a rejected map and gives an empty map, which the detector refuses); `None` for the
+/// simulator's source.
+fn network_map(world: &mut World, frame: &mut Developing) -> Option<vision::depth::DepthMap> {
+    let net = world.net.as_mut()?;
+    frame.camera.develop(frame.frame);
+    let c = &frame.frame.canvas;
+    let view = vision::camera::Frame {
+        sequence: frame.frame.sequence,
+        time_s: 0.0,
+        width: c.rgb.width,
+        height: c.rgb.height,
+        rgb: c.rgb.data.clone(),
+        luma: None,
+        depth_m: None,
+    };
+    let t0 = Instant::now();
+    let map = net.infer(&view);
+    world.inference_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
+    match map {
+        Ok(Some(map)) => Some(map),
+        Ok(None) | Err(_) => Some(vision::depth::DepthMap { width: 0, height: 0, data: Vec::new() }),
+    }
 }
 
 /// What a control step in lockstep gives back.
@@ -647,7 +748,15 @@ fn summarize(
         depth_maps_rejected: world.depth_rejected,
     };
     let figures = flight.figures(measured, opts.run_dir.as_ref().map(|d| d.display().to_string()));
-    let summary = Summary::new(&sup.measured(sim_time_s), &figures, Some(&truth));
+    let mut summary = Summary::new(&sup.measured(sim_time_s), &figures, Some(&truth));
+    summary.depth_source = match (&world.net, &opts.depth_model) {
+        (Some(net), Some(m)) => format!("{} ({})", net.describe(), m.model.display()),
+        _ => "the simulator's MiDaS-like source (an oracle)".into(),
+    };
+    summary.depth_inference_ms_p50 =
+        (!world.inference_ms.is_empty()).then(|| flight::summary::percentile(&world.inference_ms, 50.0));
+    summary.avoidance_manoeuvres = Some(world.manoeuvres);
+    summary.false_manoeuvres = Some(world.false_manoeuvres);
     out.summary(&serde_json::to_string_pretty(&summary)?)?;
     Ok(summary)
 }
