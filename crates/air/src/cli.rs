@@ -299,6 +299,15 @@ pub struct DepthThresholdArgs {
     /// ONNX Runtime execution providers, as `air run --providers`.
     #[arg(long, value_name = "LIST", value_delimiter = ',', default_value = "cpu")]
     pub providers: Vec<vision::depth::Provider>,
+    /// Calibrate each map on the floor first, as `[avoidance.mask] floor_calibration` does
+    /// in flight: the threshold is then in calibrated units (1350 / z for an exact map).
+    /// Captures need the camera's height (--height-m) and a level camera.
+    #[arg(long)]
+    pub floor_calibration: bool,
+    /// With --floor-calibration: the camera's height above the floor in the images, m
+    /// (rendered views are taken at 1 m).
+    #[arg(long, value_name = "METRES", requires = "floor_calibration")]
+    pub height_m: Option<f64>,
 }
 
 #[cfg(feature = "sim")]
@@ -334,14 +343,15 @@ pub struct DepthModelArgs {
     /// Fly on this depth network (ONNX, MiDaS's conventions) on the rendered RGB frames,
     /// through ONNX Runtime as `air run` does, instead of the simulator's MiDaS-like source
     /// (an oracle made from the exact depth buffer). E.g. models/depth/tiny-depth.onnx.
+    /// Its maps are calibrated on the floor (`[avoidance.mask] floor_calibration`), as a
+    /// network's scale and shift change from frame to frame; --tau instead.
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
     /// ONNX Runtime threads for the network (per flight).
     #[arg(long, value_name = "N", default_value_t = 1, requires = "depth_model")]
     pub depth_threads: usize,
-    /// The mask's raw threshold for this network, as `air depth-threshold` prints it
-    /// (overrides the mission's `[avoidance.mask] threshold`; the model card gives it for
-    /// the committed network).
+    /// A fixed raw threshold for this network instead of the floor calibration, as `air
+    /// depth-threshold` prints it (overrides the mission's `[avoidance.mask] threshold`).
     #[arg(long, value_name = "RAW")]
     pub tau: Option<f32>,
 }

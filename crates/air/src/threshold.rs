@@ -11,6 +11,25 @@ use flight::threshold::{Sample, fit, report, roi_median};
 
 use crate::cli::DepthThresholdArgs;
 
+/// With --floor-calibration: the map calibrated on the floor of a level camera at the
+/// given height (the configured camera's lens and mount), as `[avoidance.mask]
+/// floor_calibration` calibrates it in flight.
+fn calibrate(a: &DepthThresholdArgs, map: &mut vision::depth::DepthMap, height_m: f64, name: &str) -> Result<()> {
+    if !a.floor_calibration {
+        return Ok(());
+    }
+    let config = load_config(a.config.as_deref())?;
+    let intrinsics = intrinsics_of(&config, a.config.as_deref().unwrap_or(Path::new("(built-in)")))?;
+    let view = common::avoidance::FloorView {
+        intrinsics,
+        r_level_cam: common::frames::Tilt::default().r_level_body() * config.camera.mount().r_body_cam(),
+        height_m,
+    };
+    let fit = view.fit(&map.data, map.width, map.height).with_context(|| format!("{name}: floor calibration"))?;
+    fit.apply(&mut map.data);
+    Ok(())
+}
+
 pub fn depth_threshold(a: &DepthThresholdArgs) -> Result<String> {
     let model_name = a.model.as_ref().map(|m| m.display().to_string());
     let mut net = match &a.model {
@@ -32,7 +51,15 @@ pub fn depth_threshold(a: &DepthThresholdArgs) -> Result<String> {
         (captured(a, net)?, model_name.clone().unwrap_or_default())
     };
     let f = fit(&samples, a.distance_m)?;
-    Ok(report(&samples, &f, &what))
+    let text = report(&samples, &f, &what);
+    Ok(if a.floor_calibration {
+        text.replace(
+            "[avoidance.mask.threshold]",
+            "[avoidance.mask]\nfloor_calibration = true\n[avoidance.mask.threshold]",
+        )
+    } else {
+        text
+    })
 }
 
 #[cfg(feature = "sim")]
@@ -61,7 +88,13 @@ fn captured(a: &DepthThresholdArgs, net: &mut vision::onnx::DepthNet) -> Result<
             .filter(|d: &f64| *d > 0.0 && d.is_finite())
             .with_context(|| format!("`{c}`: the distance `{metres}` must be a positive number of metres"))?;
         let img = vision::capture::read_image(Path::new(file)).with_context(|| format!("`{c}`"))?;
-        let map = net.infer(&img.rgb, img.width, img.height).with_context(|| format!("{file}: inference"))?;
+        let mut map = net.infer(&img.rgb, img.width, img.height).with_context(|| format!("{file}: inference"))?;
+        if a.floor_calibration {
+            let height = a.height_m.context(
+                "--floor-calibration with captures needs --height-m (the camera's height above the floor in them)",
+            )?;
+            calibrate(a, &mut map, height, file)?;
+        }
         out.push(Sample { name: file.to_string(), distance_m, raw: roi_median(&map, roi) });
     }
     Ok(out)
@@ -83,10 +116,11 @@ fn rendered(a: &DepthThresholdArgs, net: Option<&mut dyn DepthEngine>) -> Result
     };
     let mut out = Vec::new();
     for (d, frame, box_roi) in lab::commands::threshold_views(&config, &k) {
-        let map = engine
+        let mut map = engine
             .infer(&frame)
             .map_err(|e| anyhow::anyhow!("{e}"))?
             .context("the depth source gave no map for a rendered frame")?;
+        calibrate(a, &mut map, a.height_m.unwrap_or(1.0), &format!("the view at {d:.1} m"))?;
         let roi: flight::threshold::Roi = a.roi.unwrap_or(box_roi);
         out.push(Sample { name: format!("rendered cylinder, {d:.1} m"), distance_m: d, raw: roi_median(&map, roi) });
     }

@@ -49,3 +49,26 @@ fn captures_are_read_as_file_equals_metres_and_bad_ones_say_why() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+/// Calibrated on the floor first, the simulator's source reads 1350 / z whatever its frame's
+/// scale and shift: the threshold for 1.5 m comes out near 900 again (in calibrated units),
+/// and the printed lines turn the calibration on. A capture without the camera's height
+/// cannot be calibrated, and says so.
+#[test]
+fn floor_calibrated_thresholds_are_in_calibrated_units() {
+    let (code, out, err) = run(AIR, &["depth-threshold", "--render", "--sim-depth", "--floor-calibration"]);
+    assert_eq!(code, 0, "{err}");
+    let raw: f64 = out.lines().find_map(|l| l.strip_prefix("raw = ")).and_then(|v| v.trim().parse().ok()).unwrap();
+    assert!((raw - 900.0).abs() < 150.0, "calibrated tau for 1.5 m: {raw}\n{out}");
+    assert!(out.contains("[avoidance.mask]\nfloor_calibration = true\n[avoidance.mask.threshold]"), "{out}");
+    let tmp = TempDir::new("depth-threshold-floor");
+    tests::make_models(tmp.path());
+    let model = tmp.join("tiny_depth.onnx");
+    let img = tmp.join("a.png");
+    vision::image::RgbImage::new(64, 48).write_png(&img).expect("png");
+    let (m, i) = (model.to_str().unwrap(), img.to_str().unwrap());
+    let (code, _, err) =
+        run(AIR, &["depth-threshold", "--model", m, "--floor-calibration", &format!("{i}=1"), &format!("{i}=2")]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("needs --height-m"), "{err}");
+}

@@ -42,6 +42,13 @@ pub struct MaskParams {
     /// a cylinder beyond the gate is not in the way. Negative: off.
     #[serde(default = "default_gate_margin")]
     pub gate_margin: f64,
+    /// Calibrate each map on the floor before the mask (see [`FloorView`]): a network's
+    /// output has a scale and shift of its own in every frame; fitted on the floor, whose
+    /// depth the height and attitude give, the map reads `CALIBRATED_SCALE / z`, the units
+    /// of the simulator's source, so `threshold` and `gate_margin` mean what they mean
+    /// there (raw 900 marks 1.5 m). A frame whose floor cannot be fitted gives no decision.
+    #[serde(default)]
+    pub floor_calibration: bool,
 }
 
 fn default_roi_bottom() -> f64 {
@@ -59,6 +66,7 @@ impl Default for MaskParams {
             roi_top: 0.0,
             roi_bottom: default_roi_bottom(),
             gate_margin: default_gate_margin(),
+            floor_calibration: false,
         }
     }
 }
@@ -371,6 +379,8 @@ pub struct ObstacleReport {
     pub analysis: MaskAnalysis,
 }
 
+mod floor;
+pub use floor::*;
 mod policy;
 pub use policy::*;
 

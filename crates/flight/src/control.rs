@@ -108,6 +108,17 @@ impl Perception {
         &self.intrinsics
     }
 
+    /// Where the floor is in a frame taken at this height and attitude, for a depth map's
+    /// floor calibration (`[avoidance.mask] floor_calibration`); the height is PX4's
+    /// (the downward range sensor's, on a GPS-denied vehicle). `None` on the ground.
+    pub fn floor_view(&self, vehicle: &VehicleState, tilt: Tilt) -> Option<common::avoidance::FloorView> {
+        (vehicle.altitude_m > 0.05).then(|| common::avoidance::FloorView {
+            intrinsics: self.intrinsics.clone(),
+            r_level_cam: tilt.r_level_body() * self.mount.r_body_cam(),
+            height_m: vehicle.altitude_m,
+        })
+    }
+
     /// Pixel corners → normalized, undistorted, de-rotated corners in the virtual camera.
     pub fn observe(&self, d: &Detection, tilt: Tilt) -> Option<TagObservation> {
         let derot = Derotation::new(&self.mount, tilt);

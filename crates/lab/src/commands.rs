@@ -198,9 +198,7 @@ impl SimCommand {
 pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str)) -> Result<Summary> {
     c.check()?;
     let mut config = flight::setup::load_config(c.config.as_deref())?;
-    if let Some(tau) = c.tau {
-        config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
-    }
+    crate::eval::run::network_mask(&mut config, c.depth_model.is_some(), c.tau);
     let arena = load_arena(c.arena.as_deref())?;
     if c.lockstep {
         let mut opts = SimOptions::new(arena, config, c.seed);

@@ -64,12 +64,25 @@ pub struct Pose {
 /// Draws one pose of the flight through `arena`: a point on a leg (from the takeoff or a
 /// gate's exit to the next gate's approach point), off the line by up to half a metre, at
 /// 0.6-1.6 m, looking toward the gate with the heading error servoing has, or anywhere
-/// (a search turn) one time in five. `None` when the point lies inside a cylinder, a
-/// gate, or outside the room.
+/// (a search turn) one time in five; or, one time in three where the arena has
+/// cylinders, 0.5-3 m from one and turned toward it within 25° (what avoidance decides
+/// on). `None` when the point lies inside a cylinder, a gate, or outside the room.
 pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     let gates = &arena.gates;
     if gates.is_empty() {
         return None;
+    }
+    if !arena.obstacles.is_empty() && rng.next_u64().is_multiple_of(3) {
+        let c = &arena.obstacles[(rng.next_u64() % arena.obstacles.len() as u64) as usize];
+        let (bearing, gap) = (rng.uniform(-std::f64::consts::PI, std::f64::consts::PI), rng.uniform(0.5, 3.0));
+        let r = c.radius_m + gap;
+        let p = Vector3::new(
+            c.position_m[0] + r * bearing.cos(),
+            c.position_m[1] + r * bearing.sin(),
+            -rng.uniform(0.6, 1.6),
+        );
+        let yaw = (bearing + std::f64::consts::PI) + rng.uniform(-0.45, 0.45);
+        return placed(arena, p, yaw, rng);
     }
     let leg = (rng.next_u64() % gates.len() as u64) as usize;
     let gate = &gates[leg];
@@ -94,6 +107,13 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     } else {
         to_tag.y.atan2(to_tag.x) + rng.uniform(-0.35, 0.35)
     };
+    placed(arena, p, yaw, rng)
+}
+
+/// The pose at `p` looking along `yaw`, with the tilt and rates of a manoeuvring
+/// quadrotor; `None` inside a cylinder or a gate, or outside the room.
+fn placed(arena: &Arena, p: Vector3<f64>, yaw: f64, rng: &mut SplitMix64) -> Option<Pose> {
+    let gates = &arena.gates;
     let r = &arena.room;
     let inside_room = p.x > r.x_m[0] + 0.3 && p.x < r.x_m[1] - 0.3 && p.y > r.y_m[0] + 0.3 && p.y < r.y_m[1] - 0.3;
     let clear_of_cylinders = arena.obstacles.iter().all(|c| {

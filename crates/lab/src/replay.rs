@@ -109,6 +109,8 @@ pub fn replay(run_dir: &Path, config: &Config, mut on_difference: impl FnMut(&Di
                     (Some(want), Some((seq, t, map))) if want == seq => {
                         report.depth_maps += 1;
                         let gate = gates.get(&seq).copied().flatten();
+                        // The tape holds maps as the mask saw them (already calibrated on
+                        // the floor when the flight was).
                         obstacles.report_toward(&map, t, gate).ok()
                     }
                     (Some(want), _) => {

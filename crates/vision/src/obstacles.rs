@@ -1,7 +1,9 @@
 //! Depth map → obstacle report: the avoidance rule of `common` applied to a map, stamped
 //! with the capture time of the frame it came from.
 
-use common::avoidance::{DecisionParams, MaskParams, ObstacleReport, Region, analyze_toward, classify};
+use common::avoidance::{
+    DecisionParams, FloorError, FloorView, MaskParams, ObstacleReport, Region, analyze_toward, classify,
+};
 
 use crate::depth::DepthMap;
 
@@ -12,12 +14,15 @@ pub struct ObstacleDetector {
     pub decision: DecisionParams,
 }
 
-/// A depth map with values that are not numbers: no decision is taken from it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("depth map rejected: {non_finite} of {total} values are NaN or infinite")]
-pub struct RejectedMap {
-    pub non_finite: usize,
-    pub total: usize,
+/// A depth map no decision is taken from.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum RejectedMap {
+    /// Values that are not numbers.
+    #[error("depth map rejected: {non_finite} of {total} values are NaN or infinite")]
+    NonFinite { non_finite: usize, total: usize },
+    /// `[avoidance.mask] floor_calibration` is on and the floor could not be fitted.
+    #[error("depth map not calibrated: {0}")]
+    NoFloor(FloorError),
 }
 
 impl ObstacleDetector {
@@ -39,10 +44,34 @@ impl ObstacleDetector {
     ) -> Result<ObstacleReport, RejectedMap> {
         let non_finite = map.data.iter().filter(|v| !v.is_finite()).count();
         if non_finite > 0 {
-            return Err(RejectedMap { non_finite, total: map.data.len() });
+            return Err(RejectedMap::NonFinite { non_finite, total: map.data.len() });
         }
         let analysis = analyze_toward(&map.data, map.width, map.height, &self.mask, tag);
         Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis })
+    }
+
+    /// [`ObstacleDetector::report_toward`], with the map first calibrated on the floor in
+    /// place when `[avoidance.mask] floor_calibration` is on (`floor`: where the floor is
+    /// in this frame; `None` when the vehicle's height is unknown).
+    pub fn report_calibrated(
+        &self,
+        map: &mut DepthMap,
+        frame_time_s: f64,
+        tag: Option<Region>,
+        floor: Option<&FloorView>,
+    ) -> Result<ObstacleReport, RejectedMap> {
+        if self.mask.floor_calibration {
+            let non_finite = map.data.iter().filter(|v| !v.is_finite()).count();
+            if non_finite > 0 {
+                return Err(RejectedMap::NonFinite { non_finite, total: map.data.len() });
+            }
+            let total = map.data.len();
+            let unknown = FloorError::TooLittleFloor { pixels: 0, total, height_m: f64::NAN };
+            let view = floor.ok_or(RejectedMap::NoFloor(unknown))?;
+            let fit = view.fit(&map.data, map.width, map.height).map_err(RejectedMap::NoFloor)?;
+            fit.apply(&mut map.data);
+        }
+        self.report_toward(map, frame_time_s, tag)
     }
 }
 
@@ -63,7 +92,7 @@ mod tests {
         map.data[5] = f32::INFINITY;
         map.data[6] = f32::NEG_INFINITY;
         let e = detector().report(&map, 1.0).expect_err("garbage");
-        assert_eq!(e, RejectedMap { non_finite: 3, total: 16 });
+        assert_eq!(e, RejectedMap::NonFinite { non_finite: 3, total: 16 });
         assert!(e.to_string().contains("3 of 16"), "{e}");
     }
 }

@@ -363,7 +363,11 @@ fn frame_step(
     st.last_frame_s = Some(frame.time_s);
     if th.depth_worker.is_some() {
         let gate = perception.gate_region(frame.width, frame.height);
-        th.depth_in.publish(threads::DepthJob { frame: Arc::clone(frame), gate });
+        let floor = {
+            let l = lock(&th.link);
+            perception.floor_view(&l.vehicle_state(), l.tilt())
+        };
+        th.depth_in.publish(threads::DepthJob { frame: Arc::clone(frame), gate, floor });
     }
     let t = frame.time_s - sup.start_s();
     let (obstacle, taped_depth) = take_depth(sup, th, st, out, clock, ctx);

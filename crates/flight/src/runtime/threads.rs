@@ -80,6 +80,8 @@ pub fn spawn_link(
 pub struct DepthJob {
     pub frame: Arc<Frame>,
     pub gate: Option<Region>,
+    /// Where the floor is in the frame, for the map's floor calibration.
+    pub floor: Option<common::avoidance::FloorView>,
 }
 
 /// What the depth thread gives back: the report, and the map with what it was cut with
@@ -107,14 +109,16 @@ pub fn spawn_depth(
             seen = v;
             let frame = &job.frame;
             let failed = match engine.infer(frame) {
-                Ok(Some(map)) => match obstacles.report_toward(&map, frame.time_s, job.gate) {
-                    Ok(report) => {
-                        let (map, gate, frame_sequence) = (Arc::new(map), job.gate, frame.sequence);
-                        output.publish(DepthResult { report, map, gate, frame_sequence });
-                        None
+                Ok(Some(mut map)) => {
+                    match obstacles.report_calibrated(&mut map, frame.time_s, job.gate, job.floor.as_ref()) {
+                        Ok(report) => {
+                            let (map, gate, frame_sequence) = (Arc::new(map), job.gate, frame.sequence);
+                            output.publish(DepthResult { report, map, gate, frame_sequence });
+                            None
+                        }
+                        Err(rejected) => Some(DepthError::Rejected(rejected)),
                     }
-                    Err(rejected) => Some(DepthError::Rejected(rejected)),
-                },
+                }
                 Ok(None) => None,
                 Err(e) => Some(e),
             };

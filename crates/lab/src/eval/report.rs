@@ -104,6 +104,34 @@ fn table_by(results: &[&ResultLine], title: &str, key: impl Fn(&ResultLine) -> S
     s
 }
 
+/// A texture family, marked when the committed depth network never saw it.
+fn texture_label(family: &str) -> String {
+    match family {
+        "" => "(not recorded)".into(),
+        "camo" => "camo (held out of training)".into(),
+        f => format!("{f} (trained on)"),
+    }
+}
+
+/// Avoidance manoeuvres, and the false ones (begun with no cylinder within 2 m ahead by the
+/// simulator's truth), by variant and texture family, within the assumptions.
+fn manoeuvre_section(results: &[ResultLine]) -> String {
+    let mut md = String::from(
+        "\n## Avoidance manoeuvres by texture family, within the assumptions\n\nA manoeuvre is false when it began with no cylinder's surface within 2 m of the vehicle and within 40° of its heading (simulator's truth).\n\n| variant | texture family | flights | manoeuvres | false | flights with a false one |\n|---|---|---|---|---|---|\n",
+    );
+    let mut groups: BTreeMap<(String, String), Vec<&ResultLine>> = BTreeMap::new();
+    for r in results.iter().filter(|r| r.within_assumptions && r.variant.starts_with("avoidance")) {
+        groups.entry((r.variant.clone(), texture_label(&r.texture))).or_default().push(r);
+    }
+    for ((v, t), rows) in &groups {
+        let manoeuvres: u64 = rows.iter().map(|r| r.avoidance_manoeuvres).sum();
+        let false_ones: u64 = rows.iter().map(|r| r.false_manoeuvres).sum();
+        let flights = rows.iter().filter(|r| r.false_manoeuvres > 0).count();
+        let _ = writeln!(md, "| {v} | {t} | {} | {manoeuvres} | {false_ones} | {flights} |", rows.len());
+    }
+    md
+}
+
 /// The fault matrix: flights with a fault, by fault kind and onset, and by variant.
 fn fault_section(faulted: &[&ResultLine]) -> String {
     let mut md = String::from("\n## Faults\n\n");
@@ -209,6 +237,10 @@ pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> 
             if !r.estimator {
                 r.variant = format!("{}, true state", r.variant);
             }
+            // A flight on a depth network is its own variant beside the oracle's.
+            if !r.depth.is_empty() && r.depth != "oracle" {
+                r.variant = format!("{}, {}", r.variant, r.depth);
+            }
             r
         })
         .collect();
@@ -264,6 +296,13 @@ pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> 
         md.push_str(&table_by(&rows, "largest bearing |", |r| bearing_bucket(r.max_bearing_deg).into()));
         md.push('\n');
         md.push_str(&table_by(&rows, "depth rate |", |r| format!("{} Hz", r.depth_rate_hz)));
+        if rows.iter().any(|r| !r.texture.is_empty()) {
+            md.push('\n');
+            md.push_str(&table_by(&rows, "texture family |", |r| texture_label(&r.texture)));
+        }
+    }
+    if results.iter().any(|r| !r.texture.is_empty()) {
+        md.push_str(&manoeuvre_section(results));
     }
     md.push_str("\n## Why flights failed\n\n| variant | cause | flights |\n|---|---|---|\n");
     let mut causes: BTreeMap<(String, String), usize> = BTreeMap::new();

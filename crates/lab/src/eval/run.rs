@@ -266,9 +266,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     let arena = Arena::from_toml_str(&arena_text, &arena_path.display().to_string())?;
     let (mission_text, mission_path) = read("mission.toml")?;
     let mut config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
-    if let Some(tau) = how.tau {
-        config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
-    }
+    network_mask(&mut config, how.depth_model.is_some(), how.tau);
     let variant = if avoidance { "avoidance" } else { "ibvs-only" };
     let state = match (how.estimator, how.depth_model) {
         (true, None) => "",
@@ -335,6 +333,19 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         false_manoeuvres: s.false_manoeuvres.unwrap_or(0),
         depth_inference_ms_p50: s.depth_inference_ms_p50,
     })
+}
+
+/// The mask for a flight on a network: calibrated on the floor (a network's scale and
+/// shift change from frame to frame), unless a fixed raw threshold `tau` is given.
+pub fn network_mask(config: &mut Config, network: bool, tau: Option<f32>) {
+    match tau {
+        Some(tau) => {
+            config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
+            config.avoidance.mask.floor_calibration = false;
+        }
+        None if network => config.avoidance.mask.floor_calibration = true,
+        None => {}
+    }
 }
 
 /// A results line's `depth`: `oracle`, or the network's file name.

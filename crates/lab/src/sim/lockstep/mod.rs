@@ -575,7 +575,8 @@ fn perceive(
         }
         let cam = perception.intrinsics();
         let gate = perception.gate_region(cam.width as usize, cam.height as usize);
-        match world.obstacles.report_toward(&map, t, gate) {
+        let floor = perception.floor_view(&ctx.reported.0, ctx.reported.1);
+        match world.obstacles.report_calibrated(&mut map, t, gate, floor.as_ref()) {
             Ok(report) => {
                 let map = Arc::new(map);
                 let taped = world.taping.then(|| (frame.frame.sequence, t, Arc::clone(&map)));

@@ -1,0 +1,218 @@
+//! Calibrating a depth network's map on the floor, frame by frame.
+//!
+//! A monocular network's output is inverse depth up to an unknown scale and shift, and both
+//! change from frame to frame (MiDaS is trained to be right only up to them). A fixed raw
+//! threshold then marks obstacles at a distance that wanders with the picture. But every
+//! frame of a drone flying a room shows the floor, and where the floor is in the picture
+//! is known: the camera's height (the downward range sensor) and its attitude give the
+//! floor's true depth at every pixel below the horizon. Fitting the map's values there
+//! against the floor's true inverse depth gives the frame's scale and shift; the map
+//! rescaled by them reads [`CALIBRATED_SCALE`] / z everywhere, the units the paper's
+//! tau = 900 was set in (900 marks 1.5 m), so every other rule (the threshold, the gate
+//! plane's margin) applies as it does to an exact map.
+//!
+//! Obstacles standing on the floor, and walls met before the floor, are nearer than the
+//! floor they hide: their pixels lie above the fitted line and are dropped by the fit's
+//! trimming (the median absolute residual, three rounds), so they do not bend it.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::camera::CameraIntrinsics;
+
+/// What a calibrated map reads at depth z: `CALIBRATED_SCALE / z` (so tau = 900 marks 1.5 m,
+/// as on the simulator's MiDaS-like source).
+pub const CALIBRATED_SCALE: f64 = 1350.0;
+
+/// The floor's pixels are those whose floor depth lies in this range, m.
+const FLOOR_RANGE_M: (f64, f64) = (0.4, 8.0);
+/// At least this share of the map's pixels must be floor that fits, or the frame has no
+/// calibration.
+const MIN_FLOOR_SHARE: f64 = 0.04;
+
+/// Where the floor is in a frame: the camera's lens (the full frame's intrinsics), its
+/// orientation in the level frame (x forward along the heading, z down) and its height.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FloorView {
+    pub intrinsics: CameraIntrinsics,
+    /// Camera vectors to the level frame: `tilt.r_level_body() * mount.r_body_cam()`.
+    pub r_level_cam: Matrix3<f64>,
+    /// Height of the camera above the floor, m.
+    pub height_m: f64,
+}
+
+/// One frame's fit: `raw = scale / z + shift` on the floor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorFit {
+    pub scale: f64,
+    pub shift: f64,
+    /// Floor pixels the final fit used.
+    pub pixels: usize,
+    /// Their RMS residual, raw units.
+    pub rms: f64,
+}
+
+/// Why a frame could not be calibrated.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FloorError {
+    #[error("no floor in view: {pixels} floor pixels of {total} (height {height_m:.2} m)")]
+    TooLittleFloor { pixels: usize, total: usize, height_m: f64 },
+    #[error("the map does not grow toward the near floor (scale {scale:.3}): not inverse depth")]
+    NotInverseDepth { scale: f64 },
+}
+
+impl FloorView {
+    /// The floor's inverse depth (1 / z, z along the optical axis) at each pixel of a
+    /// `width` x `height` map of the whole frame, or 0 where the pixel does not see the
+    /// floor within [`FLOOR_RANGE_M`].
+    pub fn floor_inverse_depth(&self, width: usize, height: usize) -> Vec<f64> {
+        let k = self.intrinsics.resized(width as u32, height as u32);
+        let mut out = vec![0.0; width * height];
+        if self.height_m.is_nan() || self.height_m <= 0.05 {
+            return out;
+        }
+        for v in 0..height {
+            for u in 0..width {
+                let ray = Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+                let down = (self.r_level_cam * ray).z;
+                if down <= 1e-6 {
+                    continue;
+                }
+                // The ray's point at optical depth t is t * ray; it meets the floor when its
+                // downward coordinate is the height.
+                let z = self.height_m / down;
+                if (FLOOR_RANGE_M.0..=FLOOR_RANGE_M.1).contains(&z) {
+                    out[v * width + u] = 1.0 / z;
+                }
+            }
+        }
+        out
+    }
+
+    /// Fits the map's values on the floor: `raw = scale / z + shift`, trimmed of what
+    /// stands on it.
+    pub fn fit(&self, map: &[f32], width: usize, height: usize) -> Result<FloorFit, FloorError> {
+        let floor = self.floor_inverse_depth(width, height);
+        let mut points: Vec<(f64, f64)> =
+            floor.iter().zip(map).filter(|(x, _)| **x > 0.0).map(|(x, y)| (*x, f64::from(*y))).collect();
+        let total = width * height;
+        let too_little = |pixels: usize| FloorError::TooLittleFloor { pixels, total, height_m: self.height_m };
+        let enough = ((total as f64 * MIN_FLOOR_SHARE).ceil() as usize).max(8);
+        if points.len() < enough {
+            return Err(too_little(points.len()));
+        }
+        let mut line = least_squares(&points).ok_or_else(|| too_little(points.len()))?;
+        for _ in 0..3 {
+            let mut residuals: Vec<f64> = points.iter().map(|(x, y)| (y - (line.0 * x + line.1)).abs()).collect();
+            residuals.sort_by(f64::total_cmp);
+            let mad = residuals[residuals.len() / 2].max(1e-9);
+            points.retain(|(x, y)| (y - (line.0 * x + line.1)).abs() <= 2.5 * mad);
+            if points.len() < enough {
+                return Err(too_little(points.len()));
+            }
+            line = least_squares(&points).ok_or_else(|| too_little(points.len()))?;
+        }
+        let (scale, shift) = line;
+        if scale.is_nan() || scale <= 0.0 {
+            return Err(FloorError::NotInverseDepth { scale });
+        }
+        let rms =
+            (points.iter().map(|(x, y)| (y - (scale * x + shift)).powi(2)).sum::<f64>() / points.len() as f64).sqrt();
+        Ok(FloorFit { scale, shift, pixels: points.len(), rms })
+    }
+}
+
+impl FloorFit {
+    /// The map in calibrated units: `CALIBRATED_SCALE * (raw - shift) / scale`.
+    pub fn apply(&self, map: &mut [f32]) {
+        let k = CALIBRATED_SCALE / self.scale;
+        for v in map.iter_mut() {
+            *v = ((f64::from(*v) - self.shift) * k) as f32;
+        }
+    }
+}
+
+/// The least-squares line `y = a x + b` through the points, if they are not all at one x.
+fn least_squares(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let n = points.len() as f64;
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (mx, my) = (sx / n, sy / n);
+    let (sxx, sxy) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + (x - mx).powi(2), b + (x - mx) * (y - my)));
+    (sxx > 1e-12).then(|| (sxy / sxx, my - sxy / sxx * mx))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frames::{CameraMount, Tilt};
+
+    fn view(height_m: f64, pitch_rad: f64) -> FloorView {
+        let tilt = Tilt { roll_rad: 0.0, pitch_rad };
+        FloorView {
+            intrinsics: CameraIntrinsics::d435i_640x480(),
+            r_level_cam: tilt.r_level_body() * CameraMount::default().r_body_cam(),
+            height_m,
+        }
+    }
+
+    /// A level camera 1 m up sees the floor in the lower half only, nearer toward the
+    /// bottom, and the bottom row's centre at the depth the geometry gives.
+    #[test]
+    fn the_floor_is_below_the_horizon_and_nearer_toward_the_bottom() {
+        let (w, h) = (64, 48);
+        let v = view(1.0, 0.0);
+        let floor = v.floor_inverse_depth(w, h);
+        assert!(floor[..w * h / 2].iter().all(|x| *x == 0.0), "floor above the horizon");
+        let column: Vec<f64> = (h / 2 + 1..h).map(|r| floor[r * w + w / 2]).filter(|x| *x > 0.0).collect();
+        assert!(column.windows(2).all(|p| p[1] > p[0]), "{column:?}");
+        let k = v.intrinsics.resized(w as u32, h as u32);
+        let want = ((h - 1) as f64 - k.cy) / k.fy; // 1 / z = down / height
+        assert!((floor[(h - 1) * w + w / 2] - want).abs() < 1e-9);
+    }
+
+    /// An affine map of the floor's inverse depth, with a cylinder-like block standing on
+    /// it (much nearer) and noise, gives back the scale and shift, and the calibrated map
+    /// reads CALIBRATED_SCALE / z on the floor.
+    #[test]
+    fn the_fit_recovers_scale_and_shift_despite_an_obstacle() {
+        let (w, h) = (128, 96);
+        let v = view(1.1, 0.05);
+        let floor = v.floor_inverse_depth(w, h);
+        let (scale, shift) = (37.0, -12.0);
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let mut map: Vec<f32> = floor
+            .iter()
+            .map(|x| {
+                let inv = if *x > 0.0 { *x } else { 0.2 };
+                (scale * inv + shift + 0.2 * rng.normal()) as f32
+            })
+            .collect();
+        // An obstacle at 0.8 m over a fifth of the width, down to the floor.
+        for r in h / 3..h {
+            for c in 2 * w / 5..3 * w / 5 {
+                map[r * w + c] = (scale / 0.8 + shift) as f32;
+            }
+        }
+        let fit = v.fit(&map, w, h).expect("fits");
+        assert!((fit.scale - scale).abs() < 0.5, "{fit:?}");
+        assert!((fit.shift - shift).abs() < 0.3, "{fit:?}");
+        let mut calibrated = map.clone();
+        fit.apply(&mut calibrated);
+        let k = (h - 2) * w + 5;
+        let want = CALIBRATED_SCALE * floor[k];
+        assert!((f64::from(calibrated[k]) - want).abs() < 0.03 * want, "{} vs {want}", calibrated[k]);
+    }
+
+    /// A camera with no floor in view (on the ground, or pitched far up) has no fit, and a
+    /// map that shrinks toward the near floor is not inverse depth.
+    #[test]
+    fn no_floor_or_a_depth_map_is_refused() {
+        let (w, h) = (64, 48);
+        let map = vec![1.0f32; w * h];
+        assert!(matches!(view(0.0, 0.0).fit(&map, w, h), Err(FloorError::TooLittleFloor { .. })));
+        assert!(matches!(view(1.0, 0.9).fit(&map, w, h), Err(FloorError::TooLittleFloor { .. })));
+        let v = view(1.0, 0.0);
+        let depth: Vec<f32> =
+            v.floor_inverse_depth(w, h).iter().map(|x| if *x > 0.0 { (1.0 / x) as f32 } else { 9.0 }).collect();
+        assert!(matches!(v.fit(&depth, w, h), Err(FloorError::NotInverseDepth { .. })));
+    }
+}
