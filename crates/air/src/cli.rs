@@ -344,14 +344,15 @@ pub struct DepthModelArgs {
     /// through ONNX Runtime as `air run` does, instead of the simulator's MiDaS-like source
     /// (an oracle made from the exact depth buffer). E.g. models/depth/tiny-depth.onnx.
     /// Its maps are calibrated on the floor (`[avoidance.mask] floor_calibration`), as a
-    /// network's scale and shift change from frame to frame; --tau instead.
+    /// network's scale and shift change from frame to frame.
     #[arg(long, value_name = "FILE")]
     pub depth_model: Option<PathBuf>,
     /// ONNX Runtime threads for the network (per flight).
     #[arg(long, value_name = "N", default_value_t = 1, requires = "depth_model")]
     pub depth_threads: usize,
-    /// A fixed raw threshold for this network instead of the floor calibration, as `air
-    /// depth-threshold` prints it (overrides the mission's `[avoidance.mask] threshold`).
+    /// The mask's threshold, as `air depth-threshold` prints it (overrides the mission's
+    /// `[avoidance.mask] threshold`; with --depth-model, in floor-calibrated units, from
+    /// `air depth-threshold --floor-calibration`; the model card gives it).
     #[arg(long, value_name = "RAW")]
     pub tau: Option<f32>,
 }

@@ -336,15 +336,14 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
 }
 
 /// The mask for a flight on a network: calibrated on the floor (a network's scale and
-/// shift change from frame to frame), unless a fixed raw threshold `tau` is given.
+/// shift change from frame to frame); `tau`, if given, is the threshold (in calibrated
+/// units on a network).
 pub fn network_mask(config: &mut Config, network: bool, tau: Option<f32>) {
-    match tau {
-        Some(tau) => {
-            config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
-            config.avoidance.mask.floor_calibration = false;
-        }
-        None if network => config.avoidance.mask.floor_calibration = true,
-        None => {}
+    if network {
+        config.avoidance.mask.floor_calibration = true;
+    }
+    if let Some(tau) = tau {
+        config.avoidance.mask.threshold = common::avoidance::Threshold::Raw(tau);
     }
 }
 

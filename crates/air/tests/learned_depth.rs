@@ -1,0 +1,64 @@
+//! The project's own depth network (models/depth/tiny-depth.onnx) in the loop: the paper's
+//! default mission flown on its maps, through ONNX Runtime on the rendered RGB frames and
+//! calibrated on the floor, completes with avoidance and hits the first cylinder without
+//! (as the paper's Table 3), and an evaluation batch flown on it says so in each results line.
+
+use std::sync::OnceLock;
+
+use tests::{TempDir, run};
+
+const AIR: &str = env!("CARGO_BIN_EXE_air");
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/depth/tiny-depth.onnx");
+
+fn flown(name: &str, extra: &[&str]) -> tests::flight::Flight {
+    let mut args = vec!["--depth-model", MODEL];
+    args.extend(extra);
+    tests::flight::Flight::fly(AIR, name, &args)
+}
+
+fn with_avoidance() -> &'static tests::flight::Flight {
+    static F: OnceLock<tests::flight::Flight> = OnceLock::new();
+    F.get_or_init(|| flown("net-avoid", &[]))
+}
+
+#[test]
+fn the_default_mission_completes_on_the_network_with_avoidance() {
+    let s = &with_avoidance().summary;
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["gates_in_order"], 2, "{s}");
+    assert_eq!(s["collisions"].as_array().map(Vec::len), Some(0), "{s}");
+    assert!(s["depth_source"].as_str().unwrap().contains("tiny-depth.onnx"), "{s}");
+    // The network ran on every depth frame, and well within the 10 Hz it is given.
+    let ms = s["depth_inference_ms_p50"].as_f64().expect("inference time measured");
+    assert!(ms > 0.0 && ms < 100.0, "{ms} ms");
+    assert_eq!(s["depth_maps_rejected"].as_u64(), Some(0), "every map calibrated on the floor: {s}");
+    assert!(s["avoidance_manoeuvres"].as_u64().unwrap() >= 1, "{s}");
+}
+
+#[test]
+fn ibvs_alone_on_the_network_hits_the_first_cylinder() {
+    let s = flown("net-ibvs", &["--no-avoidance"]).summary;
+    assert_eq!(s["outcome"], "collision", "{s}");
+}
+
+/// `air eval run --depth-model` flies the arenas on the network: each line names it and the
+/// arena's texture family, and the run folders are apart from the oracle's.
+#[test]
+fn an_evaluation_batch_on_the_network_says_so_in_each_line() {
+    let tmp = TempDir::new("eval-net");
+    let (cases, results) = (tmp.arg("cases"), tmp.arg("results.jsonl"));
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/../../docs/eval/spec-textures.toml");
+    let (code, _, err) = run(AIR, &["eval", "gen", "--spec", spec, "--count", "2", "--seed", "91000", "--out", &cases]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = run(AIR, &["eval", "run", &cases, "--out", &results, "--depth-model", MODEL]);
+    assert_eq!(code, 0, "{err}");
+    let text = std::fs::read_to_string(&results).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 2, "{text}");
+    for l in &lines {
+        assert_eq!(l["depth"], "tiny-depth.onnx", "{l}");
+        assert!(["lab", "wood", "brick", "camo"].contains(&l["texture"].as_str().unwrap()), "{l}");
+        assert!(l["run_dir"].as_str().unwrap().ends_with("-avoidance-net"), "{l}");
+        assert!(l["depth_inference_ms_p50"].as_f64().is_some(), "{l}");
+    }
+}
