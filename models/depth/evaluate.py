@@ -9,7 +9,7 @@ into depth (clamped to 0.1-100 m), and compared with the true depth:
 - delta < 1.25 = share of pixels with max(z_pred / z, z / z_pred) < 1.25;
 
 over all pixels and per distance band. Timing is bare ONNX Runtime (Python) on 1 and 2
-threads, median of 50 runs; `cargo bench -p lab --bench perception -- tiny_depth` measures
+threads, median of 50 runs; `cargo bench -p lab --features opencv,onnx --bench perception -- tiny_depth` measures
 the same models through air's own path in the same run as bare ONNX Runtime from Rust.
 
     evaluate.py MODEL.onnx DATASET_DIR [DATASET_DIR ...] [--json OUT]
@@ -94,12 +94,14 @@ def main():
     ap.add_argument("model")
     ap.add_argument("datasets", nargs="+")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--no-timing", action="store_true", help="accuracy only (timing wants an idle machine)")
     a = ap.parse_args()
     sess = session(a.model, 2)
     result = {"model": os.path.basename(a.model), "onnxruntime": ort.__version__, "datasets": {}}
     for d in a.datasets:
         result["datasets"][os.path.basename(os.path.normpath(d))] = evaluate(sess, d)
-    result["bare_ms_median"] = {f"{t}_thread{'s' if t > 1 else ''}": timing(a.model, t) for t in (1, 2)}
+    if not a.no_timing:
+        result["bare_ms_median"] = {f"{t}_thread{'s' if t > 1 else ''}": timing(a.model, t) for t in (1, 2)}
     text = json.dumps(result, indent=2)
     print(text)
     if a.json:

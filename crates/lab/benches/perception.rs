@@ -10,7 +10,7 @@
 //!   depth path, in one run;
 //! - the project's own depth network (models/depth/tiny-depth.onnx) and its INT8 copy, on
 //!   one and two threads, bare ONNX Runtime beside `air`'s depth path, in one run
-//!   (`cargo bench -p lab --bench perception -- tiny_depth`).
+//!   (`cargo bench -p lab --features opencv,onnx --bench perception -- tiny_depth`).
 
 #![allow(unsafe_code)] // the bare C detector is called through apriltag-sys
 
