@@ -32,7 +32,7 @@ pub enum Command {
     DepthThreshold(DepthThresholdArgs),
     /// Render a depth network's training or test set from the evaluation's seeded arenas:
     /// RGB at the network's input size and true depth, along the course as it is flown
-    /// (NumPy files, see docs/depth-network.md).
+    /// (NumPy files, see models/depth/README.md).
     #[cfg(feature = "sim")]
     DepthDataset(DepthDatasetArgs),
     /// Write a new 32-byte MAVLink signing key for the ground link (mode 0600).
