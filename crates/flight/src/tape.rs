@@ -13,6 +13,9 @@
 //! [`IMAGES_IN_FLIGHT`] wait, and replay then uses the detections the line recorded; a
 //! line is dropped only when [`QUEUE`] items wait (the disk stalled for minutes), and the
 //! tape's last line says how many were, so replay can say its comparison is incomplete.
+//! A loop in simulated time (lockstep) waits for the writer instead of dropping images
+//! ([`Tape::waiting`]): it loses nothing by waiting, and its tape is then whole however
+//! loaded the machine is.
 
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
@@ -246,10 +249,12 @@ pub struct TapeStats {
     pub bytes: u64,
 }
 
-/// The tape's sending end: never blocks.
+/// The tape's sending end: never blocks (but see [`Tape::waiting`]).
 pub struct Tape {
     tx: Option<SyncSender<Job>>,
     images_queued: Arc<AtomicUsize>,
+    /// Wait for the writer instead of dropping an image (a loop in simulated time).
+    wait: bool,
     images_dropped: u64,
     lines_dropped: u64,
     thread: Option<JoinHandle<Result<TapeStats>>>,
@@ -276,7 +281,15 @@ impl Tape {
             .name("tape".into())
             .spawn(move || write_all(&dir, BufWriter::new(file), &rx, &queued))
             .context("cannot start the tape thread")?;
-        Ok(Tape { tx: Some(tx), images_queued, images_dropped: 0, lines_dropped: 0, thread: Some(thread) })
+        Ok(Tape { tx: Some(tx), images_queued, wait: false, images_dropped: 0, lines_dropped: 0, thread: Some(thread) })
+    }
+
+    /// The tape of a loop in simulated time, which loses nothing by waiting: an image
+    /// waits for the writer to catch up instead of being dropped, so a loaded machine
+    /// gives the same whole tape as an idle one.
+    pub fn waiting(mut self) -> Tape {
+        self.wait = true;
+        self
     }
 
     /// Hands a job over without waiting; false (and counted) when the queue is full.
@@ -299,6 +312,12 @@ impl Tape {
     /// Hands frame `seq`'s grey image over; its name, or `None` when dropped.
     pub fn gray(&mut self, seq: u64, width: usize, height: usize, pixels: Vec<u8>) -> Option<String> {
         self.tx.as_ref()?;
+        while self.wait && self.images_queued.load(Ordering::Acquire) >= IMAGES_IN_FLIGHT {
+            if self.thread.as_ref().is_none_or(JoinHandle::is_finished) {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
         if self.images_queued.load(Ordering::Acquire) >= IMAGES_IN_FLIGHT {
             self.images_dropped += 1;
             return None;

@@ -325,7 +325,8 @@ fn open_outputs<'p>(opts: &SimOptions, progress: impl FnMut(&str) + 'p) -> Resul
     }
     let recorder = opts.record.as_ref().map(|r| Recorder::start(r, "ibvs-drone")).transpose()?;
     let tape = match (&opts.run_dir, opts.record_frames) {
-        (Some(d), true) => Some(Tape::start(d)?),
+        // Simulated time loses nothing by waiting for the writer: the tape is whole.
+        (Some(d), true) => Some(Tape::start(d)?.waiting()),
         (None, true) => anyhow::bail!("--record-frames needs a run folder"),
         (_, false) => None,
     };
