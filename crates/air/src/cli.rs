@@ -123,6 +123,10 @@ pub struct EvalRunArgs {
     /// Fly IBVS alone, without obstacle avoidance.
     #[arg(long)]
     pub no_avoidance: bool,
+    /// Avoid with the paper's static rule alone: no moving-obstacle watch, no yield, no
+    /// wait at a blocked gate (`[avoidance.motion] enabled = false`), for comparison.
+    #[arg(long, conflicts_with = "no_avoidance")]
+    pub static_rule: bool,
     /// The simulated autopilot flies on the true state instead of its GPS-denied estimate
     /// (a kinder world, for comparison); each results line says which.
     #[arg(long)]
@@ -442,6 +446,10 @@ pub struct SimArgs {
     /// Fly IBVS alone, without obstacle avoidance.
     #[arg(long)]
     pub no_avoidance: bool,
+    /// Avoid with the paper's static rule alone: no moving-obstacle watch, no yield, no
+    /// wait at a blocked gate (`[avoidance.motion] enabled = false`), for comparison.
+    #[arg(long, conflicts_with = "no_avoidance")]
+    pub static_rule: bool,
     /// The simulated autopilot flies on, and reports, the true state instead of the
     /// estimate of the arena's `[estimator]` (a kinder world, for comparison).
     #[arg(long)]

@@ -178,6 +178,7 @@ fn sim(a: &cli::SimArgs) -> Result<()> {
         record_frames: a.record.record_frames,
         depth_model: a.depth.config(),
         tau: a.depth.tau,
+        static_rule: a.static_rule,
     };
     let headless = a.headless;
     let progress = |line: &str| {
@@ -285,6 +286,7 @@ fn eval(cmd: &cli::EvalCommand) -> Result<()> {
                 fault_matrix: a.fault_matrix.clone(),
                 depth_model: a.depth.config(),
                 tau: a.depth.tau,
+                static_rule: a.static_rule,
             };
             let started = std::time::Instant::now();
             let (flown, ok) = lab::commands::eval_run(&command)?;

@@ -49,6 +49,16 @@ pub struct MaskParams {
     /// there (raw 900 marks 1.5 m). A frame whose floor cannot be fitted gives no decision.
     #[serde(default)]
     pub floor_calibration: bool,
+    /// The moving-obstacle watch's own threshold, in the units of `threshold`'s raw value:
+    /// lower, so farther (450: 3 m in the simulator's units, against 900 for 1.5 m), so a
+    /// person walking toward the line is seen while there is room to stop (see
+    /// [`MotionWatch`]).
+    #[serde(default = "default_watch_threshold")]
+    pub watch_threshold: f32,
+}
+
+fn default_watch_threshold() -> f32 {
+    450.0
 }
 
 fn default_roi_bottom() -> f64 {
@@ -67,6 +77,7 @@ impl Default for MaskParams {
             roi_bottom: default_roi_bottom(),
             gate_margin: default_gate_margin(),
             floor_calibration: false,
+            watch_threshold: default_watch_threshold(),
         }
     }
 }
@@ -261,6 +272,105 @@ pub fn analyze_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, 
     out
 }
 
+/// What the moving-obstacle watch reads from one map (see [`MotionWatch`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Watch {
+    /// The bodies wholly in view in the watch mask (threshold `watch_threshold`, no gate
+    /// cut: a gate's frame stands still and the watch only acts on what moves), widest
+    /// first, at most [`WATCH_BODIES`].
+    pub bodies: [Option<Body>; WATCH_BODIES],
+    /// The inverse depth straight ahead: the 85th percentile over the central window
+    /// ([`AHEAD_WINDOW`]), so a person filling a sixth of it counts.
+    pub ahead_inverse_depth: Option<f64>,
+}
+
+/// One body of the watch mask: a run of image columns with something near in them.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Body {
+    /// Centre and width of the run, fractions of the image width.
+    pub u: f64,
+    pub width: f64,
+    /// Mean inverse depth of its set pixels.
+    pub inverse_depth: f64,
+}
+
+/// The most bodies a watch keeps.
+pub const WATCH_BODIES: usize = 4;
+
+/// The window straight ahead, fractions of the width and height, `[u0, u1, v0, v1]`: the
+/// middle of a gate's opening seen from the climb's end at the goal distance (the posts
+/// and bars fall outside it), and where a body coming at the vehicle is.
+pub const AHEAD_WINDOW: [f64; 4] = [0.25, 0.75, 0.25, 0.85];
+
+/// The watch of one map: the bodies of its farther mask and the inverse depth ahead.
+pub fn watch_of(map: &[f32], width: usize, height: usize, p: &MaskParams) -> Watch {
+    if width == 0 || height == 0 || map.len() < width * height {
+        return Watch::default();
+    }
+    let far = MaskParams { threshold: Threshold::Raw(p.watch_threshold), gate_margin: -1.0, ..*p };
+    let mask = mask_toward(map, width, height, &far, None);
+    let bodies = bodies_in_view(map, &mask, width, height, &far);
+    let px = |f: f64, n: usize| ((f * n as f64).round() as usize).min(n);
+    let [u0, u1, v0, v1] = AHEAD_WINDOW;
+    let (u0, u1, v0, v1) = (px(u0, width), px(u1, width), px(v0, height), px(v1, height));
+    let mut ahead: Vec<f32> = (v0..v1).flat_map(|v| map[v * width + u0..v * width + u1].iter().copied()).collect();
+    let ahead_inverse_depth = if ahead.is_empty() || ahead.iter().any(|v| !v.is_finite()) {
+        None
+    } else {
+        let k = ((ahead.len() as f64 * 0.85) as usize).min(ahead.len() - 1);
+        let (_, v, _) = ahead.select_nth_unstable_by(k, f32::total_cmp);
+        Some(f64::from(*v))
+    };
+    Watch { bodies, ahead_inverse_depth }
+}
+
+/// The mask's bodies wholly in view: runs of columns with at least two set pixels, less
+/// those that touch the image's left or right edge (a wall seen obliquely, which grows
+/// inward as the vehicle flies on, or a body half out of view, whose centre slides as it
+/// comes in); the widest [`WATCH_BODIES`].
+fn bodies_in_view(
+    map: &[f32],
+    mask: &[bool],
+    width: usize,
+    height: usize,
+    p: &MaskParams,
+) -> [Option<Body>; WATCH_BODIES] {
+    let (top, bottom) = roi_rows(height, p);
+    let column = |u: usize| -> (u32, f64) {
+        (top..bottom)
+            .filter(|&v| mask[v * width + u])
+            .fold((0, 0.0), |(n, s), v| (n + 1, s + f64::from(map[v * width + u])))
+    };
+    let columns: Vec<(u32, f64)> = (0..width).map(column).collect();
+    let mut found: Vec<Body> = Vec::new();
+    let mut u = 0;
+    while u < width {
+        if columns[u].0 < 2 {
+            u += 1;
+            continue;
+        }
+        let start = u;
+        while u < width && columns[u].0 >= 2 {
+            u += 1;
+        }
+        if start > 0 && u < width {
+            let (n, sum) = columns[start..u].iter().fold((0u32, 0.0), |(n, s), c| (n + c.0, s + c.1));
+            let w = width as f64;
+            found.push(Body {
+                u: (start + u) as f64 / (2.0 * w),
+                width: (u - start) as f64 / w,
+                inverse_depth: sum / f64::from(n.max(1)),
+            });
+        }
+    }
+    found.sort_by(|a, b| b.width.total_cmp(&a.width));
+    let mut out = [None; WATCH_BODIES];
+    for (slot, b) in out.iter_mut().zip(found) {
+        *slot = Some(b);
+    }
+    out
+}
+
 /// Where the obstacle is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "UPPERCASE")]
@@ -377,10 +487,15 @@ pub struct ObstacleReport {
     pub frame_time_s: f64,
     pub side: ObstacleSide,
     pub analysis: MaskAnalysis,
+    /// What the moving-obstacle watch reads from the same map.
+    #[serde(default)]
+    pub watch: Watch,
 }
 
 mod floor;
 pub use floor::*;
+mod motion;
+pub use motion::*;
 mod policy;
 pub use policy::*;
 

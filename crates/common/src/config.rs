@@ -5,7 +5,7 @@
 //! the field and the fix. `config/mission.example.toml` documents every field with unit and
 //! range; `Config::default()` is the paper's two-gate experiment.
 
-use crate::avoidance::{DecisionParams, ManoeuvreParams, MaskParams, Threshold};
+use crate::avoidance::{DecisionParams, ManoeuvreParams, MaskParams, MotionParams, Threshold};
 use crate::frames::CameraMount;
 use crate::ibvs::{Gain, IbvsParams};
 use crate::mission::{GatePlan, MissionParams, SearchHint};
@@ -51,6 +51,8 @@ pub struct AvoidanceSection {
     pub mask: MaskParams,
     pub decision: DecisionParams,
     pub manoeuvre: ManoeuvreParams,
+    /// Moving obstacles: yield to what crosses the line, wait for a blocked gate.
+    pub motion: MotionParams,
 }
 
 impl Default for AvoidanceSection {
@@ -60,6 +62,7 @@ impl Default for AvoidanceSection {
             mask: MaskParams::default(),
             decision: DecisionParams::default(),
             manoeuvre: ManoeuvreParams::default(),
+            motion: MotionParams::default(),
         }
     }
 }
@@ -479,6 +482,26 @@ impl Config {
         c.range(mv.hold_s, 0.0, 30.0, "avoidance.manoeuvre.hold_s", "s")?;
         c.range(mv.sidestep_m_s, 0.0, 2.0, "avoidance.manoeuvre.sidestep_m_s", "m/s")?;
         c.range(mv.leg_stop_white_fraction, 0.0, 1.0, "avoidance.manoeuvre.leg_stop_white_fraction", "")?;
+        let mo = &a.motion;
+        let name = |f: &str| format!("avoidance.motion.{f}");
+        c.positive(mo.window_s, 5.0, name("window_s"), "s")?;
+        c.range(f64::from(mo.min_reports), 3.0, 50.0, name("min_reports"), "")?;
+        c.positive(mo.crossing_rate, 5.0, name("crossing_rate"), "widths/s")?;
+        c.range(mo.approach_ttc_s, 0.0, 30.0, name("approach_ttc_s"), "s")?;
+        c.positive(mo.hfov_rad, 3.0, name("hfov_rad"), "rad")?;
+        c.positive(mo.inverse_depth_scale, 1e9, name("inverse_depth_scale"), "")?;
+        c.range(f64::from(mo.clear_reports), 1.0, 50.0, name("clear_reports"), "")?;
+        c.range(mo.max_yield_s, 0.0, 120.0, name("max_yield_s"), "s")?;
+        c.range(mo.retreat_m_s, 0.0, 2.0, name("retreat_m_s"), "m/s")?;
+        c.range(mo.opening_margin_m, 0.0, 5.0, name("opening_margin_m"), "m")?;
+        c.range(mo.gate_wait_s, 0.0, 600.0, name("gate_wait_s"), "s")?;
+        let w = a.mask.watch_threshold;
+        c.that(
+            w.is_finite() && w > 0.0,
+            "avoidance.mask.watch_threshold",
+            "must be a positive number",
+            "set it below the raw threshold, e.g. 450",
+        )?;
         Ok(())
     }
 

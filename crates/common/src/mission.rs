@@ -14,7 +14,9 @@
 //! frame's tag observations and the newest obstacle report; it returns a setpoint and the
 //! requests it wants the vehicle link to send.
 
-use crate::avoidance::{AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, ObstacleReport};
+use crate::avoidance::{
+    AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, Motion, MotionParams, ObstacleReport,
+};
 use crate::frames::BodyVelocitySetpoint;
 use crate::ibvs::{ConvergenceMonitor, IbvsController, IbvsError, IbvsParams, YawFilter};
 
@@ -53,6 +55,11 @@ pub struct Mission {
     /// Gates the mission believes it flew through: each pass whose forward leg ran to its
     /// end (the switching law's own belief; the simulator's truth may disagree).
     gates_flown: usize,
+    /// Time spent yielding to movers and waiting for a gate's opening to clear, s.
+    yield_time_s: f64,
+    /// The last map the gate check read (its frame time) and how many clear maps in a row
+    /// it has seen.
+    opening_seen: Option<(f64, u32)>,
 }
 
 /// A relocation leg: when it began, and whether a depth map captured since then has
@@ -115,7 +122,40 @@ impl Mission {
             last_setpoint: None,
             relocation: RelocationLeg::default(),
             gates_flown: 0,
+            yield_time_s: 0.0,
+            opening_seen: None,
         })
+    }
+
+    /// Watches for moving obstacles with `params` (`[avoidance.motion]`; without it, the
+    /// paper's static rule alone).
+    pub fn with_motion(mut self, params: MotionParams) -> Mission {
+        self.avoidance = self.avoidance.with_motion(params);
+        self
+    }
+
+    /// The moving-obstacle rule is on (avoidance on, and `[avoidance.motion] enabled`).
+    pub fn motion_enabled(&self) -> bool {
+        self.avoidance_enabled && self.avoidance.motion_params().enabled
+    }
+
+    /// The moving-obstacle watch's verdict on the last depth report.
+    pub fn motion(&self) -> Motion {
+        self.avoidance.motion()
+    }
+
+    /// Time spent yielding to movers and waiting for a gate's opening to clear, s.
+    pub fn yield_time_s(&self) -> f64 {
+        self.yield_time_s
+    }
+
+    /// Whether the mission is yielding now (to a mover, or at a blocked gate).
+    pub fn is_yielding(&self) -> bool {
+        matches!(
+            self.state,
+            MissionState::Avoid { manoeuvre: crate::avoidance::Manoeuvre::Yield, .. }
+                | MissionState::Pass { phase: PassPhase::Wait, .. }
+        )
     }
 
     pub fn state(&self) -> &MissionState {
@@ -309,6 +349,11 @@ impl Mission {
         self.last_step_s = Some(now_s);
         let v = input.vehicle;
         self.watch_blind_sides(now_s, dt, input.obstacle);
+        if self.is_yielding() {
+            self.yield_time_s += dt;
+        }
+        let own = self.last_setpoint.unwrap_or(BodyVelocitySetpoint::HOLD);
+        self.avoidance.set_own_motion(own.forward_m_s, own.yaw_rate_rad_s);
 
         if self.state.is_flying_offboard() && !v.offboard {
             self.avoidance.reset();
@@ -348,7 +393,11 @@ impl Mission {
                 if let Some(report) = input.obstacle
                     && let Some(manoeuvre) = self.avoidance.on_report(now_s, report)
                 {
-                    self.event(now_s, format!("obstacle {} ahead of the forward leg: {manoeuvre:?}", report.side));
+                    let why = match manoeuvre {
+                        crate::avoidance::Manoeuvre::Yield => format!("a mover ({:?})", self.avoidance.motion()),
+                        _ => format!("obstacle {} ahead of the forward leg", report.side),
+                    };
+                    self.event(now_s, format!("{why}: {manoeuvre:?}"));
                     self.transition(now_s, MissionState::Avoid { gate, manoeuvre });
                 }
                 Some(self.avoid(now_s, gate))

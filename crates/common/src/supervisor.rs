@@ -104,6 +104,8 @@ pub struct Measured {
     pub failsafes: Vec<Failsafe>,
     /// Gates the mission believes it flew through ([`Mission::gates_flown`]).
     pub gates_believed: usize,
+    /// Time the mission spent yielding to movers ([`Mission::yield_time_s`]), s.
+    pub yield_time_s: f64,
 }
 
 impl Measured {
@@ -450,6 +452,7 @@ impl Supervisor {
             depth_results: self.depth_results,
             failsafes: self.raised.clone(),
             gates_believed: self.mission.gates_flown(),
+            yield_time_s: self.mission.yield_time_s(),
         }
     }
 }

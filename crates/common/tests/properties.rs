@@ -178,7 +178,7 @@ proptest! {
                 Event::Step { armed, offboard, landed, altitude_m, tag, obstacle } => {
                     let vehicle = VehicleState { armed, offboard, landed, altitude_m };
                     let tags: Vec<TagObservation> = tag.map(|id| TagObservation { id, corners: seen[0].corners }).into_iter().collect();
-                    let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() });
+                    let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default(), watch: Default::default() });
                     let out = m.step(t, &StepInput { vehicle, tags: &tags, obstacle: report.as_ref() });
                     prop_assert!(
                         !out.requests.iter().any(|r| matches!(r, VehicleRequest::Arm | VehicleRequest::StartOffboard)),

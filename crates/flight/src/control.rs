@@ -38,8 +38,18 @@ impl StepResult {
         row.armed = vehicle.armed;
         row.offboard = vehicle.offboard;
         row.altitude_m = vehicle.altitude_m;
+        let mode = avoid_mode(mission);
+        row.avoid_mode = groundlink::status::mode_name(mode).into();
+        row.motion = groundlink::status::motion_name(groundlink::status::motion_code(mission.motion())).into();
         row
     }
+}
+
+/// Which avoidance rule acts now, as the dialect names it.
+pub fn avoid_mode(mission: &Mission) -> groundlink::dialect::ibvs_drone::IbvsAvoidMode {
+    use common::mission::{MissionState, PassPhase};
+    let gate_wait = matches!(mission.state(), MissionState::Pass { phase: PassPhase::Wait, .. });
+    groundlink::status::mode_code(mission.motion_enabled(), mission.is_yielding() && !gate_wait, gate_wait)
 }
 
 /// A progress line: state, gate k/n, feature error.
@@ -203,7 +213,8 @@ pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: boo
         cfg.avoidance.manoeuvre,
         avoidance && cfg.avoidance.enabled,
     )
-    .map_err(|e| anyhow::anyhow!("mission: {e}"))?;
+    .map_err(|e| anyhow::anyhow!("mission: {e}"))?
+    .with_motion(cfg.avoidance.motion);
     Ok(Supervisor::new(params, mission, now_s))
 }
 

@@ -27,7 +27,7 @@ use mavlink::dialects::common::{
 };
 
 use groundlink::dialect::ibvs_drone::{
-    IBVS_AVOIDANCE_DATA, IBVS_LINK_STATS_DATA, IBVS_MISSION_STATUS_DATA, MavMessage as Ibvs,
+    IBVS_AVOIDANCE_DATA, IBVS_AVOIDANCE_MODE_DATA, IBVS_LINK_STATS_DATA, IBVS_MISSION_STATUS_DATA, MavMessage as Ibvs,
 };
 use groundlink::{AIR_COMPONENT, AUTOPILOT_COMPONENT, Codec, Counters, GroundCommand, GroundMessage, VEHICLE_SYSTEM};
 
@@ -114,6 +114,7 @@ impl GroundOptions {
 pub struct Snapshot {
     pub status: IBVS_MISSION_STATUS_DATA,
     pub avoidance: IBVS_AVOIDANCE_DATA,
+    pub avoidance_mode: IBVS_AVOIDANCE_MODE_DATA,
     pub autopilot: AutopilotState,
     /// Seconds since PX4's last heartbeat (`None`: never heard).
     pub autopilot_heartbeat_age_s: Option<f64>,
@@ -314,6 +315,7 @@ impl Server {
             self.next_fast_s = now + 0.1;
             self.send(peer, AIR_COMPONENT, Ibvs::IBVS_MISSION_STATUS(snap.status.clone()).into());
             self.send(peer, AIR_COMPONENT, Ibvs::IBVS_AVOIDANCE(snap.avoidance.clone()).into());
+            self.send(peer, AIR_COMPONENT, Ibvs::IBVS_AVOIDANCE_MODE(snap.avoidance_mode.clone()).into());
             let a = &snap.autopilot;
             if a.heartbeat_s.is_some() {
                 self.send(peer, AUTOPILOT_COMPONENT, attitude(ms(now), a).into());
@@ -429,7 +431,7 @@ pub fn mission_status(
 pub fn avoidance_status(
     time_s: f64,
     report: Option<&ObstacleReport>,
-    locked: bool,
+    mission: &Mission,
     depth_rate_hz: f64,
     camera_rate_hz: f64,
 ) -> IBVS_AVOIDANCE_DATA {
@@ -453,7 +455,17 @@ pub fn avoidance_status(
         depth_rate_hz: depth_rate_hz as f32,
         camera_rate_hz: camera_rate_hz as f32,
         decision: groundlink::status::decision_code(report.map(|r| r.side)),
-        locked: u8::from(locked),
+        locked: u8::from(mission.lock_state().is_locked()),
+    }
+}
+
+/// IBVS_AVOIDANCE_MODE: which avoidance rule acts and what the moving-obstacle watch sees.
+pub fn avoidance_mode(time_s: f64, mission: &Mission) -> IBVS_AVOIDANCE_MODE_DATA {
+    IBVS_AVOIDANCE_MODE_DATA {
+        time_boot_ms: ms(time_s),
+        yield_time_s: mission.yield_time_s() as f32,
+        mode: crate::control::avoid_mode(mission),
+        motion: groundlink::status::motion_code(mission.motion()),
     }
 }
 

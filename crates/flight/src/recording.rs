@@ -19,6 +19,7 @@
 //! | `velocity/command/*`, `velocity/measured/*`, `velocity/true/*` | forward/right/down or NED, and yaw rate |
 //! | `mission/state`, `events` | the mission state and every event line |
 //! | `world/scene/*` | in simulation: room, gate frames, tags, cylinders |
+//! | `world/movers` | in simulation: the moving obstacles where they are at each step |
 //! | `world/trajectory/true`, `world/trajectory/estimated` | the true path (simulation) and PX4's estimate |
 
 /// The Rerun SDK under the name its users know: what the `rerun` crate re-exports with its
@@ -306,6 +307,7 @@ fn write_all(
                 let s = 1.0 / shrink as f32;
                 log_detections(rec, &detections, row.target_id, desired, s)?;
                 log_row(rec, &row)?;
+                log_movers(rec, &row.movers)?;
                 if let Some([x, y, z, _]) = row.truth {
                     true_path.push([x as f32, y as f32, z as f32]);
                     if let (Some(m), Some(truth)) = (&mount, row.truth) {
@@ -417,6 +419,22 @@ fn log_scene(rec: &rerun::RecordingStream, s: &SceneSketch) -> Result<()> {
     Ok(())
 }
 
+/// The movers where they are at this step (people and moving cylinders as upright
+/// cylinders), logged only while there are any.
+fn log_movers(rec: &rerun::RecordingStream, movers: &[[f64; 4]]) -> Result<()> {
+    if movers.is_empty() {
+        return Ok(());
+    }
+    let cyl = rerun::Cylinders3D::from_lengths_and_radii(
+        movers.iter().map(|m| m[3] as f32),
+        movers.iter().map(|m| m[2] as f32),
+    )
+    .with_centers(movers.iter().map(|m| [m[0] as f32, m[1] as f32, -(m[3] / 2.0) as f32]))
+    .with_colors([rerun::Color::from_rgb(180, 60, 80)]);
+    rec.log("world/movers", &cyl)?;
+    Ok(())
+}
+
 fn log_detections(
     rec: &rerun::RecordingStream,
     detections: &[Detection],
@@ -469,6 +487,9 @@ fn log_row(rec: &rerun::RecordingStream, row: &Row) -> Result<()> {
     rec.log("mission/state", &rerun::TextLog::new(row.state.clone()))?;
     rec.log("avoidance/decision", &rerun::TextLog::new(row.decision.clone()))?;
     scalar(rec, "avoidance/lock", f64::from(u8::from(row.locked)))?;
+    if !row.avoid_mode.is_empty() {
+        rec.log("avoidance/mode", &rerun::TextLog::new(format!("{} ({})", row.avoid_mode, row.motion)))?;
+    }
     let names = ["xn", "yn", "an", "yaw"];
     for (group, values) in [("ibvs/feature", row.q), ("ibvs/error", row.error)] {
         for (name, v) in names.iter().zip(values.into_iter().flatten()) {

@@ -40,12 +40,18 @@ pub struct Row {
     /// What PX4 believes its position is (LOCAL_POSITION_NED: north, east, down from the
     /// takeoff point) and its heading (ATTITUDE's yaw): on the drone, an estimate.
     pub estimate: Option<[f64; 4]>,
+    /// Which avoidance rule acts (`static`, `YIELD`, `GATE WAIT`, `static only`) and the
+    /// moving-obstacle watch's verdict (`-`, `still`, `crossing`, `approaching`).
+    pub avoid_mode: String,
+    pub motion: String,
+    /// The movers where the simulator has them (x, y, radius, height), for the recording.
+    pub movers: Vec<[f64; 4]>,
 }
 
 /// Rows are written to disk at least this often (simulated or wall seconds of the run).
 const FLUSH_EVERY_S: f64 = 0.5;
 
-pub const HEADER: &str = "time_s,state,gate,target_id,tags_seen,xn,yn,an,yaw,e_xn,e_yn,e_an,e_yaw,error_norm,cmd_forward_m_s,cmd_right_m_s,cmd_down_m_s,cmd_yaw_rate_rad_s,decision,lock,white_fraction,centroid_u,centroid_v,armed,offboard,altitude_m,truth_x_m,truth_y_m,truth_z_m,truth_yaw_rad,vel_n_m_s,vel_e_m_s,vel_d_m_s,yaw_rate_rad_s,truth_vel_n_m_s,truth_vel_e_m_s,truth_vel_d_m_s,truth_yaw_rate_rad_s,est_n_m,est_e_m,est_d_m,est_yaw_rad";
+pub const HEADER: &str = "time_s,state,gate,target_id,tags_seen,xn,yn,an,yaw,e_xn,e_yn,e_an,e_yaw,error_norm,cmd_forward_m_s,cmd_right_m_s,cmd_down_m_s,cmd_yaw_rate_rad_s,decision,lock,white_fraction,centroid_u,centroid_v,armed,offboard,altitude_m,truth_x_m,truth_y_m,truth_z_m,truth_yaw_rad,vel_n_m_s,vel_e_m_s,vel_d_m_s,yaw_rate_rad_s,truth_vel_n_m_s,truth_vel_e_m_s,truth_vel_d_m_s,truth_yaw_rate_rad_s,est_n_m,est_e_m,est_d_m,est_yaw_rad,avoid_mode,motion";
 
 fn opt<T: std::fmt::Display>(v: Option<T>) -> String {
     v.map(|x| x.to_string()).unwrap_or_default()
@@ -107,6 +113,8 @@ impl Row {
             four(self.measured),
             four(self.truth_velocity),
             four(self.estimate),
+            self.avoid_mode.clone(),
+            self.motion.clone(),
         ]
         .join(",")
     }

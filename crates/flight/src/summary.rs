@@ -19,6 +19,8 @@ pub struct Truth {
     pub crossings: Vec<GateCrossing>,
     pub collisions: Vec<Collision>,
     pub min_obstacle_clearance_m: f64,
+    /// Smallest distance to any mover at each instant, m (infinite without movers).
+    pub min_mover_clearance_m: f64,
     /// Gaps between the setpoints the simulated PX4 received in OFFBOARD, s.
     pub setpoint_gaps_s: Vec<f64>,
 }
@@ -27,7 +29,8 @@ pub struct Truth {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Summary {
     /// completed, collision, belief mismatch, lost target, aborted, stopped, failsafe,
-    /// arming failed, timeout.
+    /// gate blocked (a mover stood in an opening longer than the mission waits; it
+    /// landed), arming failed, timeout.
     pub outcome: String,
     pub detail: String,
     /// Gates flown through their opening, by simulator ground truth (any order).
@@ -51,6 +54,14 @@ pub struct Summary {
     pub gate_crossings: Vec<GateCrossing>,
     pub collisions: Vec<Collision>,
     pub min_obstacle_clearance_m: Option<f64>,
+    /// Smallest distance between the vehicle's collision sphere and a mover (a person or a
+    /// moving cylinder) where it truly was at that instant, m; none without movers.
+    #[serde(default)]
+    pub min_mover_clearance_m: Option<f64>,
+    /// Time the mission spent yielding to a moving obstacle (held for it to pass, or
+    /// waiting for a gate's opening to clear), s.
+    #[serde(default)]
+    pub yield_time_s: f64,
     pub flight_time_s: f64,
     pub latency_ms_p50: f64,
     pub latency_ms_p99: f64,
@@ -120,6 +131,8 @@ impl Summary {
             gate_crossings: crossings.to_vec(),
             collisions: collisions.to_vec(),
             min_obstacle_clearance_m: truth.map(|t| t.min_obstacle_clearance_m).filter(|c| c.is_finite()),
+            min_mover_clearance_m: truth.map(|t| t.min_mover_clearance_m).filter(|c| c.is_finite()),
+            yield_time_s: m.yield_time_s,
             flight_time_s: m.flight_time_s(),
             latency_ms_p50: percentile(f.latencies_ms, 50.0),
             latency_ms_p99: percentile(f.latencies_ms, 99.0),
@@ -244,6 +257,7 @@ pub fn classify(m: &Measured, truth: Option<&Truth>, gates_total: usize) -> (Str
             Outcome::Stopped(r) => ("stopped".into(), r.clone()),
             Outcome::ArmingFailed(r) => ("arming failed".into(), r.clone()),
             Outcome::Killed => ("aborted".into(), "killed by the operator (force disarm)".into()),
+            Outcome::GateBlocked(r) => ("gate blocked".into(), r.clone()),
         },
         MissionState::Land { outcome: Outcome::Failsafe(r) | Outcome::LostTarget(r) } => {
             ("failsafe".into(), format!("{r} (still landing)"))
@@ -282,6 +296,7 @@ mod tests {
             depth_results: 0,
             failsafes: Vec::new(),
             gates_believed,
+            yield_time_s: 0.0,
         }
     }
 

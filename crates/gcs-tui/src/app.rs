@@ -7,7 +7,7 @@ use std::collections::{HashMap, VecDeque};
 use mavlink::dialects::common::{MavMessage, MavModeFlag, MavResult};
 
 use groundlink::dialect::ibvs_drone::{
-    IBVS_AVOIDANCE_DATA, IBVS_LINK_STATS_DATA, IBVS_MISSION_STATUS_DATA, MavMessage as Ibvs,
+    IBVS_AVOIDANCE_DATA, IBVS_AVOIDANCE_MODE_DATA, IBVS_LINK_STATS_DATA, IBVS_MISSION_STATUS_DATA, MavMessage as Ibvs,
 };
 use groundlink::{AIR_COMPONENT, AUTOPILOT_COMPONENT, Counters, GroundCommand, GroundMessage, Rejection};
 
@@ -99,6 +99,8 @@ pub struct App {
     pub vehicle: Vehicle,
     pub status: Option<(f64, IBVS_MISSION_STATUS_DATA)>,
     pub avoidance: Option<(f64, IBVS_AVOIDANCE_DATA)>,
+    /// Which avoidance rule acts (an older `air` sends none).
+    pub avoidance_mode: Option<(f64, IBVS_AVOIDANCE_MODE_DATA)>,
     pub air_stats: Option<(f64, IBVS_LINK_STATS_DATA)>,
     /// (time, error xn yn an yaw, norm), newest last.
     pub history: VecDeque<(f64, [f64; 4], f64)>,
@@ -125,6 +127,7 @@ impl App {
             vehicle: Vehicle::default(),
             status: None,
             avoidance: None,
+            avoidance_mode: None,
             air_stats: None,
             history: VecDeque::new(),
             events: VecDeque::new(),
@@ -297,6 +300,7 @@ impl App {
                 self.status = Some((now_s, s.clone()));
             }
             GroundMessage::Ibvs(Ibvs::IBVS_AVOIDANCE(a)) => self.avoidance = Some((now_s, a.clone())),
+            GroundMessage::Ibvs(Ibvs::IBVS_AVOIDANCE_MODE(a)) => self.avoidance_mode = Some((now_s, a.clone())),
             GroundMessage::Ibvs(Ibvs::IBVS_LINK_STATS(l)) => self.air_stats = Some((now_s, l.clone())),
             GroundMessage::Std(m) => self.on_standard(now_s, component, m),
         }

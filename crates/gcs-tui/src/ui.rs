@@ -251,8 +251,23 @@ fn draw_avoidance(f: &mut Frame, area: Rect, app: &App, now_s: f64, theme: Theme
     let [head, canvas_area] = Layout::vertical([Constraint::Length(2), Constraint::Min(3)]).areas(inner);
     let lock =
         if a.locked == 1 { Span::styled("LOCKED", theme.alarm()) } else { Span::styled("UNLOCKED", theme.good()) };
+    use groundlink::dialect::ibvs_drone::IbvsAvoidMode as Mode;
+    let (mode, motion, mode_style) = match app.avoidance_mode.as_ref().map(|m| &m.1) {
+        Some(m) => {
+            let alarm = matches!(m.mode, Mode::IBVS_AVOID_MODE_YIELD | Mode::IBVS_AVOID_MODE_GATE_WAIT);
+            let name = groundlink::status::motion_name(m.motion);
+            (groundlink::status::mode_name(m.mode), name, if alarm { theme.alarm() } else { theme.dim() })
+        }
+        None => ("", "", theme.dim()),
+    };
     let head_lines = vec![
-        Line::from(vec![Span::raw(format!("{:<7}", decision_name(a.decision))), lock]),
+        Line::from(vec![
+            Span::raw(format!("{:<7}", decision_name(a.decision))),
+            lock,
+            Span::raw("  "),
+            Span::styled(mode, mode_style),
+            Span::raw(if motion.is_empty() { String::new() } else { format!(" ({motion})") }),
+        ]),
         Line::from(format!(
             "white {:.2} depth {:.0} cam {:.0} Hz",
             a.white_fraction, a.depth_rate_hz, a.camera_rate_hz

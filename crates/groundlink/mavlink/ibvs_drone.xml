@@ -23,6 +23,21 @@
       <entry value="10" name="IBVS_MISSION_STATE_LAND"><description>Landing.</description></entry>
       <entry value="11" name="IBVS_MISSION_STATE_STOPPED"><description>PX4 left OFFBOARD; the mission sends nothing.</description></entry>
       <entry value="12" name="IBVS_MISSION_STATE_DONE"><description>Finished (see the STATUSTEXT for the outcome).</description></entry>
+      <entry value="13" name="IBVS_MISSION_STATE_PASS_WAIT"><description>Passing the gate: at the pass altitude, waiting for the opening to clear.</description></entry>
+    </enum>
+    <enum name="IBVS_AVOID_MODE">
+      <description>Which avoidance rule acts (common::avoidance).</description>
+      <entry value="0" name="IBVS_AVOID_MODE_STATIC"><description>The paper's rule for what stands still (LOCK/UNLOCK manoeuvres), with the moving-obstacle watch on.</description></entry>
+      <entry value="1" name="IBVS_AVOID_MODE_YIELD"><description>Yielding to a mover: holding (or retreating) until nothing moves toward the line.</description></entry>
+      <entry value="2" name="IBVS_AVOID_MODE_GATE_WAIT"><description>Waiting at a gate for something in its opening to leave.</description></entry>
+      <entry value="3" name="IBVS_AVOID_MODE_STATIC_ONLY"><description>The paper's rule alone (the moving-obstacle watch is off).</description></entry>
+    </enum>
+    <enum name="IBVS_AVOID_MOTION">
+      <description>What the moving-obstacle watch makes of the recent depth maps.</description>
+      <entry value="0" name="IBVS_AVOID_MOTION_UNKNOWN"><description>Too few maps with something in view.</description></entry>
+      <entry value="1" name="IBVS_AVOID_MOTION_STILL"><description>Nothing moves toward the line of flight.</description></entry>
+      <entry value="2" name="IBVS_AVOID_MOTION_CROSSING"><description>Something crosses toward the line.</description></entry>
+      <entry value="3" name="IBVS_AVOID_MOTION_APPROACHING"><description>Something ahead comes at the vehicle.</description></entry>
     </enum>
     <enum name="IBVS_AVOID_DECISION">
       <description>Where the obstacle mask says the obstacle is.</description>
@@ -66,6 +81,13 @@
       <field type="float" name="camera_rate_hz" units="Hz">Camera frames per second.</field>
       <field type="uint8_t" name="decision" enum="IBVS_AVOID_DECISION">Decision of the last depth result.</field>
       <field type="uint8_t" name="locked">1 while an avoidance manoeuvre is LOCKED.</field>
+    </message>
+    <message id="52903" name="IBVS_AVOIDANCE_MODE">
+      <description>Which avoidance rule acts and what the moving-obstacle watch sees, sent with IBVS_AVOIDANCE.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Time since air started.</field>
+      <field type="float" name="yield_time_s" units="s">Time the mission has spent yielding to movers so far.</field>
+      <field type="uint8_t" name="mode" enum="IBVS_AVOID_MODE">Which avoidance rule acts.</field>
+      <field type="uint8_t" name="motion" enum="IBVS_AVOID_MOTION">The moving-obstacle watch's verdict.</field>
     </message>
     <message id="52902" name="IBVS_LINK_STATS">
       <description>Link health as air sees it, at 1 Hz.</description>

@@ -4,7 +4,8 @@
 use common::avoidance::ObstacleSide;
 use common::mission::{MissionState, PassPhase};
 
-use crate::dialect::ibvs_drone::{IbvsAvoidDecision as D, IbvsMissionState as S};
+use crate::dialect::ibvs_drone::{IbvsAvoidDecision as D, IbvsAvoidMode, IbvsAvoidMotion, IbvsMissionState as S};
+use common::avoidance::Motion;
 
 /// The dialect's code for a mission state.
 pub fn state_code(s: &MissionState) -> S {
@@ -16,6 +17,7 @@ pub fn state_code(s: &MissionState) -> S {
         MissionState::Track { .. } => S::IBVS_MISSION_STATE_TRACK,
         MissionState::Avoid { .. } => S::IBVS_MISSION_STATE_AVOID,
         MissionState::Pass { phase: PassPhase::Climb, .. } => S::IBVS_MISSION_STATE_PASS_CLIMB,
+        MissionState::Pass { phase: PassPhase::Wait, .. } => S::IBVS_MISSION_STATE_PASS_WAIT,
         MissionState::Pass { phase: PassPhase::Forward, .. } => S::IBVS_MISSION_STATE_PASS_FORWARD,
         MissionState::Pass { phase: PassPhase::Descend, .. } => S::IBVS_MISSION_STATE_PASS_DESCEND,
         MissionState::Hold { .. } => S::IBVS_MISSION_STATE_HOLD,
@@ -35,12 +37,53 @@ pub fn state_name(s: S) -> &'static str {
         S::IBVS_MISSION_STATE_TRACK => "track",
         S::IBVS_MISSION_STATE_AVOID => "avoid",
         S::IBVS_MISSION_STATE_PASS_CLIMB => "pass-climb",
+        S::IBVS_MISSION_STATE_PASS_WAIT => "pass-wait",
         S::IBVS_MISSION_STATE_PASS_FORWARD => "pass-forward",
         S::IBVS_MISSION_STATE_PASS_DESCEND => "pass-descend",
         S::IBVS_MISSION_STATE_HOLD => "hold",
         S::IBVS_MISSION_STATE_LAND => "land",
         S::IBVS_MISSION_STATE_STOPPED => "stopped",
         S::IBVS_MISSION_STATE_DONE => "done",
+    }
+}
+
+/// Which avoidance rule acts, as the dialect carries it.
+pub fn mode_code(watching: bool, yielding: bool, gate_wait: bool) -> IbvsAvoidMode {
+    match (watching, yielding, gate_wait) {
+        (_, _, true) => IbvsAvoidMode::IBVS_AVOID_MODE_GATE_WAIT,
+        (_, true, _) => IbvsAvoidMode::IBVS_AVOID_MODE_YIELD,
+        (true, ..) => IbvsAvoidMode::IBVS_AVOID_MODE_STATIC,
+        _ => IbvsAvoidMode::IBVS_AVOID_MODE_STATIC_ONLY,
+    }
+}
+
+/// "static", "YIELD", "GATE WAIT", "static only".
+pub fn mode_name(m: IbvsAvoidMode) -> &'static str {
+    match m {
+        IbvsAvoidMode::IBVS_AVOID_MODE_STATIC => "static",
+        IbvsAvoidMode::IBVS_AVOID_MODE_YIELD => "YIELD",
+        IbvsAvoidMode::IBVS_AVOID_MODE_GATE_WAIT => "GATE WAIT",
+        IbvsAvoidMode::IBVS_AVOID_MODE_STATIC_ONLY => "static only",
+    }
+}
+
+/// The watch's verdict as the dialect carries it.
+pub fn motion_code(m: Motion) -> IbvsAvoidMotion {
+    match m {
+        Motion::Unknown => IbvsAvoidMotion::IBVS_AVOID_MOTION_UNKNOWN,
+        Motion::Still => IbvsAvoidMotion::IBVS_AVOID_MOTION_STILL,
+        Motion::Crossing { .. } => IbvsAvoidMotion::IBVS_AVOID_MOTION_CROSSING,
+        Motion::Approaching { .. } => IbvsAvoidMotion::IBVS_AVOID_MOTION_APPROACHING,
+    }
+}
+
+/// "-", "still", "crossing", "approaching".
+pub fn motion_name(m: IbvsAvoidMotion) -> &'static str {
+    match m {
+        IbvsAvoidMotion::IBVS_AVOID_MOTION_UNKNOWN => "-",
+        IbvsAvoidMotion::IBVS_AVOID_MOTION_STILL => "still",
+        IbvsAvoidMotion::IBVS_AVOID_MOTION_CROSSING => "crossing",
+        IbvsAvoidMotion::IBVS_AVOID_MOTION_APPROACHING => "approaching",
     }
 }
 
@@ -80,6 +123,7 @@ mod tests {
             MissionState::Search { gate: 0, phase: SearchPhase::Hinted(SearchHint::Left), since_s: 0.0, progress: 0.0 },
             MissionState::Track { gate: 0, last_seen_s: 0.0 },
             MissionState::Pass { gate: 0, phase: PassPhase::Climb, since_s: 0.0, start_altitude_m: 0.0 },
+            MissionState::Pass { gate: 0, phase: PassPhase::Wait, since_s: 0.0, start_altitude_m: 0.0 },
             MissionState::Pass { gate: 0, phase: PassPhase::Forward, since_s: 0.0, start_altitude_m: 0.0 },
             MissionState::Pass { gate: 0, phase: PassPhase::Descend, since_s: 0.0, start_altitude_m: 0.0 },
             MissionState::Hold { reason: "x".into() },

@@ -131,10 +131,12 @@ pub fn telemetry_camera(
             position: nalgebra::Vector3::from(t.position_ned),
             rpy: t.rpy_rad,
             rates: nalgebra::Vector3::from(t.rates_rad_s),
+            movers: None,
         })
     });
     let camera = SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(1));
-    let source = SimCameraSource::new(camera, feed, Arc::clone(clock), config.runtime.camera_rate_hz);
+    let source =
+        SimCameraSource::new(camera, feed, Arc::clone(clock), config.runtime.camera_rate_hz).with_movers(&arena);
     Ok((Box::new(source), midas(1)))
 }
 
@@ -168,6 +170,8 @@ pub struct SimCommand {
     pub depth_model: Option<vision::depth::DepthConfig>,
     /// The mask's raw threshold for it (`air depth-threshold`); `None`: the mission's.
     pub tau: Option<f32>,
+    /// Avoid with the paper's static rule alone (`--static-rule`).
+    pub static_rule: bool,
 }
 
 impl SimCommand {
@@ -199,6 +203,7 @@ pub fn sim(c: &SimCommand, interrupt: Arc<AtomicBool>, progress: impl FnMut(&str
     c.check()?;
     let mut config = flight::setup::load_config(c.config.as_deref())?;
     crate::eval::run::network_mask(&mut config, c.depth_model.is_some(), c.tau);
+    config.avoidance.motion.enabled &= !c.static_rule;
     let arena = load_arena(c.arena.as_deref())?;
     if c.lockstep {
         let mut opts = SimOptions::new(arena, config, c.seed);
@@ -324,6 +329,8 @@ pub struct EvalRunCommand {
     pub depth_model: Option<vision::depth::DepthConfig>,
     /// The mask's raw threshold for it; `None`: each mission's.
     pub tau: Option<f32>,
+    /// Avoid with the paper's static rule alone (`--static-rule`).
+    pub static_rule: bool,
 }
 
 /// `air eval run`: flies one shard; returns the flights flown and how many completed.
@@ -346,6 +353,7 @@ pub fn eval_run(c: &EvalRunCommand) -> Result<(usize, usize)> {
         },
         depth_model: c.depth_model.clone(),
         tau: c.tau,
+        static_rule: c.static_rule,
     };
     run_batch(&batch)
 }

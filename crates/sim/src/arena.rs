@@ -15,6 +15,7 @@
 use nalgebra::Vector3;
 
 use crate::estimator::EstimatorParams;
+use crate::movers::Mover;
 use serde::{Deserialize, Serialize};
 
 /// A problem in an arena file: which field, and why.
@@ -187,6 +188,9 @@ pub struct Arena {
     pub gates: Vec<Gate>,
     #[serde(default)]
     pub obstacles: Vec<Cylinder>,
+    /// Moving obstacles: people and cylinders that walk a path (see [`crate::movers`]).
+    #[serde(default)]
+    pub movers: Vec<Mover>,
     /// What the autopilot's GPS-denied estimator gets wrong (see [`crate::estimator`]);
     /// without the table, the defaults.
     #[serde(default)]
@@ -267,6 +271,7 @@ impl Arena {
             light: Light::default(),
             gates: vec![],
             obstacles: vec![],
+            movers: vec![],
             estimator: EstimatorParams::default(),
             look: Look::default(),
         })
@@ -370,6 +375,11 @@ impl Arena {
             }
             if !c.colour.iter().all(|v| (0.0..=1.0).contains(v)) {
                 return bad(f("colour"), "channels must be in [0, 1]".into());
+            }
+        }
+        for (i, m) in self.movers.iter().enumerate() {
+            if let Err((field, reason)) = m.check(i, inside, r.height_m) {
+                return bad(field, reason);
             }
         }
         Ok(())

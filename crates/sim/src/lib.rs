@@ -3,6 +3,7 @@
 //! | module | what it holds |
 //! |---|---|
 //! | [`arena`] | the arena file: room, gates and tags, cylinders, takeoff, light |
+//! | [`movers`] | people and cylinders that walk a path, triggered by the vehicle's approach |
 //! | [`render`] | ray-cast camera frames (distortion, supersampled tags, noise, blur) and depth |
 //! | [`vehicle`] | 6-DoF quadrotor with PX4-like cascaded control, collisions, gate crossings |
 //! | [`body`] | the vehicle's true state as a rigid body |
@@ -25,6 +26,7 @@ pub mod endpoint;
 pub mod estimator;
 pub mod faults;
 pub mod lockstep;
+pub mod movers;
 pub mod px4;
 pub mod render;
 pub mod vehicle;

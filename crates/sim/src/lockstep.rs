@@ -13,6 +13,7 @@ use common::frames::CameraMount;
 use common::rng::SplitMix64;
 
 use crate::arena::Arena;
+use crate::movers::MoverPose;
 use crate::px4::{Px4Params, Px4Sim};
 use crate::render::{CameraPose, Canvas, Effects, Renderer};
 use crate::vehicle::{Vehicle, VehicleParams, Wind};
@@ -23,7 +24,7 @@ use vision::image::DepthImage;
 pub const PHYSICS_DT_S: f64 = 0.002;
 
 /// The simulated camera: a renderer plus the sensor's noise, exposure drift and blur.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct SimCamera {
     pub renderer: Renderer,
     /// The renderer of the depth a network is given, at its input size (see
@@ -40,6 +41,29 @@ pub struct SimCamera {
     pub exposure_wander: f64,
     exposure: f64,
     rng: SplitMix64,
+    /// Where the movers are now: the next frame exposed shows them there.
+    movers: Vec<MoverPose>,
+    /// Copies of the renderers with the movers placed for the frame drawn last (kept, so
+    /// that their buffers are too).
+    placed: std::sync::Mutex<[Option<Renderer>; 2]>,
+}
+
+impl Clone for SimCamera {
+    fn clone(&self) -> Self {
+        SimCamera {
+            renderer: self.renderer.clone(),
+            depth_renderer: self.depth_renderer.clone(),
+            spare: None,
+            mount: self.mount,
+            noise_sigma: self.noise_sigma,
+            exposure_time_s: self.exposure_time_s,
+            exposure_wander: self.exposure_wander,
+            exposure: self.exposure,
+            rng: self.rng.clone(),
+            movers: self.movers.clone(),
+            placed: Default::default(),
+        }
+    }
 }
 
 /// One captured frame.
@@ -59,6 +83,8 @@ pub struct Frame {
     /// The sensor's state at capture (noise seed, exposure, blur), so that a frame exposed
     /// without its pixels can be developed later into exactly the image it would have had.
     pub effects: Effects,
+    /// Where the movers were at capture (a frame developed later shows them there).
+    pub movers: Vec<MoverPose>,
 }
 
 impl Frame {
@@ -104,7 +130,28 @@ impl SimCamera {
             exposure_wander: 0.05,
             exposure: 1.0,
             rng: SplitMix64::new(seed),
+            movers: Vec::new(),
+            placed: Default::default(),
         }
+    }
+
+    /// Where the movers are for the frames exposed from now on (the simulated world's
+    /// [`crate::movers::MoverSet`] at the capture time).
+    pub fn set_movers(&mut self, poses: Vec<MoverPose>) {
+        self.movers = poses;
+    }
+
+    /// Runs `f` with the renderer (`depth`: the depth network's) showing the movers of
+    /// `movers`; without movers, the renderer itself.
+    fn placed<T>(&self, depth: bool, movers: &[MoverPose], f: impl FnOnce(&Renderer) -> T) -> T {
+        let base = if depth { self.depth_renderer.as_ref().unwrap_or(&self.renderer) } else { &self.renderer };
+        if movers.is_empty() {
+            return f(base);
+        }
+        let mut cache = self.placed.lock().unwrap_or_else(|e| e.into_inner());
+        let r = cache[usize::from(depth)].get_or_insert_with(|| base.clone());
+        r.place_movers(movers);
+        f(r)
     }
 
     /// Lets the renderers split a frame into tasks of the current rayon pool, or not (see
@@ -139,15 +186,19 @@ impl SimCamera {
     /// The depth buffer the depth network's frame needs, drawn once (see
     /// [`Frame::network_depth`]).
     pub fn develop_network_depth<'f>(&self, frame: &'f mut Frame) -> &'f DepthImage {
-        let Some(r) = &self.depth_renderer else {
+        if self.depth_renderer.is_none() {
             self.draw(frame, Window { u0: 0, v0: 0, u1: 0, v1: 0 }, true);
             return &frame.canvas.depth;
+        }
+        let depth = match frame.network_depth.take() {
+            Some(d) => d,
+            None => self.placed(true, &frame.movers, |r| {
+                let mut canvas = Canvas::new(r.intrinsics(), false);
+                r.draw_rows(&frame.pose, &frame.effects, 0, 0, true, &mut canvas);
+                canvas.depth
+            }),
         };
-        frame.network_depth.get_or_insert_with(|| {
-            let mut canvas = Canvas::new(r.intrinsics(), false);
-            r.draw_rows(&frame.pose, &frame.effects, 0, 0, true, &mut canvas);
-            canvas.depth
-        })
+        frame.network_depth.insert(depth)
     }
 
     /// Renders what the camera on `vehicle` sees now.
@@ -199,7 +250,7 @@ impl SimCamera {
             c.reset();
             c
         });
-        Frame { time_s, sequence, canvas, network_depth: None, pose, effects: fx }
+        Frame { time_s, sequence, canvas, network_depth: None, pose, effects: fx, movers: self.movers.clone() }
     }
 
     /// Takes back a frame no one reads any more: the next frame is drawn into its buffers
@@ -243,7 +294,8 @@ impl SimCamera {
         if frame.canvas.luma.is_empty() {
             frame.canvas = Canvas::new(self.renderer.intrinsics(), true);
         }
-        self.renderer.draw_window(&frame.pose, &frame.effects, win, all_depth, &mut frame.canvas);
+        let (pose, effects, canvas) = (&frame.pose, &frame.effects, &mut frame.canvas);
+        self.placed(false, &frame.movers, |r| r.draw_window(pose, effects, win, all_depth, canvas));
     }
 }
 

@@ -82,7 +82,7 @@ pub struct Renderer {
     /// Unit-variance sensor noise samples (more than a row's worth); each row of a frame
     /// reads a stretch of it from a start its seed picks, which costs a load per pixel
     /// instead of a random draw.
-    sensor_noise: Vec<f32>,
+    sensor_noise: Arc<Vec<f32>>,
     /// The linear frame buffer, kept between frames.
     scratch: Scratch,
     /// Samples per axis over a pixel that sees a tag.
@@ -105,7 +105,7 @@ impl Renderer {
             scratch: Scratch::default(),
             sensor_noise: {
                 let mut rng = common::rng::SplitMix64::new(0x5E_4503);
-                (0..(1 << 16).max(4 * w)).map(|_| rng.approx_normal() as f32).collect()
+                Arc::new((0..(1 << 16).max(4 * w)).map(|_| rng.approx_normal() as f32).collect())
             },
             supersample: 4,
             parallel: true,
@@ -157,14 +157,14 @@ impl Renderer {
                     });
                     (c, d)
                 }
-                Shape::Cylinder { x, y, radius, height, .. } => {
+                Shape::Cylinder { x, y, radius, bottom, height, .. } => {
                     let k = 16;
                     let r = radius / (std::f64::consts::PI / k as f64).cos();
                     let c = (0..k)
                         .flat_map(|i| {
                             let a = 2.0 * std::f64::consts::PI * i as f64 / k as f64;
                             let (px, py) = (x + r * a.cos(), y + r * a.sin());
-                            [Vector3::new(px, py, 0.0), Vector3::new(px, py, -height)]
+                            [Vector3::new(px, py, -bottom), Vector3::new(px, py, -height)]
                         })
                         .collect();
                     (c, Vec::new())
@@ -465,6 +465,7 @@ impl Canvas {
 }
 
 mod blocks;
+mod movers;
 mod rays;
 mod scene;
 mod sensor;

@@ -13,6 +13,7 @@ use common::rng::SplitMix64;
 
 use crate::arena::Arena;
 use crate::estimator::{Estimator, Nav};
+use crate::movers::MoverSet;
 
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
@@ -145,6 +146,10 @@ pub struct Vehicle {
     pub collisions: Vec<Collision>,
     /// Smallest distance between the collision sphere and any cylinder, m.
     pub min_obstacle_clearance_m: f64,
+    /// Smallest distance between the collision sphere and any mover, at each instant, m.
+    pub min_mover_clearance_m: f64,
+    /// The arena's movers, started as the vehicle comes near (see [`crate::movers`]).
+    pub movers: MoverSet,
     gate_side: Vec<f64>,
 }
 
@@ -185,6 +190,8 @@ impl Vehicle {
             crossings: Vec::new(),
             collisions: Vec::new(),
             min_obstacle_clearance_m: f64::INFINITY,
+            min_mover_clearance_m: f64::INFINITY,
+            movers: MoverSet::new(&arena.movers),
             gate_side: Vec::new(),
         };
         v.gate_side = arena.gates.iter().map(|g| v.gate_coordinates(g).0).collect();
@@ -380,6 +387,16 @@ impl Vehicle {
             self.min_obstacle_clearance_m = self.min_obstacle_clearance_m.min(clearance);
             if clearance < 0.0 {
                 hits.push(format!("obstacle {i}"));
+            }
+        }
+        if !self.movers.is_empty() {
+            self.movers.update(now_s, [pos.x, pos.y]);
+            for (i, m) in self.movers.poses(now_s).iter().enumerate() {
+                let clearance = crate::movers::clearance(m, pos.into(), rv);
+                self.min_mover_clearance_m = self.min_mover_clearance_m.min(clearance);
+                if clearance < 0.0 {
+                    hits.push(format!("mover {i} ({})", m.kind.name()));
+                }
             }
         }
         for (i, g) in arena.gates.iter().enumerate() {

@@ -2,7 +2,7 @@
 //! with the capture time of the frame it came from.
 
 use common::avoidance::{
-    DecisionParams, FloorError, FloorView, MaskParams, ObstacleReport, Region, analyze_toward, classify,
+    DecisionParams, FloorError, FloorView, MaskParams, ObstacleReport, Region, analyze_toward, classify, watch_of,
 };
 
 use crate::depth::DepthMap;
@@ -47,7 +47,8 @@ impl ObstacleDetector {
             return Err(RejectedMap::NonFinite { non_finite, total: map.data.len() });
         }
         let analysis = analyze_toward(&map.data, map.width, map.height, &self.mask, tag);
-        Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis })
+        let watch = watch_of(&map.data, map.width, map.height, &self.mask);
+        Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis, watch })
     }
 
     /// [`ObstacleDetector::report_toward`], with the map first calibrated on the floor in

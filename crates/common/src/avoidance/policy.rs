@@ -1,7 +1,7 @@
 //! The decision half of avoidance: the manoeuvres and the LOCK/UNLOCK rule that runs each
 //! to completion (with the forward leg's look ahead and the escape from CENTER).
 
-use super::{DecisionParams, ObstacleReport, ObstacleSide, PersistenceFilter};
+use super::{DecisionParams, Motion, MotionParams, MotionWatch, ObstacleReport, ObstacleSide, PersistenceFilter};
 use crate::frames::BodyVelocitySetpoint;
 
 /// Manoeuvre parameters (`[avoidance.manoeuvre]`).
@@ -54,6 +54,10 @@ pub enum Manoeuvre {
     /// Obstacle ahead of a turn's forward leg: back along the leg (the way just flown,
     /// known to be clear) for the CENTER hold's time, at the leg's speed.
     BackOff,
+    /// Something moves toward the line of flight, or comes at the vehicle (see
+    /// [`MotionWatch`]): hold position (or retreat from what comes at it) and let it pass.
+    /// It ends when the maps show nothing moving toward the line, not after a set time.
+    Yield,
 }
 
 impl Manoeuvre {
@@ -69,6 +73,8 @@ impl Manoeuvre {
     pub fn duration_s(&self, p: &ManoeuvreParams) -> f64 {
         match self {
             Manoeuvre::Hold | Manoeuvre::BackOff => p.hold_s,
+            // Ended by the watch ([`AvoidancePolicy::command`]) or its own time limit.
+            Manoeuvre::Yield => f64::INFINITY,
             _ => p.turn_s + p.forward_s,
         }
     }
@@ -78,7 +84,7 @@ impl Manoeuvre {
         let turn_sign = match self {
             Manoeuvre::TurnRightThenForward => 1.0,
             Manoeuvre::TurnLeftThenForward => -1.0,
-            Manoeuvre::Hold => return BodyVelocitySetpoint::HOLD,
+            Manoeuvre::Hold | Manoeuvre::Yield => return BodyVelocitySetpoint::HOLD,
             Manoeuvre::BackOff => {
                 return BodyVelocitySetpoint { forward_m_s: -p.forward_m_s, ..BodyVelocitySetpoint::HOLD };
             }
@@ -148,6 +154,19 @@ pub struct AvoidancePolicy {
     centre_holds: u32,
     /// CENTER decisions turned into an escape turn.
     pub centre_escapes: u64,
+    /// The moving-obstacle watch, and the vehicle's own forward speed and yaw rate it
+    /// takes out of the image motion.
+    motion: MotionWatch,
+    own_motion: (f64, f64),
+    /// Reports in a row, during a yield, that showed nothing moving toward the line.
+    yield_clear: u32,
+    /// The current yield retreats (something comes at the vehicle) instead of holding.
+    yield_retreat: bool,
+    /// Yields begun.
+    pub yields: u64,
+    /// The manoeuvre a yield interrupted and how far it had run, s: it resumes from there
+    /// once the yield ends (its view of what stands still is still good).
+    preempted: Option<(Manoeuvre, f64)>,
 }
 
 impl AvoidancePolicy {
@@ -165,7 +184,91 @@ impl AvoidancePolicy {
             leg_side: None,
             centre_holds: 0,
             centre_escapes: 0,
+            motion: MotionWatch::new(MotionParams { enabled: false, ..MotionParams::default() }),
+            own_motion: (0.0, 0.0),
+            yield_clear: 0,
+            yield_retreat: false,
+            yields: 0,
+            preempted: None,
         }
+    }
+
+    /// Watches for moving obstacles with `params` (off unless set: the paper's rule alone).
+    pub fn with_motion(mut self, params: MotionParams) -> AvoidancePolicy {
+        self.motion = MotionWatch::new(params);
+        self
+    }
+
+    pub fn motion_params(&self) -> &MotionParams {
+        self.motion.params()
+    }
+
+    /// The watch's verdict on the last report.
+    pub fn motion(&self) -> Motion {
+        self.motion.last()
+    }
+
+    /// What the vehicle itself is flying (forward speed, m/s; yaw rate, rad/s), to take out
+    /// of the image motion.
+    pub fn set_own_motion(&mut self, forward_m_s: f64, yaw_rate_rad_s: f64) {
+        self.own_motion = (forward_m_s, yaw_rate_rad_s);
+    }
+
+    /// The moving-obstacle half of a report: `Some(started)` when it decided the report
+    /// (a yield started, or one running took it in), `None` when the static rule decides.
+    fn watch_motion(&mut self, now_s: f64, report: &ObstacleReport) -> Option<Option<Manoeuvre>> {
+        let fresh = now_s - report.frame_time_s <= self.decision.max_age_s;
+        let (forward, yaw_rate) = self.own_motion;
+        let motion = if fresh {
+            self.motion.update(report.frame_time_s, &report.watch, forward, yaw_rate)
+        } else {
+            self.motion.last()
+        };
+        if let LockState::Locked { manoeuvre: Manoeuvre::Yield, .. } = self.lock {
+            if fresh {
+                if motion.is_mover() {
+                    self.yield_clear = 0;
+                    self.yield_retreat = matches!(motion, Motion::Approaching { .. });
+                } else {
+                    self.yield_clear += 1;
+                }
+            }
+            self.ignored_while_locked += 1;
+            return Some(None);
+        }
+        if !(fresh && motion.is_mover()) {
+            return None;
+        }
+        // A mover preempts whatever runs: a turn toward the side it walks into is the
+        // paper's rule's failure.
+        self.preempted = match self.lock {
+            LockState::Locked { manoeuvre, since_s } => Some((manoeuvre, now_s - since_s)),
+            LockState::Unlocked => None,
+        };
+        self.lock = LockState::Locked { manoeuvre: Manoeuvre::Yield, since_s: now_s };
+        self.yield_clear = 0;
+        self.yield_retreat = matches!(motion, Motion::Approaching { .. });
+        self.yields += 1;
+        self.filter.reset();
+        self.ahead_in_leg = 0;
+        self.leg_side = None;
+        Some(Some(Manoeuvre::Yield))
+    }
+
+    /// Feeds one depth result to the moving-obstacle watch and returns its verdict, taking
+    /// no decision (a gate's wait asks whether something moves toward the line).
+    pub fn observe(&mut self, now_s: f64, report: &ObstacleReport) -> Motion {
+        if now_s - report.frame_time_s <= self.decision.max_age_s {
+            let (forward, yaw_rate) = self.own_motion;
+            return self.motion.update(report.frame_time_s, &report.watch, forward, yaw_rate);
+        }
+        self.motion.last()
+    }
+
+    /// Feeds one depth result to the moving-obstacle watch alone (the static rule does
+    /// not act here, for example near the gate); returns the yield it started, if any.
+    pub fn on_report_motion(&mut self, now_s: f64, report: &ObstacleReport) -> Option<Manoeuvre> {
+        self.watch_motion(now_s, report).flatten()
     }
 
     pub fn lock_state(&self) -> LockState {
@@ -181,6 +284,9 @@ impl AvoidancePolicy {
     /// Feeds one depth result. Returns the manoeuvre it locked, if any (a back-off when
     /// it stopped a forward leg).
     pub fn on_report(&mut self, now_s: f64, report: &ObstacleReport) -> Option<Manoeuvre> {
+        if let Some(decided) = self.watch_motion(now_s, report) {
+            return decided;
+        }
         let fresh = now_s - report.frame_time_s <= self.decision.max_age_s;
         if let LockState::Locked { manoeuvre, since_s } = self.lock {
             let turning = matches!(manoeuvre, Manoeuvre::TurnLeftThenForward | Manoeuvre::TurnRightThenForward);
@@ -241,6 +347,22 @@ impl AvoidancePolicy {
             return AvoidanceCommand::Free;
         };
         let elapsed = now_s - since_s;
+        if manoeuvre == Manoeuvre::Yield {
+            let p = self.motion.params();
+            if self.yield_clear >= p.clear_reports.max(1) || elapsed >= p.max_yield_s {
+                self.filter.reset();
+                self.motion.reset();
+                if let Some((resumed, ran_s)) = self.preempted.take() {
+                    self.lock = LockState::Locked { manoeuvre: resumed, since_s: now_s - ran_s };
+                    return self.command(now_s);
+                }
+                self.lock = LockState::Unlocked;
+                return AvoidanceCommand::Completed { manoeuvre };
+            }
+            let back = if self.yield_retreat { -p.retreat_m_s } else { 0.0 };
+            let setpoint = BodyVelocitySetpoint { forward_m_s: back, ..BodyVelocitySetpoint::HOLD };
+            return AvoidanceCommand::Manoeuvre { manoeuvre, setpoint };
+        }
         if elapsed >= manoeuvre.duration_s(&self.manoeuvre) {
             self.lock = LockState::Unlocked;
             // Decisions seen before and during the manoeuvre describe a view that is gone.
@@ -265,5 +387,8 @@ impl AvoidancePolicy {
         self.ahead_in_leg = 0;
         self.leg_side = None;
         self.centre_holds = 0;
+        self.motion.reset();
+        self.yield_clear = 0;
+        self.preempted = None;
     }
 }

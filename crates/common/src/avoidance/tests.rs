@@ -90,7 +90,7 @@ fn persistence_needs_consecutive_agreement() {
 }
 
 fn report(t: f64, side: ObstacleSide) -> ObstacleReport {
-    ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() }
+    ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default(), watch: Watch::default() }
 }
 
 #[test]
@@ -138,6 +138,7 @@ fn an_obstacle_ahead_of_the_forward_leg_stops_it() {
         frame_time_s: t,
         side,
         analysis: MaskAnalysis { white_fraction: 0.4, ..MaskAnalysis::default() },
+        watch: Watch::default(),
     };
     let far = ObstacleReport {
         analysis: MaskAnalysis { white_fraction: 0.1, ..MaskAnalysis::default() },
@@ -187,6 +188,7 @@ fn a_second_centre_in_a_row_turns_away_from_the_heavier_side() {
         frame_time_s: t,
         side: ObstacleSide::Center,
         analysis: MaskAnalysis { thirds, ..MaskAnalysis::default() },
+        watch: Watch::default(),
     };
     assert_eq!(p.on_report(0.0, &centre(0.0, [0.3, 0.5, 0.2])), Some(Manoeuvre::Hold));
     assert_eq!(p.command(mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });

@@ -261,14 +261,22 @@ impl Mission {
         self.state = MissionState::Track { gate, last_seen_s: now_s };
         self.pending.ibvs = Some(servo);
 
-        // Avoidance first: a decided obstacle preempts the servo.
+        // Avoidance first: a decided obstacle preempts the servo. Near the gate only a mover
+        // does (the static rule would take the gate's surroundings for obstacles).
         let far_enough = servo.features.q[2] > self.params.avoid_beyond_tag_m;
         if self.avoidance_enabled
-            && far_enough
             && let Some(report) = input.obstacle
-            && let Some(manoeuvre) = self.avoidance.on_report(now_s, report)
+            && let Some(manoeuvre) = if far_enough {
+                self.avoidance.on_report(now_s, report)
+            } else {
+                self.avoidance.on_report_motion(now_s, report)
+            }
         {
-            self.event(now_s, format!("obstacle {}: {:?}", report.side, manoeuvre));
+            let what = match manoeuvre {
+                Manoeuvre::Yield => format!("a mover ({:?})", self.avoidance.motion()),
+                _ => format!("obstacle {}", report.side),
+            };
+            self.event(now_s, format!("{what}: {manoeuvre:?}"));
             self.transition(now_s, MissionState::Avoid { gate, manoeuvre });
             return self.avoid(now_s, gate);
         }
@@ -294,7 +302,16 @@ impl Mission {
 
     pub(super) fn avoid(&mut self, now_s: f64, gate: usize) -> BodyVelocitySetpoint {
         match self.avoidance.command(now_s) {
-            AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint,
+            AvoidanceCommand::Manoeuvre { setpoint, manoeuvre } => {
+                if let MissionState::Avoid { manoeuvre: Manoeuvre::Yield, .. } = self.state
+                    && manoeuvre != Manoeuvre::Yield
+                {
+                    // The yield is over: the manoeuvre it interrupted goes on.
+                    self.event(now_s, format!("yield over: resuming {manoeuvre:?}"));
+                    self.transition(now_s, MissionState::Avoid { gate, manoeuvre });
+                }
+                setpoint
+            }
             AvoidanceCommand::Completed { manoeuvre } => {
                 self.event(now_s, "avoidance UNLOCKED".into());
                 // The tag is now on the side we turned away from (a back-off keeps the
@@ -306,7 +323,7 @@ impl Mission {
                 let hint = match turned {
                     Manoeuvre::TurnRightThenForward => SearchHint::Left,
                     Manoeuvre::TurnLeftThenForward => SearchHint::Right,
-                    Manoeuvre::Hold | Manoeuvre::BackOff => self.params.gates[gate].search,
+                    Manoeuvre::Hold | Manoeuvre::BackOff | Manoeuvre::Yield => self.params.gates[gate].search,
                 };
                 self.start_search_with(now_s, gate, hint);
                 BodyVelocitySetpoint::HOLD
@@ -341,8 +358,29 @@ impl Mission {
                     || v.altitude_m >= pass_altitude_m - PASS_ALTITUDE_TOLERANCE_M
                     || elapsed > vertical_cap_s =>
             {
-                Some(PassPhase::Forward)
+                let watching = self.avoidance_enabled && self.avoidance.motion_params().enabled;
+                Some(if watching { PassPhase::Wait } else { PassPhase::Forward })
             }
+            PassPhase::Wait => match self.opening(now_s, input, gate, since_s) {
+                Opening::Clear if elapsed > WAIT_BEFORE_RESERVO_S => {
+                    // Hovering blind on the estimate has moved the vehicle off the gate's
+                    // axis: down to the tag, servo again, climb again.
+                    self.event(now_s, format!("gate {}: the opening is clear; servoing to the tag again", gate + 1));
+                    self.start_search_with(now_s, gate, SearchHint::Down);
+                    return BodyVelocitySetpoint::HOLD;
+                }
+                Opening::Clear => Some(PassPhase::Forward),
+                Opening::Unknown | Opening::Blocked => {
+                    let wait = self.avoidance.motion_params().gate_wait_s;
+                    if elapsed > wait {
+                        let reason = format!("gate {} opening still blocked after {wait:.0} s", gate + 1);
+                        self.event(now_s, reason.clone());
+                        self.transition(now_s, MissionState::Land { outcome: Outcome::GateBlocked(reason) });
+                        return BodyVelocitySetpoint::HOLD;
+                    }
+                    None
+                }
+            },
             PassPhase::Forward if elapsed >= distance / p.pass_speed_m_s => {
                 self.gates_flown += 1;
                 Some(PassPhase::Descend)
@@ -398,6 +436,8 @@ impl Mission {
                 sp
             }
             PassPhase::Climb => BodyVelocitySetpoint::HOLD,
+            // Hold the pass altitude in front of the opening.
+            PassPhase::Wait => vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max)),
             PassPhase::Forward => BodyVelocitySetpoint {
                 forward_m_s: p.pass_speed_m_s,
                 down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
@@ -407,6 +447,56 @@ impl Mission {
         }
     }
 }
+
+/// What the depth maps show of a gate's opening at the climb's end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Opening {
+    /// No fresh map yet, or the last ones disagree.
+    Unknown,
+    Clear,
+    Blocked,
+}
+
+impl Mission {
+    /// The gate check at the climb's end: something nearer than the gate's plane plus
+    /// `opening_margin_m`, straight ahead ([`crate::avoidance::AHEAD_WINDOW`]), stands in
+    /// the opening, or the watch sees something walk toward the line. Clear takes `clear_reports` maps in a row taken since the wait began
+    /// (the climb's maps looked at the panel); one blocked map starts the count again.
+    fn opening(&mut self, now_s: f64, input: &StepInput, gate: usize, since_s: f64) -> Opening {
+        let p = *self.avoidance.motion_params();
+        let Some(report) = input.obstacle.filter(|r| r.frame_time_s >= since_s) else {
+            return Opening::Unknown;
+        };
+        if self.opening_seen.is_some_and(|(t, _)| t >= report.frame_time_s) {
+            return Opening::Unknown;
+        }
+        let gate_m = self.params.gates[gate].z_star_m + p.opening_margin_m;
+        // Something in the opening, or something walking toward it.
+        let moving = self.avoidance.observe(now_s, report).is_mover();
+        let near = moving || report.watch.ahead_inverse_depth.is_some_and(|a| a > p.inverse_depth_scale / gate_m);
+        let clear_run = match self.opening_seen {
+            Some((t, n)) if t >= since_s && !near => n + 1,
+            _ if near => 0,
+            _ => 1,
+        };
+        if near && self.opening_seen.is_none_or(|(t, n)| t < since_s || n > 0) {
+            self.event(now_s, format!("gate {}: something stands in the opening; waiting", gate + 1));
+        }
+        self.opening_seen = Some((report.frame_time_s, clear_run));
+        if near {
+            Opening::Blocked
+        } else if clear_run >= p.clear_reports.max(p.min_reports).max(1) {
+            // As many clear maps as the watch needs to tell something walking in.
+            Opening::Clear
+        } else {
+            Opening::Unknown
+        }
+    }
+}
+
+/// A wait at a gate longer than this ends with a new servo to the tag before the pass
+/// (the hover drifts on the estimate), s.
+const WAIT_BEFORE_RESERVO_S: f64 = 2.0;
 
 /// Gain of the gate pass's altitude law on the height estimate, 1/s.
 const PASS_ALTITUDE_GAIN: f64 = 1.5;

@@ -2,9 +2,10 @@
 
 use super::SafetyAction as Action;
 use super::*;
-use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide};
+use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide, Watch};
 use crate::ibvs::DesiredFeatures;
 
+mod movers;
 mod pass;
 
 fn gate(tag_id: u32, search: SearchHint) -> GatePlan {
@@ -87,8 +88,12 @@ fn run(mut m: Mission, rows: &[(f64, Ev, &str)]) -> (Mission, Vec<MissionOutput>
             }
             Ev::Step { armed, offboard, landed, alt, view, obstacle } => {
                 let tags = view.tags();
-                let report =
-                    obstacle.map(|side| ObstacleReport { frame_time_s: *t, side, analysis: MaskAnalysis::default() });
+                let report = obstacle.map(|side| ObstacleReport {
+                    frame_time_s: *t,
+                    side,
+                    analysis: MaskAnalysis::default(),
+                    watch: Watch::default(),
+                });
                 let input = StepInput {
                     vehicle: VehicleState { armed, offboard, landed, altitude_m: alt },
                     tags: &tags,
@@ -529,7 +534,7 @@ fn edge_report(t: f64, u_frac: f64) -> ObstacleReport {
         width: 256,
         height: 256,
     };
-    ObstacleReport { frame_time_s: t, side: ObstacleSide::Clear, analysis }
+    ObstacleReport { frame_time_s: t, side: ObstacleSide::Clear, analysis, watch: Watch::default() }
 }
 
 /// Tracks a tag at the left edge (the servo slides sideways) from t = 2.1, with an
@@ -595,7 +600,12 @@ fn search_blind(m: &mut Mission, mut t: f64, until: f64, obstacle: Option<Obstac
     let mut outs = vec![];
     while t < until - 1e-9 {
         t += 0.1;
-        let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default() });
+        let report = obstacle.map(|side| ObstacleReport {
+            frame_time_s: t,
+            side,
+            analysis: MaskAnalysis::default(),
+            watch: Watch::default(),
+        });
         outs.push(m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }));
     }
     (t, outs)
@@ -621,7 +631,7 @@ fn report_at(frame_time_s: f64, side: ObstacleSide, centroid_x: Option<f64>) -> 
         height: 256,
         ..MaskAnalysis::default()
     };
-    ObstacleReport { frame_time_s, side, analysis }
+    ObstacleReport { frame_time_s, side, analysis, watch: Watch::default() }
 }
 
 #[test]

@@ -268,6 +268,9 @@ pub enum SearchPhase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum PassPhase {
     Climb,
+    /// At the pass altitude, in front of the opening: wait for it to be clear (see
+    /// `[avoidance.motion] gate_wait_s`); only with the moving-obstacle rule on.
+    Wait,
     Forward,
     Descend,
 }
@@ -286,6 +289,8 @@ pub enum Outcome {
     ArmingFailed(String),
     /// Force-disarmed by the operator.
     Killed,
+    /// Something stood in a gate's opening for longer than the mission waits; it landed.
+    GateBlocked(String),
 }
 
 impl std::fmt::Display for Outcome {
@@ -298,6 +303,7 @@ impl std::fmt::Display for Outcome {
             Outcome::Stopped(r) => write!(f, "stopped: {r}"),
             Outcome::ArmingFailed(r) => write!(f, "arming failed: {r}"),
             Outcome::Killed => f.write_str("killed (force disarm)"),
+            Outcome::GateBlocked(r) => write!(f, "gate blocked: {r}"),
         }
     }
 }
@@ -364,6 +370,7 @@ impl MissionState {
             MissionState::Track { .. } => "track",
             MissionState::Avoid { .. } => "avoid",
             MissionState::Pass { phase: PassPhase::Climb, .. } => "pass-climb",
+            MissionState::Pass { phase: PassPhase::Wait, .. } => "pass-wait",
             MissionState::Pass { phase: PassPhase::Forward, .. } => "pass-forward",
             MissionState::Pass { phase: PassPhase::Descend, .. } => "pass-descend",
             MissionState::Hold { .. } => "hold",

@@ -71,6 +71,10 @@ pub trait TruthProbe: Send + Sync {
     fn state(&self) -> Option<([f64; 4], [f64; 4])> {
         None
     }
+    /// The moving obstacles now (x, y, radius, height), for the recording.
+    fn movers(&self) -> Vec<[f64; 4]> {
+        Vec::new()
+    }
 }
 
 /// A real-time flight: what it flies with.
@@ -406,6 +410,7 @@ fn frame_step(
     (row.measured, row.estimate) = (Some(measured.0), Some(measured.1));
     if let Some((pose, velocity)) = ctx.truth.and_then(TruthProbe::state) {
         (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
+        row.movers = ctx.truth.map_or(Vec::new(), TruthProbe::movers);
     }
     out.row(&row, sup.mission(), &step.output)?;
     if out.is_recording() {
@@ -448,10 +453,11 @@ fn publish_snapshot(
         avoidance: crate::ground::avoidance_status(
             now - sup.start_s(),
             st.last_obstacle.as_ref(),
-            m.lock_state().is_locked(),
+            m,
             st.rates.depth_hz,
             st.rates.camera_hz,
         ),
+        avoidance_mode: crate::ground::avoidance_mode(now - sup.start_s(), m),
         autopilot,
         autopilot_heartbeat_age_s: autopilot.heartbeat_s.map(|h| now - h),
         autopilot_alive: autopilot

@@ -418,6 +418,7 @@ pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
             light,
             gates: c.gates.clone(),
             obstacles: cylinders,
+            movers: Vec::new(),
             estimator: estimator(seed, &spec.estimator),
             look: sim::arena::Look { family: case.texture },
         };

@@ -240,6 +240,8 @@ fn gate_of(events: &str) -> String {
 #[derive(Debug, Clone, Copy)]
 pub struct FlyOptions<'a> {
     pub avoidance: bool,
+    /// Avoid with the paper's static rule alone (the moving-obstacle rule off).
+    pub static_rule: bool,
     /// Threads of the flight's pool.
     pub threads: usize,
     /// Draw the frames no decision reads too (see [`SimOptions::lazy_frames`]; the flight
@@ -267,7 +269,8 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     let (mission_text, mission_path) = read("mission.toml")?;
     let mut config = Config::from_toml_str(&mission_text, &mission_path.display().to_string())?;
     network_mask(&mut config, how.depth_model.is_some(), how.tau);
-    let variant = if avoidance { "avoidance" } else { "ibvs-only" };
+    config.avoidance.motion.enabled &= !how.static_rule;
+    let variant = variant_name(avoidance, how.static_rule);
     let state = match (how.estimator, how.depth_model) {
         (true, None) => "",
         (false, None) => "-true-state",
@@ -377,6 +380,18 @@ pub struct Batch {
     pub depth_model: Option<vision::depth::DepthConfig>,
     /// The mask's raw threshold for it; `None`: each mission's.
     pub tau: Option<f32>,
+    /// Avoid with the paper's static rule alone.
+    pub static_rule: bool,
+}
+
+/// The results' name of what avoids: `avoidance` (the paper's rule and the moving-obstacle
+/// rule), `static-rule` (the paper's alone), `ibvs-only`.
+pub fn variant_name(avoidance: bool, static_rule: bool) -> &'static str {
+    match (avoidance, static_rule) {
+        (false, _) => "ibvs-only",
+        (true, true) => "static-rule",
+        (true, false) => "avoidance",
+    }
 }
 
 /// The (arena, variant, estimator, fault, depth) flights already in a results file, so a rerun
@@ -392,7 +407,7 @@ fn done_in(out: &Path) -> Vec<(String, String, bool, String, String)> {
 /// Flies the shard; returns (flown, completed). Progress on a terminal only.
 pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let all = cases(&b.dir)?;
-    let variant = if b.avoidance { "avoidance" } else { "ibvs-only" };
+    let variant = variant_name(b.avoidance, b.static_rule);
     let done = done_in(&b.out);
     let key = |c: &Case, f: &Option<Fault>| {
         let fault = f.map(|f| f.to_string()).unwrap_or_default();
@@ -429,6 +444,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                     let Some(((dir, case), fault)) = mine.get(k) else { break };
                     let how = FlyOptions {
                         avoidance: b.avoidance,
+                        static_rule: b.static_rule,
                         threads,
                         every_frame: b.every_frame,
                         estimator: b.estimator,

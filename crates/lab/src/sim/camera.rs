@@ -27,11 +27,30 @@ pub struct SimCameraSource {
     sequence: u64,
     /// Camera faults (stall, dropped and black frames, covered tags), if any.
     pub faults: Option<Arc<LiveFaults>>,
+    /// The arena's movers, for a pose feed that does not carry them (an external `sim
+    /// px4`): started by the true pose the feed gives, on this camera's clock, so they may
+    /// run a frame apart from the simulator's own (which judges collisions).
+    movers: sim::movers::MoverSet,
 }
 
 impl SimCameraSource {
     pub fn new(camera: SimCamera, pose: PoseFeed, clock: Arc<dyn Clock>, rate_hz: f64) -> SimCameraSource {
-        SimCameraSource { camera, pose, clock, period_s: 1.0 / rate_hz, next_s: 0.0, sequence: 0, faults: None }
+        SimCameraSource {
+            camera,
+            pose,
+            clock,
+            period_s: 1.0 / rate_hz,
+            next_s: 0.0,
+            sequence: 0,
+            faults: None,
+            movers: sim::movers::MoverSet::default(),
+        }
+    }
+
+    /// Keeps the movers of `arena` itself (for a feed whose poses carry none).
+    pub fn with_movers(mut self, arena: &sim::arena::Arena) -> SimCameraSource {
+        self.movers = sim::movers::MoverSet::new(&arena.movers);
+        self
     }
 }
 
@@ -77,6 +96,15 @@ impl SimCameraSource {
         let time_s = self.clock.now_s();
         // On the ground the body sits at the floor: keep the eye just above it.
         let mut position = pose.position;
+        let movers = match pose.movers {
+            Some(m) => m,
+            None if self.movers.is_empty() => Vec::new(),
+            None => {
+                self.movers.update(time_s, [position.x, position.y]);
+                self.movers.poses(time_s)
+            }
+        };
+        self.camera.set_movers(movers);
         position.z = position.z.min(-0.02);
         let f = self.camera.capture_at(position, pose.rpy, pose.rates, time_s, self.sequence);
         self.sequence += 1;

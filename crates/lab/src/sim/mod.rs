@@ -30,6 +30,11 @@ pub fn truth_of(v: &sim::vehicle::Vehicle) -> ([f64; 4], [f64; 4]) {
     ([p.x, p.y, p.z, yaw], [vel.x, vel.y, vel.z, yaw_rate])
 }
 
+/// The movers as telemetry rows carry them for the recording: x, y, radius, height.
+pub fn mover_sketch(poses: &[sim::movers::MoverPose]) -> Vec<[f64; 4]> {
+    poses.iter().map(|m| [m.position_m[0], m.position_m[1], m.radius_m, m.height_m]).collect()
+}
+
 /// The arena as the recording's 3D view draws it: room, gate frames, tags, cylinders.
 pub fn sketch(arena: &sim::arena::Arena) -> SceneSketch {
     let r = &arena.room;

@@ -20,14 +20,18 @@ use sim::endpoint::Direction;
 use sim::faults::FaultKind;
 use sim::px4::EstimatorChoice;
 
-/// Where the simulated vehicle truly is, for the simulated camera.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Where the simulated vehicle truly is, for the simulated camera, and where the movers
+/// are at the same instant.
+#[derive(Debug, Clone, PartialEq)]
 pub struct TruePose {
     pub position: Vector3<f64>,
     /// Roll, pitch, yaw, rad.
     pub rpy: [f64; 3],
     /// Body rates, rad/s.
     pub rates: Vector3<f64>,
+    /// The movers (`None`: the camera keeps their state itself, see
+    /// [`crate::sim::camera::SimCameraSource`]).
+    pub movers: Option<Vec<sim::movers::MoverPose>>,
 }
 
 #[derive(Debug, Default)]
@@ -95,8 +99,9 @@ impl SimPx4 {
                 }
                 let v = &p.vehicle;
                 let (roll, pitch, yaw) = v.euler();
+                let movers = (!v.movers.is_empty()).then(|| v.movers.poses(p.now_s()));
                 *lock(&sh.pose) =
-                    Some(TruePose { position: v.body.position, rpy: [roll, pitch, yaw], rates: v.body.rates });
+                    Some(TruePose { position: v.body.position, rpy: [roll, pitch, yaw], rates: v.body.rates, movers });
                 *lock(&sh.state) = Some(super::truth_of(v));
                 if v.crashed {
                     sh.crashed.store(true, Ordering::Relaxed);
@@ -109,6 +114,7 @@ impl SimPx4 {
                 crossings: v.crossings.clone(),
                 collisions: v.collisions.clone(),
                 min_obstacle_clearance_m: v.min_obstacle_clearance_m,
+                min_mover_clearance_m: v.min_mover_clearance_m,
                 setpoint_gaps_s: px4.setpoint_gaps_s.clone(),
             });
         })?;
@@ -122,7 +128,7 @@ impl SimPx4 {
 
     /// The vehicle's true pose, once the simulation runs.
     pub fn pose(&self) -> Option<TruePose> {
-        *lock(&self.shared.pose)
+        lock(&self.shared.pose).clone()
     }
 }
 
@@ -158,6 +164,10 @@ impl TruthProbe for SimPx4 {
 
     fn state(&self) -> Option<([f64; 4], [f64; 4])> {
         *lock(&self.shared.state)
+    }
+
+    fn movers(&self) -> Vec<[f64; 4]> {
+        lock(&self.shared.pose).as_ref().and_then(|p| p.movers.as_ref()).map_or(Vec::new(), |m| super::mover_sketch(m))
     }
 
     fn take_events(&self) -> Vec<(f64, String)> {

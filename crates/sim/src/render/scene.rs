@@ -59,7 +59,18 @@ pub(crate) struct YawBox {
 #[derive(Debug, Clone)]
 pub(crate) enum Shape {
     Box(YawBox),
-    Cylinder { x: f64, y: f64, radius: f64, height: f64, material: Material },
+    /// An upright cylinder from `bottom` to `height` above the floor; `capped` closes its
+    /// ends (a mover's parts, seen from above or below); the arena's cylinders stand on the
+    /// floor and reach above the flight, and have no caps.
+    Cylinder {
+        x: f64,
+        y: f64,
+        radius: f64,
+        bottom: f64,
+        height: f64,
+        capped: bool,
+        material: Material,
+    },
 }
 
 /// The nearest intersection along a ray.
@@ -117,13 +128,16 @@ pub struct Scene {
     pub(crate) hidden: Vec<(usize, Decal)>,
     /// The room's and the gate frames' materials (the arena's texture family).
     pub(crate) materials: Materials,
+    /// The shapes from this index on are the movers' parts, placed for each frame (see
+    /// [`Scene::place_movers`]).
+    pub(crate) movers_from: usize,
 }
 
 /// Value noise baked into a tileable table (64 lattice cells at 4 samples per cell),
 /// sampled bilinearly: the look of [`value_noise`] at a fraction of its cost per pixel.
 #[derive(Debug, Clone)]
 pub(crate) struct NoiseTable {
-    pub(crate) samples: Vec<f32>,
+    pub(crate) samples: std::sync::Arc<Vec<f32>>,
 }
 
 pub(crate) const NOISE_CELLS: usize = 64;
@@ -147,7 +161,7 @@ impl NoiseTable {
                 value_noise_periodic(x, y, NOISE_CELLS as i64) as f32
             })
             .collect();
-        NoiseTable { samples }
+        NoiseTable { samples: std::sync::Arc::new(samples) }
     }
 
     /// Noise in [0, 1] at lattice coordinates (x, y).
@@ -253,10 +267,13 @@ impl Scene {
                 x: position_m[0],
                 y: position_m[1],
                 radius: *radius_m,
+                bottom: 0.0,
                 height: *height_m,
+                capped: false,
                 material: Material { colour: *colour, texture: materials.cylinder },
             });
         }
+        let movers_from = shapes.len();
         let l = Vector3::from(arena.light.direction);
         Scene {
             room_min: Vector3::new(r.x_m[0], r.y_m[0], -r.height_m),
@@ -269,6 +286,7 @@ impl Scene {
             noise: NoiseTable::new(),
             hidden: Vec::new(),
             materials,
+            movers_from,
         }
     }
 
@@ -389,24 +407,46 @@ impl Scene {
     pub(crate) fn shape_entry(&self, s: &Shape, o: &Vector3<f64>, d: &Vector3<f64>, t_max: f64) -> Option<Entry> {
         match s {
             Shape::Box(b) => box_entry(b, o, d, t_max),
-            Shape::Cylinder { x, y, radius, height, .. } => {
+            Shape::Cylinder { x, y, radius, bottom, height, capped, .. } => {
                 let (ox, oy) = (o.x - x, o.y - y);
-                let a = d.x * d.x + d.y * d.y;
-                if a < 1e-14 {
-                    return None;
+                let side = || {
+                    let a = d.x * d.x + d.y * d.y;
+                    if a < 1e-14 {
+                        return None;
+                    }
+                    let bq = ox * d.x + oy * d.y;
+                    let c = ox * ox + oy * oy - radius * radius;
+                    let disc = bq * bq - a * c;
+                    if disc < 0.0 {
+                        return None;
+                    }
+                    let t = (-bq - disc.sqrt()) / a;
+                    if t <= 1e-9 || t >= t_max {
+                        return None;
+                    }
+                    let z = o.z + d.z * t;
+                    (z <= -bottom && z >= -height).then_some(Entry { t, face: 0, lo: [0.0; 3], ld: [0.0; 3] })
+                };
+                if !capped {
+                    return side();
                 }
-                let bq = ox * d.x + oy * d.y;
-                let c = ox * ox + oy * oy - radius * radius;
-                let disc = bq * bq - a * c;
-                if disc < 0.0 {
-                    return None;
+                // The end the ray meets first from outside: the top from above, the bottom
+                // from below.
+                let cap = if o.z < -height && d.z > 1e-12 {
+                    Some(((-height - o.z) / d.z, 1))
+                } else if o.z > -bottom && d.z < -1e-12 {
+                    Some(((-bottom - o.z) / d.z, 2))
+                } else {
+                    None
+                };
+                let on_cap = cap.filter(|&(t, _)| {
+                    let (px, py) = (ox + d.x * t, oy + d.y * t);
+                    t > 1e-9 && t < t_max && px * px + py * py <= radius * radius
+                });
+                match on_cap {
+                    Some((t, face)) => Some(Entry { t, face, lo: [0.0; 3], ld: [0.0; 3] }),
+                    None => side(),
                 }
-                let t = (-bq - disc.sqrt()) / a;
-                if t <= 1e-9 || t >= t_max {
-                    return None;
-                }
-                let z = o.z + d.z * t;
-                (z <= 0.0 && z >= -height).then_some(Entry { t, face: 0, lo: [0.0; 3], ld: [0.0; 3] })
             }
         }
     }
@@ -417,8 +457,13 @@ impl Scene {
             Shape::Box(b) => box_shade(self, b, e, o, d),
             Shape::Cylinder { x, y, radius, material, .. } => {
                 let p = o + d * e.t;
-                let normal = Vector3::new(p.x - x, p.y - y, 0.0) / *radius;
-                Hit { t: e.t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0, surface: 0 }
+                let normal = match e.face {
+                    1 => Vector3::new(0.0, 0.0, -1.0),
+                    2 => Vector3::new(0.0, 0.0, 1.0),
+                    _ => Vector3::new(p.x - x, p.y - y, 0.0) / *radius,
+                };
+                let surface = u64::from(e.face);
+                Hit { t: e.t, colour: self.shade(material, &p, &normal), on_tag: false, shape: 0, surface }
             }
         };
         Hit { shape: i, surface: (u64::from(i) << 8) | h.surface, ..h }

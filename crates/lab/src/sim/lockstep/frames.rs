@@ -16,6 +16,8 @@ pub(super) struct CaptureJob {
     rates: nalgebra::Vector3<f64>,
     time_s: f64,
     sequence: u64,
+    /// Where the movers are at the frame's time.
+    movers: Vec<sim::movers::MoverPose>,
 }
 
 impl CaptureJob {
@@ -28,11 +30,13 @@ impl CaptureJob {
             rates: vehicle.body.rates,
             time_s,
             sequence,
+            movers: if vehicle.movers.is_empty() { Vec::new() } else { vehicle.movers.poses(time_s) },
         }
     }
 
     /// The frame, latent (see [`Draw`] for drawing it).
     pub(super) fn expose(self, camera: &mut SimCamera) -> Frame {
+        camera.set_movers(self.movers);
         camera.expose_at(self.position, self.rpy, self.rates, self.time_s, self.sequence)
     }
 }

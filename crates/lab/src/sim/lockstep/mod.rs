@@ -490,6 +490,10 @@ fn write_step(
     // The row's vehicle state and truth are those at the end of the frame.
     let (pose, velocity) = super::truth_of(&world.ls.px4.vehicle);
     (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
+    let v = &world.ls.px4.vehicle;
+    if !v.movers.is_empty() {
+        row.movers = super::mover_sketch(&v.movers.poses(world.ls.now_s()));
+    }
     row.measured = Some(control::measured(&world.link));
     row.estimate = Some(control::estimate(&world.link));
     let vs = world.link.vehicle_state();
@@ -672,6 +676,7 @@ fn summarize(
         crossings: v.crossings.clone(),
         collisions: v.collisions.clone(),
         min_obstacle_clearance_m: v.min_obstacle_clearance_m,
+        min_mover_clearance_m: v.min_mover_clearance_m,
         setpoint_gaps_s: world.ls.px4.setpoint_gaps_s.clone(),
     };
     let measured = LoopMeasured {

@@ -1,0 +1,58 @@
+//! Moving obstacles (issue 30), flown end to end in lockstep and judged by the simulator's
+//! truth: a person crossing between the two cylinders of the default arena, and a person
+//! who stops in gate 1's opening, each with the paper's static rule and with the moving-
+//! obstacle rule.
+
+use tests::flight::Flight;
+
+const AIR: &str = env!("CARGO_BIN_EXE_air");
+const CROSSING: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arena.crossing.toml");
+const GATE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arena.gate-blocked.toml");
+
+fn clearance(f: &Flight) -> f64 {
+    f.summary["min_mover_clearance_m"].as_f64().unwrap_or_else(|| panic!("a mover clearance: {}", f.summary))
+}
+
+fn modes(f: &Flight) -> Vec<String> {
+    let mut m: Vec<String> = f.column("avoid_mode").into_iter().collect();
+    m.dedup();
+    m
+}
+
+#[test]
+fn the_static_rule_turns_into_a_crossing_person_and_the_new_rule_lets_them_pass() {
+    let s = Flight::fly(AIR, "cross-static", &["--arena", CROSSING, "--static-rule"]);
+    assert_eq!(s.summary["outcome"], "collision", "{}", s.summary);
+    assert!(s.summary["detail"].as_str().unwrap().contains("person"), "{}", s.summary);
+    let n = Flight::fly(AIR, "cross-new", &["--arena", CROSSING]);
+    assert_eq!(n.summary["outcome"], "completed", "{}", n.summary);
+    assert_eq!(n.collisions(), 0);
+    assert!(clearance(&n) > 0.25, "kept clear of the person: {}", clearance(&n));
+    assert!(n.summary["yield_time_s"].as_f64().unwrap() > 1.0, "{}", n.summary);
+    assert!(modes(&n).iter().any(|m| m == "YIELD"), "the telemetry shows the yield: {:?}", modes(&n));
+    assert!(n.file("events.log").contains("a mover (Crossing"), "the event names the mover");
+}
+
+#[test]
+fn a_person_in_a_gate_is_waited_for_and_never_pushed_through() {
+    let s = Flight::fly(AIR, "gate-static", &["--arena", GATE, "--static-rule"]);
+    assert_eq!(s.summary["outcome"], "collision", "the blind pass meets the person: {}", s.summary);
+    let n = Flight::fly(AIR, "gate-new", &["--arena", GATE]);
+    assert_eq!(n.summary["outcome"], "completed", "{}", n.summary);
+    assert_eq!(n.collisions(), 0);
+    assert!(n.summary["yield_time_s"].as_f64().unwrap() > 4.0, "waited for the person: {}", n.summary);
+    assert!(modes(&n).iter().any(|m| m == "GATE WAIT"), "{:?}", modes(&n));
+    assert!(n.file("events.log").contains("servoing to the tag again"));
+}
+
+#[test]
+fn a_person_who_never_leaves_the_gate_makes_the_vehicle_land() {
+    let text = std::fs::read_to_string(GATE).unwrap().replace("delay_s = 8.0", "delay_s = 600.0");
+    let dir = tests::TempDir::new("gate-forever");
+    std::fs::write(dir.join("arena.toml"), text).unwrap();
+    let arena = dir.arg("arena.toml");
+    let n = Flight::fly(AIR, "gate-forever", &["--arena", &arena, "--max-time-s", "90"]);
+    assert_eq!(n.summary["outcome"], "gate blocked", "{}", n.summary);
+    assert_eq!(n.collisions(), 0);
+    assert_eq!(n.summary["gates_in_order"], 0);
+}
