@@ -73,6 +73,9 @@ pub struct Case {
     /// The arena's texture family.
     #[serde(default)]
     pub texture: sim::arena::TextureFamily,
+    /// Its moving obstacle, if any (kind, speed, path).
+    #[serde(default)]
+    pub mover: Option<crate::eval::movers::MoverCase>,
 }
 
 /// One generated case: arena, mission, conditions, and the placements its layout rejected.
@@ -411,14 +414,18 @@ pub fn generate(spec: &Spec, seed: u64) -> Result<Generated, Infeasible> {
             noise_sigma: draw(&mut rng, spec.noise_sigma),
             placements_tried: tried,
             texture: family(seed, &spec.families),
+            mover: None,
         };
+        let room = room(&c, &cylinders);
+        let (movers, mover) = crate::eval::movers::draw(seed, &spec.movers, &c.gates, [0.0, 0.0], &room);
+        let case = Case { mover, ..case };
         let arena = Arena {
-            room: room(&c, &cylinders),
+            room,
             takeoff: Takeoff { position_m: [0.0, 0.0], yaw_rad: 0.0 },
             light,
             gates: c.gates.clone(),
             obstacles: cylinders,
-            movers: Vec::new(),
+            movers,
             estimator: estimator(seed, &spec.estimator),
             look: sim::arena::Look { family: case.texture },
         };

@@ -8,6 +8,7 @@
 //! | [`report`] | rates with Wilson intervals, the paper's comparison, failures, plots (`air eval report`) |
 
 pub mod arenas;
+pub mod movers;
 pub mod report;
 pub mod run;
 pub mod spec;

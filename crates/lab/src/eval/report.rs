@@ -132,6 +132,49 @@ fn manoeuvre_section(results: &[ResultLine]) -> String {
     md
 }
 
+/// A mover's group for the report: its path, kind and speed band.
+fn mover_group(r: &ResultLine) -> String {
+    match &r.mover {
+        None => "no mover".into(),
+        Some(m) => {
+            let band = match m.speed_m_s {
+                v if v < 0.6 => "slow (< 0.6 m/s)",
+                v if v < 1.0 => "0.6-1.0 m/s",
+                _ => "walking (>= 1.0 m/s)",
+            };
+            format!("{} {}, {band}", m.kind, m.path)
+        }
+    }
+}
+
+/// Moving obstacles: completion by mover group and variant, within the assumptions, and
+/// the clearance kept and the time held.
+fn mover_section(results: &[ResultLine]) -> String {
+    let rows: Vec<&ResultLine> = results.iter().filter(|r| r.within_assumptions).collect();
+    let mut md = String::from("\n## Moving obstacles, within the assumptions\n\n");
+    md.push_str(&table_by(&rows, "variant, mover |", |r| format!("{}, {}", r.variant, mover_group(r))));
+    md.push_str(
+        "\nClearance to the mover is the smallest distance between the vehicle's collision sphere and the mover's body at each instant (simulator's truth); time held is the time the mission spent yielding to movers and waiting at blocked gates.\n\n| variant | mover | flights | hit the mover | clearance, median | clearance under 0.2 m | time held, mean |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut groups: BTreeMap<(String, String), Vec<&ResultLine>> = BTreeMap::new();
+    for r in &rows {
+        groups.entry((r.variant.clone(), mover_group(r))).or_default().push(r);
+    }
+    for ((v, g), rs) in &groups {
+        let hit = rs
+            .iter()
+            .filter(|r| r.failure_cause.contains("(mover)") || r.failure_cause.contains("moving cylinder"))
+            .count();
+        let mut c: Vec<f64> = rs.iter().filter_map(|r| r.min_mover_clearance_m).collect();
+        c.sort_by(f64::total_cmp);
+        let median = c.get(c.len() / 2).map_or("-".to_string(), |m| format!("{m:.2} m"));
+        let close = c.iter().filter(|&&x| x < 0.2).count();
+        let held = rs.iter().map(|r| r.yield_time_s).sum::<f64>() / rs.len().max(1) as f64;
+        let _ = writeln!(md, "| {v} | {g} | {} | {hit} | {median} | {close} | {held:.1} s |", rs.len());
+    }
+    md
+}
+
 /// The fault matrix: flights with a fault, by fault kind and onset, and by variant.
 fn fault_section(faulted: &[&ResultLine]) -> String {
     let mut md = String::from("\n## Faults\n\n");
@@ -303,6 +346,9 @@ pub fn report(all_results: &[ResultLine], out: Option<&Path>) -> Result<String> 
     }
     if results.iter().any(|r| !r.texture.is_empty()) {
         md.push_str(&manoeuvre_section(results));
+    }
+    if results.iter().any(|r| r.mover.is_some()) {
+        md.push_str(&mover_section(results));
     }
     md.push_str("\n## Why flights failed\n\n| variant | cause | flights |\n|---|---|---|\n");
     let mut causes: BTreeMap<(String, String), usize> = BTreeMap::new();

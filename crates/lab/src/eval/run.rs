@@ -145,6 +145,15 @@ pub struct ResultLine {
     /// The network's inference time per map, median, ms (none for the oracle).
     #[serde(default)]
     pub depth_inference_ms_p50: Option<f64>,
+    /// The arena's moving obstacle (kind, speed, path), if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mover: Option<crate::eval::movers::MoverCase>,
+    /// Smallest distance to the mover at each instant (simulator's truth), m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_mover_clearance_m: Option<f64>,
+    /// Time held for movers and blocked gates, s.
+    #[serde(default)]
+    pub yield_time_s: f64,
 }
 
 impl ResultLine {
@@ -184,6 +193,8 @@ pub fn failure_cause(s: &Summary, events: &str) -> String {
     if let Some(c) = s.collisions.first() {
         let what = if c.what.starts_with("obstacle") {
             "a cylinder"
+        } else if c.what.starts_with("mover") {
+            if c.what.contains("person") { "a person (mover)" } else { "a moving cylinder" }
         } else if c.what.contains("gate") {
             "a gate's frame"
         } else {
@@ -335,6 +346,9 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         avoidance_manoeuvres: s.avoidance_manoeuvres.unwrap_or(0),
         false_manoeuvres: s.false_manoeuvres.unwrap_or(0),
         depth_inference_ms_p50: s.depth_inference_ms_p50,
+        mover: case.mover.clone(),
+        min_mover_clearance_m: s.min_mover_clearance_m,
+        yield_time_s: s.yield_time_s,
     })
 }
 

@@ -58,6 +58,9 @@ pub struct Spec {
     /// The texture families drawn from, one per arena, uniformly (`lab`, `wood`, `brick`,
     /// `camo`; see `sim::arena::TextureFamily`).
     pub families: Vec<sim::arena::TextureFamily>,
+    /// Moving obstacles: the share of arenas with one, its kind, speed and path (see
+    /// [`crate::eval::movers`]); without the table, none.
+    pub movers: crate::eval::movers::MoverSpec,
 }
 
 /// Ranges of the estimator's errors (see `sim::estimator`).
@@ -125,6 +128,7 @@ impl Default for Spec {
             depth: vec![DepthTiming { rate_hz: 10.0, latency_s: 0.1 }, DepthTiming { rate_hz: 4.0, latency_s: 0.25 }],
             estimator: EstimatorSpec::default(),
             families: vec![sim::arena::TextureFamily::Lab],
+            movers: crate::eval::movers::MoverSpec::default(),
         }
     }
 }
@@ -200,6 +204,9 @@ impl Spec {
         }
         if self.depth.iter().any(|d| !(0.0..=1.0).contains(&d.latency_s)) {
             return bad("depth", "latency_s must be in [0, 1] s".into());
+        }
+        if let Err((field, reason)) = self.movers.check() {
+            return Err(SpecError { file: file.into(), field, reason });
         }
         Ok(())
     }
