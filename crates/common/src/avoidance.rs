@@ -294,6 +294,9 @@ pub struct Body {
     pub inverse_depth: f64,
 }
 
+/// The watch mask's rows end here (fraction of the height), above the floor within 3 m.
+pub const WATCH_ROI_BOTTOM: f64 = 0.6;
+
 /// The most bodies a watch keeps.
 pub const WATCH_BODIES: usize = 4;
 
@@ -307,7 +310,14 @@ pub fn watch_of(map: &[f32], width: usize, height: usize, p: &MaskParams) -> Wat
     if width == 0 || height == 0 || map.len() < width * height {
         return Watch::default();
     }
-    let far = MaskParams { threshold: Threshold::Raw(p.watch_threshold), gate_margin: -1.0, ..*p };
+    // Above the floor: at 3 m the floor just ahead would fill the lower rows from edge to
+    // edge (the vehicle lower, or pitched forward), and hide every body in one run.
+    let far = MaskParams {
+        threshold: Threshold::Raw(p.watch_threshold),
+        gate_margin: -1.0,
+        roi_bottom: p.roi_bottom.min(WATCH_ROI_BOTTOM).max(p.roi_top + 0.01),
+        ..*p
+    };
     let mask = mask_toward(map, width, height, &far, None);
     let bodies = bodies_in_view(map, &mask, width, height, &far);
     let px = |f: f64, n: usize| ((f * n as f64).round() as usize).min(n);

@@ -21,6 +21,8 @@ pub struct Truth {
     pub min_obstacle_clearance_m: f64,
     /// Smallest distance to any mover at each instant, m (infinite without movers).
     pub min_mover_clearance_m: f64,
+    /// How long a mover was in the camera's view within 3 m before the closest approach, s.
+    pub mover_in_view_s: f64,
     /// Gaps between the setpoints the simulated PX4 received in OFFBOARD, s.
     pub setpoint_gaps_s: Vec<f64>,
 }
@@ -58,6 +60,11 @@ pub struct Summary {
     /// moving cylinder) where it truly was at that instant, m; none without movers.
     #[serde(default)]
     pub min_mover_clearance_m: Option<f64>,
+    /// How long a mover was in the forward camera's view, within 3 m, before the vehicle's
+    /// closest approach to one, s (simulator's truth): under a second, no camera rule could
+    /// have seen it coming.
+    #[serde(default)]
+    pub mover_in_view_s: Option<f64>,
     /// Time the mission spent yielding to a moving obstacle (held for it to pass, or
     /// waiting for a gate's opening to clear), s.
     #[serde(default)]
@@ -132,6 +139,7 @@ impl Summary {
             collisions: collisions.to_vec(),
             min_obstacle_clearance_m: truth.map(|t| t.min_obstacle_clearance_m).filter(|c| c.is_finite()),
             min_mover_clearance_m: truth.map(|t| t.min_mover_clearance_m).filter(|c| c.is_finite()),
+            mover_in_view_s: truth.filter(|t| t.min_mover_clearance_m.is_finite()).map(|t| t.mover_in_view_s),
             yield_time_s: m.yield_time_s,
             flight_time_s: m.flight_time_s(),
             latency_ms_p50: percentile(f.latencies_ms, 50.0),

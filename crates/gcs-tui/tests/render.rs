@@ -205,3 +205,21 @@ fn resizes_and_explains_a_terminal_too_small() {
     let big = text(&render(&app, 10.05, COLOR, 140, 45));
     assert!(big.contains("track  gate 1/2  tag 0") && big.lines().count() == 45, "{big}");
 }
+
+/// The avoidance panel names the rule that acts, once `air` says (IBVS_AVOIDANCE_MODE): a
+/// yield to a mover stands out; an older `air` that sends none shows nothing more.
+#[test]
+fn the_avoidance_panel_shows_a_yield_to_a_mover() {
+    use groundlink::dialect::ibvs_drone::{IBVS_AVOIDANCE_MODE_DATA, IbvsAvoidMode, IbvsAvoidMotion};
+    let mut app = flying_app(true);
+    assert!(!text(&render(&app, 10.05, COLOR, 80, 24)).contains("YIELD"));
+    let mode = IBVS_AVOIDANCE_MODE_DATA {
+        time_boot_ms: 10_000,
+        yield_time_s: 1.5,
+        mode: IbvsAvoidMode::IBVS_AVOID_MODE_YIELD,
+        motion: IbvsAvoidMotion::IBVS_AVOID_MOTION_CROSSING,
+    };
+    app.on_message(10.0, AIR_COMPONENT, 200, &Ibvs::IBVS_AVOIDANCE_MODE(mode).into());
+    let screen = text(&render(&app, 10.05, COLOR, 80, 24));
+    assert!(screen.contains("LOCKED  YIELD (crossing"), "{screen}");
+}

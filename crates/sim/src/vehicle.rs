@@ -150,6 +150,11 @@ pub struct Vehicle {
     pub min_mover_clearance_m: f64,
     /// The arena's movers, started as the vehicle comes near (see [`crate::movers`]).
     pub movers: MoverSet,
+    /// Time a mover was in the forward camera's view (within [`MOVER_VIEW_HFOV_RAD`] of
+    /// the heading) and within [`MOVER_VIEW_M`], up to the vehicle's closest approach to
+    /// any mover, s: how long the flight software could have seen what came closest.
+    pub mover_in_view_s: f64,
+    in_view_total_s: f64,
     gate_side: Vec<f64>,
 }
 
@@ -192,6 +197,8 @@ impl Vehicle {
             min_obstacle_clearance_m: f64::INFINITY,
             min_mover_clearance_m: f64::INFINITY,
             movers: MoverSet::new(&arena.movers),
+            mover_in_view_s: 0.0,
+            in_view_total_s: 0.0,
             gate_side: Vec::new(),
         };
         v.gate_side = arena.gates.iter().map(|g| v.gate_coordinates(g).0).collect();
@@ -372,10 +379,10 @@ impl Vehicle {
         }
         self.landed = b.position.z >= -0.02 && thrust < 0.95 * p.mass_kg * GRAVITY_M_S2;
         self.estimator.update(dt, &self.body, self.landed);
-        self.contacts(now_s, arena);
+        self.contacts(now_s, arena, dt);
     }
 
-    fn contacts(&mut self, now_s: f64, arena: &Arena) {
+    fn contacts(&mut self, now_s: f64, arena: &Arena, dt: f64) {
         let pos = self.body.position;
         let rv = self.params.collision_radius_m;
         let mut hits: Vec<String> = Vec::new();
@@ -391,8 +398,21 @@ impl Vehicle {
         }
         if !self.movers.is_empty() {
             self.movers.update(now_s, [pos.x, pos.y]);
-            for (i, m) in self.movers.poses(now_s).iter().enumerate() {
+            let (_, _, yaw) = self.body.attitude.euler_angles();
+            let poses = self.movers.poses(now_s);
+            let seen = poses.iter().any(|m| {
+                let (dx, dy) = (m.position_m[0] - pos.x, m.position_m[1] - pos.y);
+                let bearing = wrap_pi(dy.atan2(dx) - yaw);
+                bearing.abs() < MOVER_VIEW_HFOV_RAD / 2.0 && dx.hypot(dy) - m.radius_m < MOVER_VIEW_M
+            });
+            if seen {
+                self.in_view_total_s += dt;
+            }
+            for (i, m) in poses.iter().enumerate() {
                 let clearance = crate::movers::clearance(m, pos.into(), rv);
+                if clearance < self.min_mover_clearance_m {
+                    self.mover_in_view_s = self.in_view_total_s;
+                }
                 self.min_mover_clearance_m = self.min_mover_clearance_m.min(clearance);
                 if clearance < 0.0 {
                     hits.push(format!("mover {i} ({})", m.kind.name()));
@@ -435,6 +455,12 @@ impl Vehicle {
         }
     }
 }
+
+/// The forward camera's horizontal field of view the referee counts a mover in view with,
+/// rad (a D435i's 69°).
+pub const MOVER_VIEW_HFOV_RAD: f64 = 1.2;
+/// How near a mover must be to count as in view, m (the moving-obstacle watch's 3 m).
+pub const MOVER_VIEW_M: f64 = 3.0;
 
 /// Distance from a point (gate coordinates n, u, height) to the nearest part of the gate's
 /// frame or panel, m.

@@ -236,7 +236,7 @@ impl MotionWatch {
         let depth_m = self.params.inverse_depth_scale / inverse_depth.max(1e-9);
         // Flying forward at v toward a standing thing at depth z, bearing b, grows ln(1/z)
         // at about v cos(b) / z; only what lies near the line can come at the vehicle.
-        if (u - 0.5).abs() > 0.25 {
+        if (u - 0.5).abs() > 0.35 {
             return None;
         }
         let own = forward.max(0.0) / depth_m.max(0.1);

@@ -154,6 +154,9 @@ pub struct ResultLine {
     /// Time held for movers and blocked gates, s.
     #[serde(default)]
     pub yield_time_s: f64,
+    /// How long the mover was in the camera's view within 3 m before the closest approach.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mover_in_view_s: Option<f64>,
 }
 
 impl ResultLine {
@@ -349,6 +352,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         mover: case.mover.clone(),
         min_mover_clearance_m: s.min_mover_clearance_m,
         yield_time_s: s.yield_time_s,
+        mover_in_view_s: s.mover_in_view_s,
     })
 }
 

@@ -115,6 +115,7 @@ impl SimPx4 {
                 collisions: v.collisions.clone(),
                 min_obstacle_clearance_m: v.min_obstacle_clearance_m,
                 min_mover_clearance_m: v.min_mover_clearance_m,
+                mover_in_view_s: v.mover_in_view_s,
                 setpoint_gaps_s: px4.setpoint_gaps_s.clone(),
             });
         })?;

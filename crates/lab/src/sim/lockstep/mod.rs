@@ -677,6 +677,7 @@ fn summarize(
         collisions: v.collisions.clone(),
         min_obstacle_clearance_m: v.min_obstacle_clearance_m,
         min_mover_clearance_m: v.min_mover_clearance_m,
+        mover_in_view_s: v.mover_in_view_s,
         setpoint_gaps_s: world.ls.px4.setpoint_gaps_s.clone(),
     };
     let measured = LoopMeasured {
