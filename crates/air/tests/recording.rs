@@ -109,3 +109,23 @@ fn a_bad_viewer_address_is_refused_with_an_example() {
     assert_ne!(code, 0, "{out}");
     assert!(err.contains("--record-to not a url") && err.contains("rerun+http://"), "{err}");
 }
+
+/// A flight with a mover records it where it is at each step (many rows, not one static
+/// shape) and the avoidance mode beside the decision.
+#[test]
+fn a_movers_recording_shows_it_moving() {
+    let arena = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/arena.gate-blocked.toml");
+    let flight = Flight::fly(AIR, "recording-movers", &["--arena", arena]);
+    let rrd_path = flight.dir.join("run/recording.rrd").display().to_string();
+    let (ok, print) = rrd(&["print", &rrd_path]);
+    assert!(ok, "{print}");
+    let found = entities(&print);
+    assert!(found.get("/world/movers").is_some_and(|a| a.contains("Cylinders3D")), "{found:?}");
+    assert!(found.get("/avoidance/mode").is_some_and(|a| a.contains("TextLog")), "{found:?}");
+    let rows: usize = print
+        .lines()
+        .filter(|l| l.starts_with("Chunk(") && l.contains(" - /world/movers - "))
+        .filter_map(|l| l.split(" with ").nth(1)?.split_whitespace().next()?.parse::<usize>().ok())
+        .sum();
+    assert!(rows > 100, "one row per step of a half-minute flight: {rows}");
+}

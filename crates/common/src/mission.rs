@@ -60,6 +60,9 @@ pub struct Mission {
     /// The last map the gate check read (its frame time) and how many clear maps in a row
     /// it has seen.
     opening_seen: Option<(f64, u32)>,
+    /// How far ahead the gate check last saw something, m (the waiting vehicle keeps its
+    /// distance from it: hovering on the estimate drifts).
+    opening_ahead_m: Option<f64>,
 }
 
 /// A relocation leg: when it began, and whether a depth map captured since then has
@@ -124,6 +127,7 @@ impl Mission {
             gates_flown: 0,
             yield_time_s: 0.0,
             opening_seen: None,
+            opening_ahead_m: None,
         })
     }
 

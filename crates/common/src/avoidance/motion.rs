@@ -63,8 +63,8 @@ impl Default for MotionParams {
     fn default() -> Self {
         MotionParams {
             enabled: true,
-            window_s: 0.6,
-            min_reports: 4,
+            window_s: 1.0,
+            min_reports: 3,
             crossing_rate: 0.12,
             approach_ttc_s: 2.0,
             hfov_rad: 1.2,
@@ -127,8 +127,9 @@ const TURNING_RAD_S: f64 = 0.15;
 const MAX_RESIDUAL: f64 = 0.03;
 /// A body in the next map is the same body when its centre is this close, widths.
 const SAME_BODY: f64 = 0.1;
-/// A track not seen for this long is dropped, s.
-const TRACK_GAP_S: f64 = 0.25;
+/// A track not seen for this long is dropped, s (more than a map period at the paper's
+/// 4 Hz, so that one missed sighting does not end it).
+const TRACK_GAP_S: f64 = 0.6;
 /// The most a steady approach's log inverse depth strays from a straight line.
 const MAX_LOG_RESIDUAL: f64 = 0.05;
 /// Half the central band where any lateral motion is toward the line, image widths.

@@ -436,8 +436,15 @@ impl Mission {
                 sp
             }
             PassPhase::Climb => BodyVelocitySetpoint::HOLD,
-            // Hold the pass altitude in front of the opening.
-            PassPhase::Wait => vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max)),
+            // Hold the pass altitude in front of the opening, and back away from what stands
+            // in it when the hover has drifted nearer than the goal distance.
+            PassPhase::Wait => {
+                let near = self.opening_ahead_m.is_some_and(|d| d < self.params.gates[gate].z_star_m - WAIT_DRIFT_M);
+                BodyVelocitySetpoint {
+                    forward_m_s: if near { -WAIT_BACK_M_S } else { 0.0 },
+                    ..vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max))
+                }
+            }
             PassPhase::Forward => BodyVelocitySetpoint {
                 forward_m_s: p.pass_speed_m_s,
                 down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
@@ -473,6 +480,7 @@ impl Mission {
         let gate_m = self.params.gates[gate].z_star_m + p.opening_margin_m;
         // Something in the opening, or something walking toward it.
         let moving = self.avoidance.observe(now_s, report).is_mover();
+        self.opening_ahead_m = report.watch.ahead_inverse_depth.map(|a| p.inverse_depth_scale / a.max(1e-9));
         let near = moving || report.watch.ahead_inverse_depth.is_some_and(|a| a > p.inverse_depth_scale / gate_m);
         let clear_run = match self.opening_seen {
             Some((t, n)) if t >= since_s && !near => n + 1,
@@ -493,6 +501,11 @@ impl Mission {
         }
     }
 }
+
+/// A waiting vehicle nearer than the goal distance less this to what is ahead backs away
+/// from it at `WAIT_BACK_M_S`, m.
+const WAIT_DRIFT_M: f64 = 0.15;
+const WAIT_BACK_M_S: f64 = 0.15;
 
 /// A wait at a gate longer than this ends with a new servo to the tag before the pass
 /// (the hover drifts on the estimate), s.

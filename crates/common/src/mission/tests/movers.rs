@@ -46,7 +46,7 @@ fn a_body_walking_toward_the_line_makes_the_servo_yield_until_it_has_passed() {
         fly(&mut m, t, 1.0, View::FarLeft(0), Some(watched(t, Some(0.5 + 0.03 * k as f64), 500.0, None)));
         assert!(m.is_yielding(), "still walking: still yielding");
     }
-    for _ in 0..6 {
+    for _ in 0..14 {
         t += 0.1;
         fly(&mut m, t, 1.0, View::FarLeft(0), Some(watched(t, Some(0.8), 500.0, None)));
     }
@@ -79,12 +79,16 @@ fn a_blocked_opening_holds_the_pass_until_it_clears() {
     let (mut m, mut t) = to_the_wait();
     // Something 1.1 m ahead (nearer than the gate's 1 m plus the 0.4 m margin) stands in it.
     let near = CALIBRATED_SCALE_F64 / 1.1;
-    for _ in 0..20 {
+    for _ in 0..12 {
         t += 0.1;
         let out = fly(&mut m, t, 1.5, View::Nothing, Some(watched(t, None, 0.0, Some(near))));
         assert_eq!(m.state().name(), "pass-wait");
         assert_eq!(out.setpoint.map(|s| s.forward_m_s), Some(0.0), "waits in front of the opening");
     }
+    // Nearer than the goal distance (the hover drifted): it backs away.
+    t += 0.1;
+    let out = fly(&mut m, t, 1.5, View::Nothing, Some(watched(t, None, 0.0, Some(CALIBRATED_SCALE_F64 / 0.7))));
+    assert!(out.setpoint.expect("sp").forward_m_s < 0.0, "{out:?}");
     // It leaves: through the gate after enough clear maps for the watch.
     let far = CALIBRATED_SCALE_F64 / 4.0;
     let mut went = None;
@@ -96,7 +100,28 @@ fn a_blocked_opening_holds_the_pass_until_it_clears() {
             break;
         }
     }
-    assert_eq!(went, Some(MotionParams::default().min_reports as usize), "clear maps needed");
+    let p = MotionParams::default();
+    assert_eq!(went, Some(p.min_reports.max(p.clear_reports) as usize), "clear maps needed");
+}
+
+#[test]
+fn after_a_long_wait_the_vehicle_servos_to_the_tag_again() {
+    let (mut m, mut t) = to_the_wait();
+    let near = CALIBRATED_SCALE_F64 / 1.1;
+    for _ in 0..30 {
+        t += 0.1;
+        fly(&mut m, t, 1.5, View::Nothing, Some(watched(t, None, 0.0, Some(near))));
+    }
+    let far = CALIBRATED_SCALE_F64 / 4.0;
+    for _ in 0..5 {
+        t += 0.1;
+        fly(&mut m, t, 1.5, View::Nothing, Some(watched(t, None, 0.0, Some(far))));
+    }
+    assert!(
+        matches!(m.state(), MissionState::Search { gate: 0, phase: SearchPhase::Hinted(SearchHint::Down), .. }),
+        "down to the tag of the same gate: {:?}",
+        m.state()
+    );
 }
 
 #[test]
