@@ -279,8 +279,9 @@ pub struct Watch {
     /// cut: a gate's frame stands still and the watch only acts on what moves), widest
     /// first, at most [`WATCH_BODIES`].
     pub bodies: [Option<Body>; WATCH_BODIES],
-    /// The inverse depth straight ahead: the 85th percentile over the central window
-    /// ([`AHEAD_WINDOW`]), so a person filling a sixth of it counts.
+    /// The inverse depth straight ahead: the 95th percentile over the central window
+    /// ([`AHEAD_WINDOW`]), so a body filling a twentieth of it counts (at the 85th, a
+    /// person in a gate's opening flickered in and out of it).
     pub ahead_inverse_depth: Option<f64>,
 }
 
@@ -327,7 +328,7 @@ pub fn watch_of(map: &[f32], width: usize, height: usize, p: &MaskParams) -> Wat
     let ahead_inverse_depth = if ahead.is_empty() || ahead.iter().any(|v| !v.is_finite()) {
         None
     } else {
-        let k = ((ahead.len() as f64 * 0.85) as usize).min(ahead.len() - 1);
+        let k = ((ahead.len() as f64 * 0.95) as usize).min(ahead.len() - 1);
         let (_, v, _) = ahead.select_nth_unstable_by(k, f32::total_cmp);
         Some(f64::from(*v))
     };
