@@ -72,7 +72,7 @@ impl Default for MotionParams {
             clear_reports: 3,
             max_yield_s: 8.0,
             retreat_m_s: 0.3,
-            opening_margin_m: 0.5,
+            opening_margin_m: 0.4,
             gate_wait_s: 20.0,
         }
     }

@@ -24,6 +24,8 @@ use crate::eval::spec::Range;
 pub struct MoverSpec {
     /// Share of arenas with a mover, [0, 1] (0: none, and nothing is drawn).
     pub share: f64,
+    /// Movers in an arena that has any, inclusive, 1..=4.
+    pub count: [u32; 2],
     /// The kinds drawn from, uniformly.
     pub kinds: Vec<MoverKind>,
     /// Walking speed, m/s (a walking adult 1.0-1.4; slow ones 0.3).
@@ -49,6 +51,7 @@ impl Default for MoverSpec {
     fn default() -> Self {
         MoverSpec {
             share: 0.0,
+            count: [1, 1],
             kinds: vec![MoverKind::Person, MoverKind::Cylinder],
             speed_m_s: [0.3, 1.4],
             stop_and_go_share: 0.2,
@@ -87,6 +90,9 @@ impl MoverSpec {
                 return Err((f(name), format!("= {r:?} must be [min, max] within [{lo}, {hi}]")));
             }
         }
+        if self.count[0] > self.count[1] || self.count[1] > 4 || self.count[1] == 0 {
+            return Err((f("count"), format!("= {:?} must be [min, max] within 1..=4", self.count)));
+        }
         if self.share > 0.0 && self.kinds.is_empty() {
             return Err((f("kinds"), "must name at least one kind (person, cylinder)".into()));
         }
@@ -101,6 +107,13 @@ pub struct MoverCase {
     pub speed_m_s: f64,
     /// `crossing`, `gate` or `gate-forever`.
     pub path: String,
+    /// Movers in the arena (the kind, speed and path are the first's).
+    #[serde(default = "one_mover")]
+    pub count: usize,
+}
+
+fn one_mover() -> usize {
+    1
 }
 
 /// The vehicle's speed a crossing is timed against, m/s (the servo's and the avoidance
@@ -123,9 +136,21 @@ pub fn draw(
     if rng.next_f64() >= spec.share {
         return (Vec::new(), None);
     }
+    // A fixed count draws nothing, so that adding it left every other draw as it was.
+    let count = match spec.count {
+        [a, b] if a >= b => a.max(1) as usize,
+        [a, b] => (u64::from(a.max(1)) + rng.next_u64() % u64::from(b - a.max(1) + 1)) as usize,
+    };
+    let drawn: Vec<(Mover, MoverCase)> = (0..count).map(|_| one(&mut rng, spec, gates, takeoff, room)).collect();
+    let first = drawn.first().map(|(_, c)| MoverCase { count, ..c.clone() });
+    (drawn.into_iter().map(|(m, _)| m).collect(), first)
+}
+
+/// One mover of a case, from the case's mover stream.
+fn one(rng: &mut SplitMix64, spec: &MoverSpec, gates: &[Gate], takeoff: [f64; 2], room: &Room) -> (Mover, MoverCase) {
     let r = |rng: &mut SplitMix64, range: Range| rng.uniform(range[0], range[1].max(range[0] + 1e-12));
     let kind = spec.kinds[(rng.next_u64() % spec.kinds.len() as u64) as usize];
-    let speed = r(&mut rng, spec.speed_m_s);
+    let speed = r(rng, spec.speed_m_s);
     let (radius, height) = match kind {
         MoverKind::Person => (0.25, 1.75),
         MoverKind::Cylinder => (0.25, 1.2),
@@ -150,7 +175,7 @@ pub fn draw(
         mover.trigger_point_m = Some([before.x, before.y]);
         mover.trigger_distance_m = 1.0;
         let forever = rng.next_f64() < spec.gate_forever_share;
-        mover.delay_s = if forever { 600.0 } else { r(&mut rng, spec.gate_stay_s) };
+        mover.delay_s = if forever { 600.0 } else { r(rng, spec.gate_stay_s) };
         path = if forever { "gate-forever" } else { "gate" };
     } else {
         // Across the leg from the last gate (or the takeoff) to this one.
@@ -162,15 +187,15 @@ pub fn draw(
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let len = dx.hypot(dy).max(1e-6);
         let (d, nrm) = ([dx / len, dy / len], [-dy / len, dx / len]);
-        let f = r(&mut rng, spec.along);
+        let f = r(rng, spec.along);
         let p = [a[0] + dx * f, a[1] + dy * f];
         let side = if rng.next_u64() & 1 == 0 { 1.0 } else { -1.0 };
-        let offset = r(&mut rng, spec.start_offset_m);
+        let offset = r(rng, spec.start_offset_m);
         mover.from_m = inside([p[0] + side * nrm[0] * offset, p[1] + side * nrm[1] * offset]);
         mover.to_m = inside([p[0] - side * nrm[0] * 2.0, p[1] - side * nrm[1] * 2.0]);
         // The vehicle is `lead` before the crossing when the mover starts: they meet at
         // timing 1.
-        let lead = (VEHICLE_M_S * offset / speed * r(&mut rng, spec.timing)).min(f * len);
+        let lead = (VEHICLE_M_S * offset / speed * r(rng, spec.timing)).min(f * len);
         mover.trigger_point_m = Some([p[0] - d[0] * lead, p[1] - d[1] * lead]);
         mover.trigger_distance_m = 0.6;
         path = "crossing";
@@ -179,8 +204,8 @@ pub fn draw(
     if rng.next_f64() < spec.stop_and_go_share {
         (mover.walk_s, mover.pause_s) = (1.5, 2.0);
     }
-    let case = MoverCase { kind: kind.name().into(), speed_m_s: speed, path: path.into() };
-    (vec![mover], Some(case))
+    let case = MoverCase { kind: kind.name().into(), speed_m_s: speed, path: path.into(), count: 1 };
+    (mover, case)
 }
 
 #[cfg(test)]
@@ -218,6 +243,17 @@ mod tests {
         }
         assert!((160..=240).contains(&with), "about half the arenas: {with} of 400");
         assert_eq!(paths.len(), 3, "crossings, gates and gates never left: {paths:?}");
+    }
+
+    #[test]
+    fn a_count_range_draws_that_many() {
+        let (gates, room) = course();
+        let spec = MoverSpec { share: 1.0, count: [2, 3], ..MoverSpec::default() };
+        for seed in 0..20 {
+            let (movers, case) = draw(seed, &spec, &gates, [0.0, 0.0], &room);
+            assert!((2..=3).contains(&movers.len()), "{}", movers.len());
+            assert_eq!(case.map(|c| c.count), Some(movers.len()));
+        }
     }
 
     #[test]

@@ -77,7 +77,7 @@ fn to_the_wait() -> (Mission, f64) {
 #[test]
 fn a_blocked_opening_holds_the_pass_until_it_clears() {
     let (mut m, mut t) = to_the_wait();
-    // Something 1.1 m ahead (nearer than the gate's 1 m plus the 0.5 m margin) stands in it.
+    // Something 1.1 m ahead (nearer than the gate's 1 m plus the 0.4 m margin) stands in it.
     let near = CALIBRATED_SCALE_F64 / 1.1;
     for _ in 0..12 {
         t += 0.1;
