@@ -490,10 +490,8 @@ fn write_step(
     // The row's vehicle state and truth are those at the end of the frame.
     let (pose, velocity) = super::truth_of(&world.ls.px4.vehicle);
     (row.truth, row.truth_velocity) = (Some(pose), Some(velocity));
-    let v = &world.ls.px4.vehicle;
-    if !v.movers.is_empty() {
-        row.movers = super::mover_sketch(&v.movers.poses(world.ls.now_s()));
-    }
+    let movers = &world.ls.px4.vehicle.movers;
+    row.movers = if movers.is_empty() { Vec::new() } else { super::mover_sketch(&movers.poses(world.ls.now_s())) };
     row.measured = Some(control::measured(&world.link));
     row.estimate = Some(control::estimate(&world.link));
     let vs = world.link.vehicle_state();

@@ -1,0 +1,130 @@
+//! The search's relocation leg: a failed search moves toward the hint for another view,
+//! turning away from what it meets.
+
+use super::*;
+
+/// Steps a mission every 0.1 s from `t` to `until` with nothing in view (and `obstacle`
+/// reported at every step); the time reached and the outputs.
+fn search_blind(m: &mut Mission, mut t: f64, until: f64, obstacle: Option<ObstacleSide>) -> (f64, Vec<MissionOutput>) {
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let mut outs = vec![];
+    while t < until - 1e-9 {
+        t += 0.1;
+        let report = obstacle.map(|side| ObstacleReport {
+            frame_time_s: t,
+            side,
+            analysis: MaskAnalysis::default(),
+            watch: Watch::default(),
+        });
+        outs.push(m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }));
+    }
+    (t, outs)
+}
+
+fn phase(m: &Mission) -> Option<SearchPhase> {
+    match m.state() {
+        MissionState::Search { phase, .. } => Some(*phase),
+        _ => None,
+    }
+}
+
+/// One step at `t` with nothing in view and `report` (if any) as the new depth result.
+fn step_with(m: &mut Mission, t: f64, report: Option<ObstacleReport>) -> BodyVelocitySetpoint {
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }).setpoint.expect("flying")
+}
+
+fn report_at(frame_time_s: f64, side: ObstacleSide, centroid_x: Option<f64>) -> ObstacleReport {
+    let analysis = MaskAnalysis {
+        centroid_px: centroid_x.map(|x| (x, 100.0)),
+        width: 256,
+        height: 256,
+        ..MaskAnalysis::default()
+    };
+    ObstacleReport { frame_time_s, side, analysis, watch: Watch::default() }
+}
+
+#[test]
+fn a_search_that_fails_moves_toward_the_hint_for_another_view_and_turns_again() {
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    // Hinted quarter turn (3.9 s) and the full turn (15.7 s): then the relocation leg.
+    let (t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }), "{:?}", m.state());
+    let (t, outs) = search_blind(&mut m, t, t + 0.5, Some(ObstacleSide::Clear));
+    let sp = outs.last().and_then(|o| o.setpoint).expect("sp");
+    assert!(sp.forward_m_s > 0.0 && sp.yaw_rate_rad_s == 0.0 && sp.right_m_s == 0.0, "straight ahead: {sp:?}");
+    // 0.8 m at 0.5 m/s: 1.6 s, then the second full turn.
+    let (t, _) = search_blind(&mut m, t, t + 1.3, Some(ObstacleSide::Clear));
+    assert_eq!(phase(&m), Some(SearchPhase::SecondTurn), "{:?}", m.state());
+    let (t, outs) = search_blind(&mut m, t, t + 0.3, None);
+    assert!(outs.last().and_then(|o| o.setpoint).expect("sp").yaw_rate_rad_s > 0.0, "turns the hint's way");
+    let (_, _) = search_blind(&mut m, t, t + 16.0, None);
+    assert!(
+        matches!(m.state(), MissionState::Land { outcome: Outcome::LostTarget(r) } if r.contains("two full turns")),
+        "{:?}",
+        m.state()
+    );
+}
+
+#[test]
+fn the_relocation_leg_turns_away_from_what_it_meets_and_flies_on() {
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    let (mut t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
+    // A map captured before the leg began judged another heading: the leg waits.
+    t += 0.1;
+    assert_eq!(step_with(&mut m, t, Some(report_at(t - 1.0, ObstacleSide::Clear, None))), BodyVelocitySetpoint::HOLD);
+    // An obstacle on the left: turn right by search_sidestep_rad (π/4 at 0.4 rad/s, 2 s).
+    t += 0.1;
+    assert_eq!(step_with(&mut m, t, Some(report_at(t, ObstacleSide::Left, Some(40.0)))), BodyVelocitySetpoint::HOLD);
+    assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away: SearchHint::Right, sidesteps: 1 }));
+    let mut turned = 0.0;
+    while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 1 }) {
+        t += 0.1;
+        let sp = step_with(&mut m, t, None);
+        assert!(sp.yaw_rate_rad_s > 0.0 && sp.forward_m_s == 0.0, "turns in place: {sp:?}");
+        turned += sp.yaw_rate_rad_s * 0.1;
+        assert!(t < 27.0, "the sidestep ends");
+    }
+    assert!((turned - std::f64::consts::FRAC_PI_4).abs() < 0.05, "turned {turned}");
+    // The leg starts again: it flies once a map captured since decided nothing.
+    t += 0.1;
+    assert_eq!(step_with(&mut m, t, None), BodyVelocitySetpoint::HOLD, "no map yet");
+    t += 0.1;
+    assert!(step_with(&mut m, t, Some(report_at(t, ObstacleSide::Clear, None))).forward_m_s > 0.0);
+    t += 0.1;
+    assert!(step_with(&mut m, t, None).forward_m_s > 0.0, "flies between maps");
+    // One ahead, its mask right of centre: turn left.
+    t += 0.1;
+    step_with(&mut m, t, Some(report_at(t, ObstacleSide::Center, Some(200.0))));
+    assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away: SearchHint::Left, sidesteps: 2 }));
+    while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 2 }) {
+        t += 0.1;
+        assert!(step_with(&mut m, t, None).yaw_rate_rad_s < 0.0);
+    }
+    // A third obstacle: no more turning aside; the second full turn starts where it stands,
+    // and a tag it finds is tracked.
+    t += 0.1;
+    assert_eq!(step_with(&mut m, t, Some(report_at(t, ObstacleSide::Right, None))), BodyVelocitySetpoint::HOLD);
+    assert_eq!(phase(&m), Some(SearchPhase::SecondTurn), "{:?}", m.state());
+    let rows = [(t + 0.1, step(FLY, 1.0, View::FarLeft(0)), "track")];
+    let (m, _) = run(m, &rows);
+    assert!(matches!(m.state(), MissionState::Track { gate: 0, .. }));
+}
+
+#[test]
+fn without_a_depth_map_the_relocation_leg_turns_where_it_stands_and_without_avoidance_it_flies_blind() {
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    let (t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
+    let (t, outs) = search_blind(&mut m, t, t + 1.0, None);
+    assert!(outs.iter().all(|o| o.setpoint == Some(BodyVelocitySetpoint::HOLD)), "no flying without depth");
+    search_blind(&mut m, t, t + 0.2, None);
+    assert_eq!(phase(&m), Some(SearchPhase::SecondTurn), "{:?}", m.state());
+
+    let (mut m, _) = run(mission_with(params(), false), &to_search());
+    let (t, _) = search_blind(&mut m, 2.0, 21.8, None);
+    let (_, outs) = search_blind(&mut m, t, t + 0.5, Some(ObstacleSide::Center));
+    assert!(outs.iter().skip(1).all(|o| o.setpoint.is_some_and(|s| s.forward_m_s > 0.0)), "IBVS alone: no depth");
+    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
+}
