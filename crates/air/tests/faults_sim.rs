@@ -50,11 +50,11 @@ fn px4_link_lost_lands_by_the_failsafe_and_resends_the_land() {
 }
 
 /// The heartbeat failsafe while the vehicle flies through the first gate (its forward leg
-/// is 9.7-12.0 s after takeoff, on the estimate and on the truth; the failsafe fires 3 s
+/// is 10.0-12.2 s after takeoff, after the gate check at the climb's end; the failsafe fires 3 s
 /// into the outage): the landing waits until it is through, not on the gate.
 #[test]
 fn heartbeat_lost_in_a_gate_lands_once_through() {
-    let f = fly("px4-heartbeat@7+5");
+    let f = fly("px4-heartbeat@8+5");
     assert_outcome(&f, "failsafe");
     assert_event(&f, "landing once through gate 1");
     assert_eq!(f.summary["gates_passed"], 1, "{}", f.summary);
