@@ -31,7 +31,7 @@ fn decision(offset_right_m: Option<f64>, seed: u64) -> ObstacleSide {
     let (_, depth) = renderer.render(&pose, &Effects { seed, ..Effects::default() });
     let mut midas = MidasLike::new(MidasLikeParams::default(), seed);
     let map = midas.map(&depth);
-    let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
+    let det = ObstacleDetector::new(MaskParams::default(), DecisionParams::default());
     let r = det.report(&map, 0.0).expect("a simulated map is all numbers");
     eprintln!(
         "offset {offset_right_m:?}: {} white {:.3} centroid {:?}",

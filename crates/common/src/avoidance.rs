@@ -501,10 +501,20 @@ pub struct ObstacleReport {
     /// What the moving-obstacle watch reads from the same map.
     #[serde(default)]
     pub watch: Watch,
+    /// The nearest thing per column band, for the obstacle memory ([`ObstacleMemory`]).
+    #[serde(default)]
+    pub scan: Scan,
+    /// A gate's opening, if the map shows one straight ahead ([`opening_of`]).
+    #[serde(default)]
+    pub opening: Option<OpeningView>,
 }
 
 mod floor;
 pub use floor::*;
+mod memory;
+pub use memory::*;
+mod opening;
+pub use opening::*;
 mod motion;
 pub use motion::*;
 mod policy;

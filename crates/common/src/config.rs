@@ -5,7 +5,7 @@
 //! the field and the fix. `config/mission.example.toml` documents every field with unit and
 //! range; `Config::default()` is the paper's two-gate experiment.
 
-use crate::avoidance::{DecisionParams, ManoeuvreParams, MaskParams, MotionParams, Threshold};
+use crate::avoidance::{DecisionParams, ManoeuvreParams, MaskParams, MemoryParams, MotionParams, Threshold};
 use crate::frames::CameraMount;
 use crate::ibvs::{Gain, IbvsParams};
 use crate::mission::{GatePlan, MissionParams, SearchHint};
@@ -53,6 +53,9 @@ pub struct AvoidanceSection {
     pub manoeuvre: ManoeuvreParams,
     /// Moving obstacles: yield to what crosses the line, wait for a blocked gate.
     pub motion: MotionParams,
+    /// What the maps showed, kept a while: manoeuvres and servos do not move into what
+    /// has left the view.
+    pub memory: MemoryParams,
 }
 
 impl Default for AvoidanceSection {
@@ -63,6 +66,7 @@ impl Default for AvoidanceSection {
             decision: DecisionParams::default(),
             manoeuvre: ManoeuvreParams::default(),
             motion: MotionParams::default(),
+            memory: MemoryParams::default(),
         }
     }
 }
@@ -495,6 +499,14 @@ impl Config {
         c.range(mo.retreat_m_s, 0.0, 2.0, name("retreat_m_s"), "m/s")?;
         c.range(mo.opening_margin_m, 0.0, 5.0, name("opening_margin_m"), "m")?;
         c.range(mo.gate_wait_s, 0.0, 600.0, name("gate_wait_s"), "s")?;
+        let me = &a.memory;
+        let name = |f: &str| format!("avoidance.memory.{f}");
+        c.positive(me.reach_m, 10.0, name("reach_m"), "m")?;
+        c.range(me.keep_s, 0.0, 120.0, name("keep_s"), "s")?;
+        c.range(me.half_width_m, 0.0, 2.0, name("half_width_m"), "m")?;
+        c.range(me.stop_m, 0.0, 5.0, name("stop_m"), "m")?;
+        c.positive(me.hfov_rad, 3.0, name("hfov_rad"), "rad")?;
+        c.positive(me.inverse_depth_scale, 1e9, name("inverse_depth_scale"), "")?;
         let w = a.mask.watch_threshold;
         c.that(
             w.is_finite() && w > 0.0,
@@ -591,6 +603,7 @@ mod tests {
                 "`avoidance.mask.threshold.normalized` = 1.5",
             ),
             (format!("[avoidance.decision]\npersistence = 0\n{gates}"), "`avoidance.decision.persistence` = 0"),
+            (format!("[avoidance.memory]\nreach_m = 0.0\n{gates}"), "`avoidance.memory.reach_m` = 0 must be positive"),
             (format!("[ibvs]\nlamda = 1.0\n{gates}"), "m.toml:2: unknown field `lamda`"),
             (
                 gates.replace("z_star_m = 1.5", "z_star_m = \"far\""),

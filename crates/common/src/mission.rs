@@ -15,7 +15,7 @@
 //! requests it wants the vehicle link to send.
 
 use crate::avoidance::{
-    AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, Motion, MotionParams, ObstacleReport,
+    AvoidancePolicy, DecisionParams, LockState, ManoeuvreParams, MemoryParams, Motion, MotionParams, ObstacleReport,
 };
 use crate::frames::BodyVelocitySetpoint;
 use crate::ibvs::{ConvergenceMonitor, IbvsController, IbvsError, IbvsParams, YawFilter};
@@ -63,6 +63,8 @@ pub struct Mission {
     /// How far ahead the gate check last saw something, m (the waiting vehicle keeps its
     /// distance from it: hovering on the estimate drifts).
     opening_ahead_m: Option<f64>,
+    /// The last gate opening a depth map showed in a pass (capture time, view).
+    last_opening: Option<(f64, crate::avoidance::OpeningView)>,
 }
 
 /// A relocation leg: when it began, and whether a depth map captured since then has
@@ -95,6 +97,9 @@ const BLIND_SIDE_MIN_WHITE: f64 = 0.01;
 /// A blind side is forgotten after this long whatever was flown, s (a servo that barely
 /// moves forward must not be held off its lateral error for ever).
 const BLIND_SIDE_MAX_S: f64 = 10.0;
+/// A servo does not slide toward something remembered this much beyond the corridor's half
+/// width beside it, m.
+const MEMORY_SIDE_MARGIN_M: f64 = 0.2;
 /// Past this bearing an obstacle is behind the vehicle, rad.
 const BLIND_SIDE_BEHIND_RAD: f64 = 2.0;
 
@@ -128,6 +133,7 @@ impl Mission {
             yield_time_s: 0.0,
             opening_seen: None,
             opening_ahead_m: None,
+            last_opening: None,
         })
     }
 
@@ -135,6 +141,13 @@ impl Mission {
     /// paper's static rule alone).
     pub fn with_motion(mut self, params: MotionParams) -> Mission {
         self.avoidance = self.avoidance.with_motion(params);
+        self
+    }
+
+    /// Remembers what the depth maps showed (`[avoidance.memory]`), so that manoeuvres and
+    /// servos do not move into what has left the view.
+    pub fn with_memory(mut self, params: MemoryParams) -> Mission {
+        self.avoidance = self.avoidance.with_memory(params);
         self
     }
 
@@ -353,6 +366,12 @@ impl Mission {
         self.last_step_s = Some(now_s);
         let v = input.vehicle;
         self.watch_blind_sides(now_s, dt, input.obstacle);
+        if let Some(pose) = v.pose {
+            self.avoidance.track_pose(now_s, pose);
+        }
+        if let Some(report) = input.obstacle.filter(|_| self.avoidance_enabled) {
+            self.avoidance.remember(report);
+        }
         if self.is_yielding() {
             self.yield_time_s += dt;
         }
@@ -417,6 +436,9 @@ impl Mission {
                 None
             }
         };
+        if let Some(note) = self.avoidance.take_memory_note() {
+            self.event(now_s, note);
+        }
         let mut out = std::mem::take(&mut self.pending);
         out.setpoint = setpoint;
         self.last_setpoint = setpoint;
@@ -459,9 +481,18 @@ impl Mission {
     }
 
     /// Keeps a servo setpoint from sliding toward an obstacle beside the vehicle.
+    /// Remembered obstacles beside it count too ([`crate::avoidance::ObstacleMemory`]).
     fn guard_blind_sides(&self, sp: &mut BodyVelocitySetpoint) {
         for b in &self.blind_sides {
             sp.right_m_s = if b.bearing_rad < 0.0 { sp.right_m_s.max(0.0) } else { sp.right_m_s.min(0.0) };
+        }
+        let memory = self.avoidance.memory();
+        let room = memory.params().half_width_m + MEMORY_SIDE_MARGIN_M;
+        if memory.beside(true, room) {
+            sp.right_m_s = sp.right_m_s.min(0.0);
+        }
+        if memory.beside(false, room) {
+            sp.right_m_s = sp.right_m_s.max(0.0);
         }
     }
 }

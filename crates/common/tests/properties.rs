@@ -150,7 +150,7 @@ proptest! {
     ) {
         let action = if hold { FailsafeAction::Hold } else { FailsafeAction::Land };
         let mut m = plan(action);
-        let fly = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+        let fly = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
         let tag = DesiredFeatures { a_star: 0.002, ..DesiredFeatures::facing(0.16, 1.2) };
         let seen = [TagObservation { id: 0, corners: tag.corners() }];
         m.command(0.0, OperatorCommand::Start).expect("start");
@@ -176,9 +176,9 @@ proptest! {
                     m.failsafe(t, [SafetyAction::Hold, SafetyAction::Land, SafetyAction::Kill][k % 3], "again");
                 }
                 Event::Step { armed, offboard, landed, altitude_m, tag, obstacle } => {
-                    let vehicle = VehicleState { armed, offboard, landed, altitude_m };
+                    let vehicle = VehicleState { armed, offboard, landed, altitude_m, pose: None };
                     let tags: Vec<TagObservation> = tag.map(|id| TagObservation { id, corners: seen[0].corners }).into_iter().collect();
-                    let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default(), watch: Default::default() });
+                    let report = obstacle.map(|side| ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default(), watch: Default::default(), scan: Default::default(), opening: None });
                     let out = m.step(t, &StepInput { vehicle, tags: &tags, obstacle: report.as_ref() });
                     prop_assert!(
                         !out.requests.iter().any(|r| matches!(r, VehicleRequest::Arm | VehicleRequest::StartOffboard)),

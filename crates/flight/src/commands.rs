@@ -237,7 +237,7 @@ pub fn depth(a: &DepthOptions) -> Result<String> {
         (None, None) => Threshold::Raw(900.0),
     };
     let mask_params = MaskParams { threshold, ..MaskParams::default() };
-    let detector = ObstacleDetector { mask: mask_params, decision: DecisionParams::default() };
+    let detector = ObstacleDetector::new(mask_params, DecisionParams::default());
     let report = detector.report(&map, 0.0).map_err(|e| anyhow::anyhow!("{}: {e}", a.image.display()))?;
     let (lo, hi) = aligned.data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));
     let span = (hi - lo).max(1e-6);

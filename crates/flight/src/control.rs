@@ -214,7 +214,8 @@ pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: boo
         avoidance && cfg.avoidance.enabled,
     )
     .map_err(|e| anyhow::anyhow!("mission: {e}"))?
-    .with_motion(cfg.avoidance.motion);
+    .with_motion(cfg.avoidance.motion)
+    .with_memory(cfg.avoidance.memory);
     Ok(Supervisor::new(params, mission, now_s))
 }
 

@@ -20,6 +20,7 @@ use mavlink::dialects::common::{
     MavResult, MavState, MavType, SET_POSITION_TARGET_LOCAL_NED_DATA,
 };
 
+use common::avoidance::LocalPose;
 use common::frames::{BodyVelocitySetpoint, Tilt};
 use common::mission::{VehicleRequest, VehicleState};
 
@@ -102,6 +103,8 @@ pub struct AutopilotState {
     /// Local position (NED) and velocity, from LOCAL_POSITION_NED.
     pub position_ned: [f64; 3],
     pub velocity_ned: [f64; 3],
+    /// A LOCAL_POSITION_NED has arrived (the position above means something).
+    pub has_local_position: bool,
     /// Yaw rate, from ATTITUDE's yawspeed, rad/s.
     pub yaw_rate_rad_s: f64,
     pub battery_pct: i8,
@@ -169,6 +172,11 @@ impl Px4Link {
             offboard: self.autopilot.main_mode == main_mode::OFFBOARD,
             landed: self.autopilot.landed,
             altitude_m: self.autopilot.altitude_m,
+            pose: self.autopilot.has_local_position.then(|| LocalPose {
+                north_m: self.autopilot.position_ned[0],
+                east_m: self.autopilot.position_ned[1],
+                yaw_rad: self.autopilot.yaw_rad,
+            }),
         }
     }
 
@@ -269,6 +277,7 @@ impl Px4Link {
                 self.autopilot.altitude_m = -f64::from(p.z);
                 self.autopilot.position_ned = [f64::from(p.x), f64::from(p.y), f64::from(p.z)];
                 self.autopilot.velocity_ned = [f64::from(p.vx), f64::from(p.vy), f64::from(p.vz)];
+                self.autopilot.has_local_position = true;
             }
             MavMessage::SIM_STATE(s) => {
                 let m_per_deg = groundlink::px4::SIM_STATE_M_PER_DEG;

@@ -573,7 +573,7 @@ mod tests {
         let line = Line::Frame(FrameLine {
             t: 1.25,
             frame: 7,
-            vehicle: VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.1 },
+            vehicle: VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.1, pose: None },
             tilt: [0.01, -0.02],
             read: true,
             image: Some(image_name(7)),

@@ -119,7 +119,7 @@ fn depth_processing(c: &mut Criterion) {
         b.iter(|| preprocess(black_box(&f.data), f.width, f.height, 256, 256))
     });
     let map = DepthMap { width: 256, height: 256, data: (0..256 * 256).map(|i| ((i % 256) as f32) * 4.0).collect() };
-    let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
+    let det = ObstacleDetector::new(MaskParams::default(), DecisionParams::default());
     g.bench_function("postprocess_report_256", |b| b.iter(|| det.report(black_box(&map), 0.0)));
     g.bench_function("postprocess_align_to_640x480", |b| b.iter(|| black_box(&map).resized(640, 480)));
     g.finish();
@@ -161,7 +161,7 @@ fn inference(c: &mut Criterion) {
     let input = preprocess(&f.data, f.width, f.height, 256, 256);
     let tensor = ort::value::Tensor::from_array(([1usize, 3, 256, 256], input)).expect("tensor");
     let camera = camera_frame(&f);
-    let det = ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() };
+    let det = ObstacleDetector::new(MaskParams::default(), DecisionParams::default());
     let mut g = c.benchmark_group("depth_midas_v21_small_256");
     g.sample_size(20);
     g.bench_function("bare_onnxruntime_two_threads", |b| {

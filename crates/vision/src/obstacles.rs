@@ -2,7 +2,8 @@
 //! with the capture time of the frame it came from.
 
 use common::avoidance::{
-    DecisionParams, FloorError, FloorView, MaskParams, ObstacleReport, Region, analyze_toward, classify, watch_of,
+    DecisionParams, FloorError, FloorView, MaskParams, MemoryParams, ObstacleReport, Region, analyze_toward, classify,
+    opening_of, scan_toward, watch_of,
 };
 
 use crate::depth::DepthMap;
@@ -12,6 +13,8 @@ use crate::depth::DepthMap;
 pub struct ObstacleDetector {
     pub mask: MaskParams,
     pub decision: DecisionParams,
+    /// The obstacle memory's reach and units (its scan, and a gate's opening).
+    pub memory: MemoryParams,
 }
 
 /// A depth map no decision is taken from.
@@ -26,6 +29,16 @@ pub enum RejectedMap {
 }
 
 impl ObstacleDetector {
+    /// A detector with the memory's default reach.
+    pub fn new(mask: MaskParams, decision: DecisionParams) -> ObstacleDetector {
+        ObstacleDetector { mask, decision, memory: MemoryParams::default() }
+    }
+
+    /// The detector of a configuration's `[avoidance]` section.
+    pub fn for_avoidance(a: &common::config::AvoidanceSection) -> ObstacleDetector {
+        ObstacleDetector { mask: a.mask, decision: a.decision, memory: a.memory }
+    }
+
     /// The report of one map, or why it was rejected: a map with any NaN or infinite
     /// value comes from a broken network or input (an infinite inverse depth would read
     /// as a wall at the lens), so it is refused whole rather than thresholded.
@@ -48,7 +61,10 @@ impl ObstacleDetector {
         }
         let analysis = analyze_toward(&map.data, map.width, map.height, &self.mask, tag);
         let watch = watch_of(&map.data, map.width, map.height, &self.mask);
-        Ok(ObstacleReport { frame_time_s, side: classify(&analysis, &self.decision), analysis, watch })
+        let scan = scan_toward(&map.data, map.width, map.height, &self.mask, self.memory.cut(), tag);
+        let opening = opening_of(&map.data, map.width, map.height, &self.memory);
+        let side = classify(&analysis, &self.decision);
+        Ok(ObstacleReport { frame_time_s, side, analysis, watch, scan, opening })
     }
 
     /// [`ObstacleDetector::report_toward`], with the map first calibrated on the floor in
@@ -82,7 +98,7 @@ mod tests {
     use common::avoidance::ObstacleSide;
 
     fn detector() -> ObstacleDetector {
-        ObstacleDetector { mask: MaskParams::default(), decision: DecisionParams::default() }
+        ObstacleDetector::new(MaskParams::default(), DecisionParams::default())
     }
 
     #[test]

@@ -1,7 +1,10 @@
 //! The decision half of avoidance: the manoeuvres and the LOCK/UNLOCK rule that runs each
 //! to completion (with the forward leg's look ahead and the escape from CENTER).
 
-use super::{DecisionParams, Motion, MotionParams, MotionWatch, ObstacleReport, ObstacleSide, PersistenceFilter};
+use super::{
+    DecisionParams, LocalPose, MemoryParams, Motion, MotionParams, MotionWatch, ObstacleMemory, ObstacleReport,
+    ObstacleSide, PersistenceFilter,
+};
 use crate::frames::BodyVelocitySetpoint;
 
 /// Manoeuvre parameters (`[avoidance.manoeuvre]`).
@@ -167,6 +170,14 @@ pub struct AvoidancePolicy {
     /// The manoeuvre a yield interrupted and how far it had run, s: it resumes from there
     /// once the yield ends (its view of what stands still is still good).
     preempted: Option<(Manoeuvre, f64)>,
+    /// What the maps showed, in the local frame (off unless set).
+    memory: ObstacleMemory,
+    /// Turns the memory changed to the other side.
+    pub memory_swaps: u64,
+    /// Forward legs the memory stopped.
+    pub memory_stops: u64,
+    /// What the memory changed last, for the mission's event log (taken once).
+    memory_note: Option<String>,
 }
 
 impl AvoidancePolicy {
@@ -190,7 +201,61 @@ impl AvoidancePolicy {
             yield_retreat: false,
             yields: 0,
             preempted: None,
+            memory: ObstacleMemory::new(MemoryParams { enabled: false, ..MemoryParams::default() }),
+            memory_swaps: 0,
+            memory_stops: 0,
+            memory_note: None,
         }
+    }
+
+    /// Remembers what the maps show with `params` (off unless set).
+    pub fn with_memory(mut self, params: MemoryParams) -> AvoidancePolicy {
+        self.memory = ObstacleMemory::new(params);
+        self
+    }
+
+    pub fn memory(&self) -> &ObstacleMemory {
+        &self.memory
+    }
+
+    /// The estimated pose this control step (the memory keeps its points in that frame).
+    pub fn track_pose(&mut self, now_s: f64, pose: LocalPose) {
+        self.memory.track_pose(now_s, pose);
+    }
+
+    /// Takes a depth result into the memory, in any state of the mission.
+    pub fn remember(&mut self, report: &ObstacleReport) {
+        self.memory.remember(report.frame_time_s, &report.scan);
+    }
+
+    /// What the memory changed since last asked, to log.
+    pub fn take_memory_note(&mut self) -> Option<String> {
+        self.memory_note.take()
+    }
+
+    /// A turn whose forward leg flies into something remembered becomes the turn to the
+    /// other side, unless that leg is blocked nearer.
+    fn checked_turn(&mut self, turn: Manoeuvre) -> Manoeuvre {
+        let p = self.manoeuvre;
+        let leg_m = p.forward_m_s * p.forward_s;
+        let heading = |m: Manoeuvre| match m {
+            Manoeuvre::TurnRightThenForward => p.turn_rate_rad_s * p.turn_s,
+            _ => -p.turn_rate_rad_s * p.turn_s,
+        };
+        let other = match turn {
+            Manoeuvre::TurnRightThenForward => Manoeuvre::TurnLeftThenForward,
+            Manoeuvre::TurnLeftThenForward => Manoeuvre::TurnRightThenForward,
+            m => return m,
+        };
+        let Some(blocked) = self.memory.blocked_within(heading(turn), leg_m) else { return turn };
+        // Both blocked: the leg that gets farther (the memory stops it in time).
+        let chosen = match self.memory.blocked_within(heading(other), leg_m) {
+            Some(d) if d <= blocked => return turn,
+            _ => other,
+        };
+        self.memory_swaps += 1;
+        self.memory_note = Some(format!("memory: {turn:?}'s leg blocked {blocked:.1} m out: {chosen:?} instead"));
+        chosen
     }
 
     /// Watches for moving obstacles with `params` (off unless set: the paper's rule alone).
@@ -335,6 +400,7 @@ impl AvoidancePolicy {
             Manoeuvre::Hold => self.centre_holds += 1,
             _ => self.centre_holds = 0,
         }
+        let manoeuvre = self.checked_turn(manoeuvre);
         self.lock = LockState::Locked { manoeuvre, since_s: now_s };
         self.ahead_in_leg = 0;
         self.leg_side = None;
@@ -359,11 +425,32 @@ impl AvoidancePolicy {
                 self.lock = LockState::Unlocked;
                 return AvoidanceCommand::Completed { manoeuvre };
             }
-            let back = if self.yield_retreat { -p.retreat_m_s } else { 0.0 };
+            let room_behind = self.memory.blocked_within(std::f64::consts::PI, self.memory.params().stop_m).is_none();
+            let back = if self.yield_retreat && room_behind { -p.retreat_m_s } else { 0.0 };
             let setpoint = BodyVelocitySetpoint { forward_m_s: back, ..BodyVelocitySetpoint::HOLD };
             return AvoidanceCommand::Manoeuvre { manoeuvre, setpoint };
         }
-        if elapsed >= manoeuvre.duration_s(&self.manoeuvre) {
+        let turning = matches!(manoeuvre, Manoeuvre::TurnLeftThenForward | Manoeuvre::TurnRightThenForward);
+        if turning
+            && elapsed >= self.manoeuvre.turn_s
+            && let Some(d) = self.memory.blocked_within(0.0, self.memory.params().stop_m)
+        {
+            self.memory_stops += 1;
+            self.legs_stopped += 1;
+            self.memory_note = Some(format!("memory: something {d:.1} m ahead of the forward leg: BackOff"));
+            self.lock = LockState::Locked { manoeuvre: Manoeuvre::BackOff, since_s: now_s };
+            self.stopped_turn = Some(manoeuvre);
+            self.ahead_in_leg = 0;
+            return self.command(now_s);
+        }
+        // A back-off flies blind, the way the vehicle came: it ends early at what the
+        // memory holds behind (the gate just flown through).
+        let behind = manoeuvre == Manoeuvre::BackOff
+            && self.memory.blocked_within(std::f64::consts::PI, self.memory.params().stop_m).is_some();
+        if behind {
+            self.memory_note = Some("memory: something behind the back-off: it ends here".into());
+        }
+        if behind || elapsed >= manoeuvre.duration_s(&self.manoeuvre) {
             self.lock = LockState::Unlocked;
             // Decisions seen before and during the manoeuvre describe a view that is gone.
             self.filter.reset();
@@ -371,9 +458,16 @@ impl AvoidancePolicy {
         } else {
             let mut setpoint = manoeuvre.setpoint(elapsed, &self.manoeuvre);
             let in_leg = setpoint.forward_m_s > 0.0;
+            // A sidestep away from what the map shows must not slide into what it no
+            // longer shows.
+            let room = self.memory.params().half_width_m + self.manoeuvre.sidestep_m_s;
             match self.leg_side {
-                Some(ObstacleSide::Left) if in_leg => setpoint.right_m_s = self.manoeuvre.sidestep_m_s,
-                Some(ObstacleSide::Right) if in_leg => setpoint.right_m_s = -self.manoeuvre.sidestep_m_s,
+                Some(ObstacleSide::Left) if in_leg && !self.memory.beside(true, room) => {
+                    setpoint.right_m_s = self.manoeuvre.sidestep_m_s
+                }
+                Some(ObstacleSide::Right) if in_leg && !self.memory.beside(false, room) => {
+                    setpoint.right_m_s = -self.manoeuvre.sidestep_m_s
+                }
                 _ => {}
             }
             AvoidanceCommand::Manoeuvre { manoeuvre, setpoint }

@@ -90,7 +90,14 @@ fn persistence_needs_consecutive_agreement() {
 }
 
 fn report(t: f64, side: ObstacleSide) -> ObstacleReport {
-    ObstacleReport { frame_time_s: t, side, analysis: MaskAnalysis::default(), watch: Watch::default() }
+    ObstacleReport {
+        frame_time_s: t,
+        side,
+        analysis: MaskAnalysis::default(),
+        watch: Watch::default(),
+        scan: Scan::default(),
+        opening: None,
+    }
 }
 
 #[test]
@@ -139,6 +146,8 @@ fn an_obstacle_ahead_of_the_forward_leg_stops_it() {
         side,
         analysis: MaskAnalysis { white_fraction: 0.4, ..MaskAnalysis::default() },
         watch: Watch::default(),
+        scan: Scan::default(),
+        opening: None,
     };
     let far = ObstacleReport {
         analysis: MaskAnalysis { white_fraction: 0.1, ..MaskAnalysis::default() },
@@ -189,6 +198,8 @@ fn a_second_centre_in_a_row_turns_away_from_the_heavier_side() {
         side: ObstacleSide::Center,
         analysis: MaskAnalysis { thirds, ..MaskAnalysis::default() },
         watch: Watch::default(),
+        scan: Scan::default(),
+        opening: None,
     };
     assert_eq!(p.on_report(0.0, &centre(0.0, [0.3, 0.5, 0.2])), Some(Manoeuvre::Hold));
     assert_eq!(p.command(mp.hold_s), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::Hold });
@@ -364,4 +375,90 @@ fn a_gate_seen_obliquely_is_not_an_obstacle_on_its_near_side() {
     assert_eq!(classify(&a, &DecisionParams::default()), ObstacleSide::Right, "{a:?}");
     let mask = mask_toward(&m, W, H, &p, Some(tag));
     assert!((0..W * H).filter(|&i| mask[i]).all(|i| (40..46).contains(&(i % W))), "only the cylinder");
+}
+
+/// A scan with one band at `depth_m` (the default memory's units).
+fn scan_at(band: usize, depth_m: f64) -> Scan {
+    let mut scan = Scan::default();
+    scan.bands[band] = Some((MemoryParams::default().inverse_depth_scale / depth_m) as f32);
+    scan
+}
+
+fn remembering() -> AvoidancePolicy {
+    AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, ManoeuvreParams::default())
+        .with_memory(MemoryParams::default())
+}
+
+#[test]
+fn a_turn_into_something_remembered_turns_the_other_way() {
+    let mut p = remembering();
+    let origin = LocalPose::default();
+    // Something 1 m out, 20° right: a right turn's leg would fly into it.
+    let left = |t: f64| ObstacleReport { scan: scan_at(12, 1.0), ..report(t, ObstacleSide::Left) };
+    for (k, t) in [0.0, 0.1].into_iter().enumerate() {
+        p.track_pose(t, origin);
+        p.remember(&left(t));
+        let decided = p.on_report(t, &left(t));
+        assert_eq!(decided, (k == 1).then_some(Manoeuvre::TurnLeftThenForward), "report {k}");
+    }
+    assert_eq!(p.memory_swaps, 1);
+    assert!(p.take_memory_note().is_some_and(|n| n.contains("TurnRightThenForward's leg blocked")));
+    // Without the memory the paper's rule turns right.
+    let mut plain = AvoidancePolicy::new(
+        DecisionParams { persistence: 2, ..DecisionParams::default() },
+        ManoeuvreParams::default(),
+    );
+    plain.on_report(0.0, &left(0.0));
+    assert_eq!(plain.on_report(0.1, &left(0.1)), Some(Manoeuvre::TurnRightThenForward));
+}
+
+#[test]
+fn something_remembered_ahead_of_a_forward_leg_stops_it_and_the_back_off_ends_before_what_is_behind() {
+    let mp = ManoeuvreParams::default();
+    let mut p = remembering();
+    let origin = LocalPose::default();
+    p.track_pose(0.0, origin);
+    p.on_report(0.0, &report(0.0, ObstacleSide::Left));
+    assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
+    let in_leg = 0.1 + mp.turn_s + 0.2;
+    p.track_pose(in_leg, origin);
+    assert!(matches!(p.command(in_leg), AvoidanceCommand::Manoeuvre { setpoint, .. } if setpoint.forward_m_s > 0.0));
+    // A post 0.5 m ahead, too near and too thin for the map's mask to stop the leg.
+    p.remember(&ObstacleReport { scan: scan_at(8, 0.5), ..report(in_leg, ObstacleSide::Clear) });
+    match p.command(in_leg + 0.05) {
+        AvoidanceCommand::Manoeuvre { manoeuvre: Manoeuvre::BackOff, setpoint } => assert!(setpoint.forward_m_s < 0.0),
+        other => panic!("expected a back-off, got {other:?}"),
+    }
+    assert_eq!((p.memory_stops, p.stopped_turn()), (1, Some(Manoeuvre::TurnRightThenForward)));
+    // The gate just flown through, 0.4 m behind (seen facing back), ends the back-off.
+    let back = LocalPose { yaw_rad: std::f64::consts::PI, ..origin };
+    let t = in_leg + 0.1;
+    p.track_pose(t, back);
+    p.remember(&ObstacleReport { scan: scan_at(8, 0.4), ..report(t, ObstacleSide::Clear) });
+    p.track_pose(t + 0.05, origin);
+    assert_eq!(p.command(t + 0.05), AvoidanceCommand::Completed { manoeuvre: Manoeuvre::BackOff });
+}
+
+#[test]
+fn a_sidestep_does_not_slide_into_something_remembered_beside() {
+    let mp = ManoeuvreParams::default();
+    let mut p = remembering();
+    let origin = LocalPose::default();
+    p.track_pose(0.0, origin);
+    p.on_report(0.0, &report(0.0, ObstacleSide::Left));
+    p.on_report(0.1, &report(0.1, ObstacleSide::Left));
+    let in_leg = 0.1 + mp.turn_s + 0.1;
+    // The leg sees the obstacle on its left: it would slide right...
+    p.on_report(in_leg, &report(in_leg, ObstacleSide::Left));
+    let slide = |p: &mut AvoidancePolicy, t: f64| match p.command(t) {
+        AvoidanceCommand::Manoeuvre { setpoint, .. } => setpoint.right_m_s,
+        other => panic!("expected a manoeuvre, got {other:?}"),
+    };
+    assert!(slide(&mut p, in_leg + 0.01) > 0.0);
+    // ...but for a cylinder 0.3 m to its right, seen before it turned (facing right).
+    let right = LocalPose { yaw_rad: std::f64::consts::FRAC_PI_2, ..origin };
+    p.track_pose(in_leg + 0.02, right);
+    p.remember(&ObstacleReport { scan: scan_at(8, 0.3), ..report(in_leg + 0.02, ObstacleSide::Clear) });
+    p.track_pose(in_leg + 0.03, origin);
+    assert_eq!(slide(&mut p, in_leg + 0.03), 0.0);
 }

@@ -195,7 +195,25 @@ impl Mission {
         let leg = self.relocation;
         let fresh = input.obstacle.filter(|r| self.avoidance_enabled && r.frame_time_s >= leg.since_s);
         let mut end = None;
-        if let Some(report) = fresh {
+        // What the memory holds on the leg counts as an obstacle ahead (a post beside the
+        // vehicle that the turn brought in front of it, too near for the map to show).
+        let remaining = (self.params.search_relocate_m - progress).max(0.0);
+        let memory = self.avoidance.memory();
+        if self.avoidance_enabled
+            && leg.clear_ahead
+            && let Some((d, across)) = memory.blocking(0.0, remaining + memory.params().half_width_m)
+        {
+            self.event(now_s, format!("memory: something {d:.1} m ahead on the relocation leg"));
+            self.relocation.clear_ahead = false;
+            if sidesteps < MAX_SIDESTEPS {
+                let away = if across > 0.0 { SearchHint::Left } else { SearchHint::Right };
+                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
+                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
+                return BodyVelocitySetpoint::HOLD;
+            }
+            end = Some("something remembered on the relocation leg again: turning here".to_string());
+        }
+        if let Some(report) = fresh.filter(|_| end.is_none()) {
             if report.side == ObstacleSide::Clear {
                 self.relocation.clear_ahead = true;
             } else if sidesteps < MAX_SIDESTEPS {
@@ -344,6 +362,7 @@ impl Mission {
         since_s: f64,
         start_altitude_m: f64,
     ) -> BodyVelocitySetpoint {
+        self.see_opening(input);
         let v = input.vehicle;
         let g = &self.params.gates[gate];
         let (climb, distance) = (g.climb_m, g.pass_distance_m);
@@ -358,10 +377,10 @@ impl Mission {
                     || v.altitude_m >= pass_altitude_m - PASS_ALTITUDE_TOLERANCE_M
                     || elapsed > vertical_cap_s =>
             {
-                let watching = self.avoidance_enabled && self.avoidance.motion_params().enabled;
-                Some(if watching { PassPhase::Wait } else { PassPhase::Forward })
+                // With depth maps, the climb's end waits to centre on the opening.
+                Some(if self.avoidance_enabled { PassPhase::Wait } else { PassPhase::Forward })
             }
-            PassPhase::Wait => match self.opening(now_s, input, gate, since_s) {
+            PassPhase::Wait => match self.wait_verdict(now_s, input, gate, since_s) {
                 Opening::Clear if elapsed > WAIT_BEFORE_RESERVO_S => {
                     // Hovering blind on the estimate has moved the vehicle off the gate's
                     // axis: down to the tag, servo again, climb again.
@@ -432,6 +451,8 @@ impl Mission {
                 {
                     let limit = self.controllers[gate].params().saturation.lateral_m_s;
                     sp.right_m_s = (PASS_LATERAL_GAIN * servo.error[0]).clamp(-limit, limit);
+                } else {
+                    sp.right_m_s = self.opening_lateral(now_s);
                 }
                 sp
             }
@@ -442,16 +463,65 @@ impl Mission {
                 let near = self.opening_ahead_m.is_some_and(|d| d < self.params.gates[gate].z_star_m - WAIT_DRIFT_M);
                 BodyVelocitySetpoint {
                     forward_m_s: if near { -WAIT_BACK_M_S } else { 0.0 },
+                    right_m_s: self.opening_lateral(now_s),
                     ..vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max))
                 }
             }
             PassPhase::Forward => BodyVelocitySetpoint {
                 forward_m_s: p.pass_speed_m_s,
+                right_m_s: self.opening_lateral(now_s),
                 down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
                 ..BodyVelocitySetpoint::HOLD
             },
             PassPhase::Descend => vertical(p.vertical_speed_m_s),
         }
+    }
+}
+
+impl Mission {
+    /// The wait's verdict: the moving-obstacle rule's gate check (clear when that rule is
+    /// off), and clear only once centred on the opening, after `OPENING_ALIGN_MAX_S` of
+    /// centring, or once no map has shown it for `OPENING_NOT_SEEN_S` (the forward leg
+    /// then flies on the estimate, as before this hold).
+    fn wait_verdict(&mut self, now_s: f64, input: &StepInput, gate: usize, since_s: f64) -> Opening {
+        let check = if self.avoidance.motion_params().enabled {
+            self.opening(now_s, input, gate, since_s)
+        } else {
+            Opening::Clear
+        };
+        if check != Opening::Clear {
+            return check;
+        }
+        match self.fresh_opening(now_s).filter(|_| self.last_opening.is_some_and(|(t, _)| t >= since_s)) {
+            Some(o) if o.centre_m.abs() <= OPENING_CENTRED_M => Opening::Clear,
+            // Not centred in time: the forward leg goes on centring while it sees the posts.
+            Some(_) if now_s - since_s >= OPENING_ALIGN_MAX_S => Opening::Clear,
+            Some(_) => Opening::Unknown,
+            None if now_s - since_s >= OPENING_NOT_SEEN_S => Opening::Clear,
+            None => Opening::Unknown,
+        }
+    }
+
+    /// Takes in the opening a fresh depth map shows (in a pass).
+    fn see_opening(&mut self, input: &StepInput) {
+        if let Some(r) = input.obstacle
+            && let Some(o) = r.opening
+        {
+            self.last_opening = Some((r.frame_time_s, o));
+        }
+    }
+
+    /// The opening last seen, if seen within `OPENING_FRESH_S`.
+    fn fresh_opening(&self, now_s: f64) -> Option<crate::avoidance::OpeningView> {
+        self.last_opening.filter(|(t, _)| now_s - t <= OPENING_FRESH_S).map(|(_, o)| o)
+    }
+
+    /// The lateral command of a pass once the tag is below the view: toward the centre of
+    /// the opening the depth maps show ([`crate::avoidance::opening_of`]), nothing when
+    /// they show none.
+    fn opening_lateral(&self, now_s: f64) -> f64 {
+        self.fresh_opening(now_s)
+            .map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
     }
 }
 
@@ -516,6 +586,20 @@ const PASS_ALTITUDE_GAIN: f64 = 1.5;
 /// Gain of the climb's lateral hold on the tag's centroid (`e_xn`, m), 1/s: faster than
 /// the servo's λ, since the tag is in view for only part of the climb.
 const PASS_LATERAL_GAIN: f64 = 1.5;
+/// Gain of the pass's lateral hold on the opening's centre in the depth map, 1/s (the maps
+/// come at 4-10 Hz, 0.1-0.3 s late: more would overshoot).
+const OPENING_GAIN: f64 = 1.2;
+/// The most sideways speed that hold asks for, m/s.
+const OPENING_LIMIT_M_S: f64 = 0.25;
+/// An opening seen longer ago than this steers nothing, s.
+const OPENING_FRESH_S: f64 = 0.6;
+/// The wait at the climb's end goes on until the opening's centre is this near the
+/// camera's axis, m...
+const OPENING_CENTRED_M: f64 = 0.06;
+/// ...or no map has shown the opening for this long since the wait began, s...
+const OPENING_NOT_SEEN_S: f64 = 0.6;
+/// ...or it has centred this long, s.
+const OPENING_ALIGN_MAX_S: f64 = 1.5;
 /// The climb ends this close to the pass altitude, m.
 const PASS_ALTITUDE_TOLERANCE_M: f64 = 0.03;
 /// The slowest the climb gets near its end, m/s (so that it ends).

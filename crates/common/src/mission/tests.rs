@@ -2,10 +2,11 @@
 
 use super::SafetyAction as Action;
 use super::*;
-use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide, Watch};
+use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide, Scan, Watch};
 use crate::ibvs::DesiredFeatures;
 
 mod movers;
+mod opening;
 mod pass;
 mod relocation;
 
@@ -94,9 +95,11 @@ fn run(mut m: Mission, rows: &[(f64, Ev, &str)]) -> (Mission, Vec<MissionOutput>
                     side,
                     analysis: MaskAnalysis::default(),
                     watch: Watch::default(),
+                    scan: Scan::default(),
+                    opening: None,
                 });
                 let input = StepInput {
-                    vehicle: VehicleState { armed, offboard, landed, altitude_m: alt },
+                    vehicle: VehicleState { armed, offboard, landed, altitude_m: alt, pose: None },
                     tags: &tags,
                     obstacle: report.as_ref(),
                 };
@@ -227,20 +230,22 @@ fn full_mission_through_two_gates() {
         (2.8, step(FLY, 1.0, View::AtGoal(0)), "track"),
         (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
         (3.5, step(FLY, 1.2, View::Nothing), "pass-climb"),
-        (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
-        (5.0, step(FLY, 1.5, View::Nothing), "pass-forward"),
-        (6.7, step(FLY, 1.5, View::Nothing), "pass-descend"),
-        (7.0, step(FLY, 1.2, View::Nothing), "pass-descend"),
-        (8.0, step(FLY, 1.0, View::Nothing), "search"),
+        // The climb's end waits to centre on the opening; no map shows it, so not long.
+        (4.6, step(FLY, 1.5, View::Nothing), "pass-wait"),
+        (5.3, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        (7.4, step(FLY, 1.5, View::Nothing), "pass-descend"),
+        (7.7, step(FLY, 1.2, View::Nothing), "pass-descend"),
+        (8.7, step(FLY, 1.0, View::Nothing), "search"),
         // Wrong tag does not count.
-        (8.1, step(FLY, 1.0, View::AtGoal(0)), "search"),
-        (8.2, step(FLY, 1.0, View::AtGoal(1)), "track"),
-        (9.3, step(FLY, 1.0, View::AtGoal(1)), "pass-climb"),
-        (10.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
-        (12.7, step(FLY, 1.5, View::Nothing), "pass-descend"),
-        (14.0, step(FLY, 1.0, View::Nothing), "land"),
-        (15.0, step(FLY, 0.5, View::Nothing), "land"),
-        (17.0, step((true, false, true), 0.0, View::Nothing), "done"),
+        (8.8, step(FLY, 1.0, View::AtGoal(0)), "search"),
+        (8.9, step(FLY, 1.0, View::AtGoal(1)), "track"),
+        (10.0, step(FLY, 1.0, View::AtGoal(1)), "pass-climb"),
+        (11.3, step(FLY, 1.5, View::Nothing), "pass-wait"),
+        (12.0, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        (14.1, step(FLY, 1.5, View::Nothing), "pass-descend"),
+        (15.4, step(FLY, 1.0, View::Nothing), "land"),
+        (16.4, step(FLY, 0.5, View::Nothing), "land"),
+        (18.4, step((true, false, true), 0.0, View::Nothing), "done"),
     ]);
     let (m, outs) = run(mission_with(params(), true), &rows);
     assert_eq!(m.outcome(), Some(&Outcome::Completed));
@@ -410,21 +415,22 @@ fn a_landing_in_the_forward_leg_waits_until_the_vehicle_is_through() {
         rows.extend([
             (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
             (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
-            (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
+            (4.6, step(FLY, 1.5, View::Nothing), "pass-wait"),
+            (5.3, step(FLY, 1.5, View::Nothing), "pass-forward"),
         ]);
         let (mut m, _) = run(mission_with(params(), true), &rows);
         match ask {
-            Ev::Cmd(c) => m.command(5.0, c).expect("accepted"),
-            _ => assert!(m.failsafe(5.0, Action::Land, "PX4 heartbeat lost"), "taken"),
+            Ev::Cmd(c) => m.command(5.4, c).expect("accepted"),
+            _ => assert!(m.failsafe(5.4, Action::Land, "PX4 heartbeat lost"), "taken"),
         }
         assert!(m.landing_put_off().is_some());
-        assert!(!m.failsafe(5.1, Action::Land, "PX4 heartbeat lost"), "already put off");
+        assert!(!m.failsafe(5.5, Action::Land, "PX4 heartbeat lost"), "already put off");
         let rows = [
-            (5.5, step(FLY, 1.5, View::Nothing), "pass-forward"),
+            (6.2, step(FLY, 1.5, View::Nothing), "pass-forward"),
             // The leg's end: the vehicle descends (and comes to rest) beyond the gate first.
-            (6.7, step(FLY, 1.5, View::Nothing), "pass-descend"),
-            (7.0, step(FLY, 1.0, View::Nothing), "land"),
-            (7.3, step(FLY, 0.8, View::Nothing), "land"),
+            (7.4, step(FLY, 1.5, View::Nothing), "pass-descend"),
+            (7.7, step(FLY, 1.0, View::Nothing), "land"),
+            (8.0, step(FLY, 0.8, View::Nothing), "land"),
         ];
         let (m, outs) = run(m, &rows);
         assert!(outs[0].setpoint.expect("sp").forward_m_s > 0.0, "the leg flies on");
@@ -441,20 +447,21 @@ fn a_landing_in_the_forward_leg_waits_until_the_vehicle_is_through() {
     rows.extend([
         (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
         (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
-        (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
-        (6.7, step(FLY, 1.5, View::Nothing), "pass-descend"),
+        (4.6, step(FLY, 1.5, View::Nothing), "pass-wait"),
+        (5.3, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        (7.4, step(FLY, 1.5, View::Nothing), "pass-descend"),
     ]);
     let (mut m, _) = run(mission_with(params(), true), &rows);
-    m.command(6.8, OperatorCommand::Abort).expect("accepted");
+    m.command(7.5, OperatorCommand::Abort).expect("accepted");
     let (m, _) =
-        run(m, &[(6.9, step(FLY, 1.3, View::Nothing), "pass-descend"), (7.2, step(FLY, 1.0, View::Nothing), "land")]);
+        run(m, &[(7.6, step(FLY, 1.3, View::Nothing), "pass-descend"), (7.9, step(FLY, 1.0, View::Nothing), "land")]);
     assert!(matches!(m.state(), MissionState::Land { outcome: Outcome::Aborted }));
     // Kill is at once.
     let mut rows = to_search();
     rows.extend([
         (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
         (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
-        (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
+        (4.6, step(FLY, 1.5, View::Nothing), "pass-wait"),
         (5.0, Ev::Cmd(OperatorCommand::Kill), "done"),
     ]);
     run(mission_with(params(), true), &rows);
@@ -535,7 +542,14 @@ fn edge_report(t: f64, u_frac: f64) -> ObstacleReport {
         width: 256,
         height: 256,
     };
-    ObstacleReport { frame_time_s: t, side: ObstacleSide::Clear, analysis, watch: Watch::default() }
+    ObstacleReport {
+        frame_time_s: t,
+        side: ObstacleSide::Clear,
+        analysis,
+        watch: Watch::default(),
+        scan: Scan::default(),
+        opening: None,
+    }
 }
 
 /// Tracks a tag at the left edge (the servo slides sideways) from t = 2.1, with an
@@ -545,7 +559,7 @@ fn slide_with_edge_obstacle(u_frac: Option<f64>, until: f64) -> Vec<(f64, f64)> 
     let p = MissionParams { search_centre_xg: 0.0, ..params() };
     let (mut m, _) = run(mission_with(p, true), &to_search());
     let tags = View::AtLeftEdge(0).tags();
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
     let mut out = Vec::new();
     let mut t = 2.1;
     while t <= until + 1e-9 {
@@ -584,7 +598,7 @@ fn the_blind_side_rule_is_off_without_avoidance_or_with_a_zero_band() {
     let p = MissionParams { search_centre_xg: 0.0, blind_side_band: 0.0, ..params() };
     let (mut m, _) = run(mission_with(p, true), &to_search());
     let tags = View::AtLeftEdge(0).tags();
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
     let r = edge_report(2.1, 0.02);
     let a = m.step(2.1, &StepInput { vehicle, tags: &tags, obstacle: Some(&r) });
     let b = m.step(2.2, &StepInput { vehicle, tags: &tags, obstacle: None });

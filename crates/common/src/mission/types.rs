@@ -211,6 +211,10 @@ pub struct VehicleState {
     pub landed: bool,
     /// Height above the takeoff point, metres (up positive).
     pub altitude_m: f64,
+    /// The estimated position and heading in the local frame, once PX4 reports them (the
+    /// obstacle memory keeps its points there).
+    #[serde(default)]
+    pub pose: Option<crate::avoidance::LocalPose>,
 }
 
 /// One tag seen this frame, corners already normalized and de-rotated.

@@ -19,8 +19,9 @@ fn supervisor(autostart: bool) -> Supervisor {
     Supervisor::new(params, mission(), 0.0)
 }
 
-const FLYING: VehicleState = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
-const ON_GROUND: VehicleState = VehicleState { armed: false, offboard: false, landed: true, altitude_m: 0.0 };
+const FLYING: VehicleState = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
+const ON_GROUND: VehicleState =
+    VehicleState { armed: false, offboard: false, landed: true, altitude_m: 0.0, pose: None };
 
 /// Everything healthy at `t`: heartbeat, frame and depth all fresh.
 fn healthy(t: f64, vehicle: VehicleState) -> Observed {

@@ -17,12 +17,14 @@ fn watched(t: f64, u: Option<f64>, inverse_depth: f64, ahead: Option<f64>) -> Ob
         side: ObstacleSide::Clear,
         analysis: MaskAnalysis::default(),
         watch: Watch { bodies: [body, None, None, None], ahead_inverse_depth: ahead },
+        scan: Scan::default(),
+        opening: None,
     }
 }
 
 fn fly(m: &mut Mission, t: f64, alt: f64, view: View, report: Option<ObstacleReport>) -> MissionOutput {
     let tags = view.tags();
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: alt };
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: alt, pose: None };
     m.step(t, &StepInput { vehicle, tags: &tags, obstacle: report.as_ref() })
 }
 
@@ -139,14 +141,17 @@ fn an_opening_that_never_clears_lands_the_vehicle() {
     }
 }
 
+/// The static rule does not check the opening: its wait only centres on it, and with no
+/// map of it goes on.
 #[test]
-fn without_the_rule_the_climb_goes_straight_through() {
+fn without_the_rule_the_climb_goes_through_without_a_gate_check() {
     let mut rows = to_search();
     rows.extend([
         (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
         (2.8, step(FLY, 1.0, View::AtGoal(0)), "track"),
         (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
-        (3.9, step(FLY, 1.49, View::Nothing), "pass-forward"),
+        (3.9, step(FLY, 1.49, View::Nothing), "pass-wait"),
+        (4.6, step(FLY, 1.5, View::Nothing), "pass-forward"),
     ]);
     run(mission_with(params(), true), &rows);
 }

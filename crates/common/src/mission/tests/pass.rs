@@ -13,9 +13,9 @@ fn the_pass_climbs_to_its_altitude_and_holds_it_through_the_gate() {
         (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
         (3.5, step(FLY, 1.2, View::Nothing), "pass-climb"),
         (3.7, step(FLY, 1.45, View::Nothing), "pass-climb"),
-        (3.9, step(FLY, 1.49, View::Nothing), "pass-forward"),
-        (4.2, step(FLY, 1.6, View::Nothing), "pass-forward"),
-        (4.5, step(FLY, 1.4, View::Nothing), "pass-forward"),
+        (3.9, step(FLY, 1.49, View::Nothing), "pass-wait"),
+        (4.6, step(FLY, 1.6, View::Nothing), "pass-forward"),
+        (4.9, step(FLY, 1.4, View::Nothing), "pass-forward"),
     ]);
     let (_, outs) = run(mission_with(params(), true), &rows);
     let down = |k: usize| outs[k].setpoint.expect("sp").down_m_s;

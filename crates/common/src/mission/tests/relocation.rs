@@ -6,7 +6,7 @@ use super::*;
 /// Steps a mission every 0.1 s from `t` to `until` with nothing in view (and `obstacle`
 /// reported at every step); the time reached and the outputs.
 fn search_blind(m: &mut Mission, mut t: f64, until: f64, obstacle: Option<ObstacleSide>) -> (f64, Vec<MissionOutput>) {
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
     let mut outs = vec![];
     while t < until - 1e-9 {
         t += 0.1;
@@ -15,6 +15,8 @@ fn search_blind(m: &mut Mission, mut t: f64, until: f64, obstacle: Option<Obstac
             side,
             analysis: MaskAnalysis::default(),
             watch: Watch::default(),
+            scan: Scan::default(),
+            opening: None,
         });
         outs.push(m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }));
     }
@@ -30,7 +32,7 @@ fn phase(m: &Mission) -> Option<SearchPhase> {
 
 /// One step at `t` with nothing in view and `report` (if any) as the new depth result.
 fn step_with(m: &mut Mission, t: f64, report: Option<ObstacleReport>) -> BodyVelocitySetpoint {
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0 };
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None };
     m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() }).setpoint.expect("flying")
 }
 
@@ -41,7 +43,7 @@ fn report_at(frame_time_s: f64, side: ObstacleSide, centroid_x: Option<f64>) -> 
         height: 256,
         ..MaskAnalysis::default()
     };
-    ObstacleReport { frame_time_s, side, analysis, watch: Watch::default() }
+    ObstacleReport { frame_time_s, side, analysis, watch: Watch::default(), scan: Scan::default(), opening: None }
 }
 
 #[test]

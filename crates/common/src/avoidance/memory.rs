@@ -1,0 +1,353 @@
+//! A short memory of what the depth maps showed, kept in PX4's local frame, so that an
+//! obstacle that has left the camera's view (beside the vehicle after a turn, or passed at
+//! the edge) still counts when a manoeuvre or a servo moves toward it.
+//!
+//! Each depth map gives a [`Scan`]: per column band, how near the nearest thing above the
+//! floor is (the mask's gate cut applied, so a gate's own frame is not remembered while its
+//! tag is tracked). [`ObstacleMemory`] turns each band nearer than `reach_m` into a point
+//! with the estimated pose at the frame's capture time, forgets the points the new map
+//! looks at again, and answers one question: is something in the corridor the vehicle is
+//! about to fly? The points are as good as PX4's estimate is over `keep_s` (an
+//! optical-flow estimate drifts a few centimetres a second), which is why they expire.
+
+use super::{MaskParams, Region, Threshold, cuts_toward, roi_rows};
+
+/// Column bands of a [`Scan`].
+pub const SCAN_BANDS: usize = 16;
+
+/// Set pixels (share of a band's analysed pixels) that make a band count as occupied.
+const BAND_MIN_SET: f64 = 0.03;
+
+/// The nearest thing per column band of one depth map.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Scan {
+    /// Per band, left to right: the median inverse depth of its pixels above the memory's
+    /// cut, or `None` where nothing is that near.
+    pub bands: [Option<f32>; SCAN_BANDS],
+}
+
+/// The scan of one map: pixels of the mask's rows above `cut` (in the map's units), raised
+/// to the gate's plane while flying to the gate in `tag`, as the mask is.
+pub fn scan_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, cut: f32, tag: Option<Region>) -> Scan {
+    let mut scan = Scan::default();
+    if width < SCAN_BANDS || height == 0 || map.len() < width * height || !cut.is_finite() {
+        return scan;
+    }
+    let near = MaskParams { threshold: Threshold::Raw(cut), ..*p };
+    let rows = roi_rows(height, &near);
+    let cuts = cuts_toward(map, width, height, &near, tag);
+    for (k, band) in scan.bands.iter_mut().enumerate() {
+        let (u0, u1) = (k * width / SCAN_BANDS, (k + 1) * width / SCAN_BANDS);
+        let mut set: Vec<f32> = (rows.0..rows.1)
+            .flat_map(|v| (u0..u1).map(move |u| (v, u)))
+            .filter_map(|(v, u)| Some(map[v * width + u]).filter(|&d| d > cuts[u]))
+            .collect();
+        let analysed = ((rows.1 - rows.0) * (u1 - u0)) as f64;
+        if set.is_empty() || (set.len() as f64) < BAND_MIN_SET * analysed {
+            continue;
+        }
+        let mid = set.len() / 2;
+        set.select_nth_unstable_by(mid, f32::total_cmp);
+        *band = Some(set[mid]);
+    }
+    scan
+}
+
+/// Memory settings (`[avoidance.memory]`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MemoryParams {
+    /// Remember what the maps show (false: each decision sees only the last map).
+    pub enabled: bool,
+    /// Only what is nearer than this is remembered, m.
+    pub reach_m: f64,
+    /// A point not seen again for this long is forgotten, s.
+    pub keep_s: f64,
+    /// Half the width of the corridor a motion needs: the vehicle's radius (0.2 m in the
+    /// simulator) and a margin for the estimate's drift, m.
+    pub half_width_m: f64,
+    /// Something remembered this near ahead in the corridor stops a forward leg, m.
+    pub stop_m: f64,
+    /// The camera's horizontal field of view, rad.
+    pub hfov_rad: f64,
+    /// Depth = this / inverse depth (the map's units, as the mask's threshold).
+    pub inverse_depth_scale: f64,
+}
+
+impl Default for MemoryParams {
+    fn default() -> Self {
+        MemoryParams {
+            enabled: true,
+            reach_m: 2.0,
+            keep_s: 15.0,
+            half_width_m: 0.3,
+            stop_m: 0.6,
+            hfov_rad: 1.2,
+            inverse_depth_scale: 1350.0,
+        }
+    }
+}
+
+impl MemoryParams {
+    /// The scan's cut in the map's units: the inverse depth at `reach_m`.
+    pub fn cut(&self) -> f32 {
+        (self.inverse_depth_scale / self.reach_m) as f32
+    }
+}
+
+/// The estimated pose in PX4's local frame (LOCAL_POSITION_NED and ATTITUDE's yaw).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct LocalPose {
+    pub north_m: f64,
+    pub east_m: f64,
+    pub yaw_rad: f64,
+}
+
+impl LocalPose {
+    /// A local point in the body frame: (forward, right), m.
+    pub fn to_body(&self, north_m: f64, east_m: f64) -> (f64, f64) {
+        let (dn, de) = (north_m - self.north_m, east_m - self.east_m);
+        let (s, c) = self.yaw_rad.sin_cos();
+        (c * dn + s * de, -s * dn + c * de)
+    }
+
+    /// A body point (forward, right) in the local frame: (north, east), m.
+    pub fn to_local(&self, forward_m: f64, right_m: f64) -> (f64, f64) {
+        let (s, c) = self.yaw_rad.sin_cos();
+        (self.north_m + c * forward_m - s * right_m, self.east_m + s * forward_m + c * right_m)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Point {
+    north_m: f64,
+    east_m: f64,
+    seen_s: f64,
+}
+
+/// How long a pose is kept to look a frame's capture time up in, s.
+const POSE_HISTORY_S: f64 = 1.0;
+/// Points within this of the view's edge are not forgotten by a map that does not show
+/// them (the band at the edge is half out of view), rad.
+const EDGE_MARGIN_RAD: f64 = 0.1;
+/// The most points kept (a wall seen from everywhere would otherwise grow without end).
+const MAX_POINTS: usize = 256;
+
+/// The remembered points and the recent poses (see the module's documentation).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObstacleMemory {
+    params: MemoryParams,
+    points: Vec<Point>,
+    poses: std::collections::VecDeque<(f64, LocalPose)>,
+}
+
+impl ObstacleMemory {
+    pub fn new(params: MemoryParams) -> ObstacleMemory {
+        ObstacleMemory { params, points: Vec::new(), poses: std::collections::VecDeque::new() }
+    }
+
+    pub fn params(&self) -> &MemoryParams {
+        &self.params
+    }
+
+    /// The pose now (each control step); forgets the points kept too long.
+    pub fn track_pose(&mut self, now_s: f64, pose: LocalPose) {
+        self.poses.push_back((now_s, pose));
+        while self.poses.front().is_some_and(|(t, _)| now_s - t > POSE_HISTORY_S) {
+            self.poses.pop_front();
+        }
+        let keep = self.params.keep_s;
+        self.points.retain(|p| now_s - p.seen_s <= keep);
+    }
+
+    /// The newest pose, if any.
+    pub fn pose(&self) -> Option<LocalPose> {
+        self.poses.back().map(|(_, p)| *p)
+    }
+
+    /// The pose at `t_s` (the one nearest in time).
+    fn pose_at(&self, t_s: f64) -> Option<LocalPose> {
+        self.poses.iter().min_by(|a, b| (a.0 - t_s).abs().total_cmp(&(b.0 - t_s).abs())).map(|(_, p)| *p)
+    }
+
+    /// The bearing of band `k`'s centre, rad (positive: right).
+    fn band_bearing(&self, k: usize) -> f64 {
+        let f = (k as f64 + 0.5) / SCAN_BANDS as f64;
+        ((2.0 * f - 1.0) * (self.params.hfov_rad / 2.0).tan()).atan()
+    }
+
+    /// Takes in the scan of a frame captured at `frame_time_s`: what the frame looks at is
+    /// replaced by what it shows.
+    pub fn remember(&mut self, frame_time_s: f64, scan: &Scan) {
+        if !self.params.enabled {
+            return;
+        }
+        let Some(pose) = self.pose_at(frame_time_s) else { return };
+        let (half, reach) = (self.params.hfov_rad / 2.0 - EDGE_MARGIN_RAD, self.params.reach_m);
+        self.points.retain(|p| {
+            let (x, y) = pose.to_body(p.north_m, p.east_m);
+            !(x > 0.0 && x < reach && y.atan2(x).abs() < half)
+        });
+        for (k, band) in scan.bands.iter().enumerate() {
+            let Some(inverse_depth) = band.filter(|d| *d > 0.0) else { continue };
+            let depth = self.params.inverse_depth_scale / f64::from(inverse_depth);
+            if depth >= reach {
+                continue;
+            }
+            let (north_m, east_m) = pose.to_local(depth, depth * self.band_bearing(k).tan());
+            self.points.push(Point { north_m, east_m, seen_s: frame_time_s });
+        }
+        if self.points.len() > MAX_POINTS {
+            let excess = self.points.len() - MAX_POINTS;
+            self.points.drain(..excess);
+        }
+    }
+
+    /// The remembered points in the body frame now: (forward, right), m.
+    pub fn body_points(&self) -> Vec<(f64, f64)> {
+        let Some(pose) = self.pose() else { return Vec::new() };
+        self.points.iter().map(|p| pose.to_body(p.north_m, p.east_m)).collect()
+    }
+
+    /// The distance along a straight motion `heading_rad` off the nose (positive: right) to
+    /// the first remembered point within the corridor's half width, within `length_m`.
+    pub fn blocked_within(&self, heading_rad: f64, length_m: f64) -> Option<f64> {
+        self.blocking(heading_rad, length_m).map(|(along, _)| along)
+    }
+
+    /// [`ObstacleMemory::blocked_within`], with how far the point is across the corridor
+    /// (positive: right of the motion), m.
+    pub fn blocking(&self, heading_rad: f64, length_m: f64) -> Option<(f64, f64)> {
+        let (s, c) = heading_rad.sin_cos();
+        let w = self.params.half_width_m;
+        self.body_points()
+            .into_iter()
+            .filter_map(|(x, y)| {
+                let (along, across) = (c * x + s * y, -s * x + c * y);
+                // Beside or behind the start is not in the way: the motion leaves it.
+                (across.abs() < w && along > 0.0 && along < length_m).then_some((along, across))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+
+    /// Whether something remembered stands beside the vehicle on the right (`right`) or the
+    /// left, within `clearance_m` of its side and no farther fore or aft than the corridor's
+    /// half width.
+    pub fn beside(&self, right: bool, clearance_m: f64) -> bool {
+        let w = self.params.half_width_m;
+        self.body_points()
+            .into_iter()
+            .any(|(x, y)| x.abs() < w && (if right { y } else { -y }) > 0.0 && y.abs() < clearance_m)
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Forgets everything (a new flight).
+    pub fn clear(&mut self) {
+        self.points.clear();
+        self.poses.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: usize = 64;
+    const H: usize = 48;
+
+    /// A map of the floor far away with a column band `u0..u1` at `depth_m`.
+    fn map_with(u0: usize, u1: usize, depth_m: f32) -> Vec<f32> {
+        let mut m = vec![100.0f32; W * H];
+        for v in 0..H {
+            for u in u0..u1 {
+                m[v * W + u] = 1350.0 / depth_m;
+            }
+        }
+        m
+    }
+
+    fn memory() -> ObstacleMemory {
+        ObstacleMemory::new(MemoryParams::default())
+    }
+
+    #[test]
+    fn a_scan_finds_the_band_and_its_depth() {
+        let p = MaskParams::default();
+        let cut = MemoryParams::default().cut();
+        let scan = scan_toward(&map_with(28, 36, 1.0), W, H, &p, cut, None);
+        let set: Vec<usize> = (0..SCAN_BANDS).filter(|&k| scan.bands[k].is_some()).collect();
+        assert_eq!(set, vec![7, 8], "{scan:?}");
+        assert!((scan.bands[7].unwrap() - 1350.0).abs() < 1.0);
+        // Farther than the reach: nothing.
+        let far = scan_toward(&map_with(28, 36, 2.5), W, H, &p, cut, None);
+        assert!(far.bands.iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn poses_convert_both_ways() {
+        let pose = LocalPose { north_m: 1.0, east_m: -2.0, yaw_rad: 0.7 };
+        let (n, e) = pose.to_local(1.5, -0.4);
+        let (x, y) = pose.to_body(n, e);
+        assert!((x - 1.5).abs() < 1e-9 && (y + 0.4).abs() < 1e-9);
+        // Facing east, a point ahead is east of the vehicle.
+        let east = LocalPose { yaw_rad: std::f64::consts::FRAC_PI_2, ..LocalPose::default() };
+        let (n, e) = east.to_local(1.0, 0.0);
+        assert!(n.abs() < 1e-9 && (e - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_obstacle_seen_ahead_is_remembered_beside_after_a_turn() {
+        let mut m = memory();
+        let p = MaskParams::default();
+        let ahead = scan_toward(&map_with(28, 36, 1.0), W, H, &p, m.params().cut(), None);
+        m.track_pose(0.0, LocalPose::default());
+        m.remember(0.0, &ahead);
+        assert_eq!(m.blocked_within(0.0, 2.0).map(|d| (d * 10.0).round()), Some(10.0));
+        // Turned 90° left: the obstacle is now on the right, out of view, and an empty map
+        // of the new view does not erase it.
+        let left = LocalPose { yaw_rad: -std::f64::consts::FRAC_PI_2, ..LocalPose::default() };
+        m.track_pose(0.5, left);
+        m.remember(0.5, &Scan::default());
+        assert!(m.blocked_within(0.0, 2.0).is_none());
+        assert!(m.blocked_within(std::f64::consts::FRAC_PI_2, 2.0).is_some(), "{:?}", m.body_points());
+        assert!(m.beside(true, 1.2) && !m.beside(false, 1.2));
+        // Looking at it again and seeing nothing forgets it; so does time.
+        m.track_pose(1.0, LocalPose::default());
+        m.remember(1.0, &Scan::default());
+        assert!(m.is_empty());
+        m.remember(1.0, &ahead);
+        m.track_pose(1.0 + MemoryParams::default().keep_s + 0.1, LocalPose::default());
+        assert!(m.is_empty());
+    }
+
+    #[test]
+    fn the_frame_is_placed_with_the_pose_of_its_capture_time() {
+        let mut m = memory();
+        let ahead = scan_toward(&map_with(28, 36, 1.0), W, H, &MaskParams::default(), m.params().cut(), None);
+        m.track_pose(0.0, LocalPose::default());
+        m.track_pose(0.2, LocalPose { north_m: 0.5, ..LocalPose::default() });
+        m.remember(0.0, &ahead);
+        // Seen 1 m ahead of where the vehicle was: 0.5 m ahead of where it is.
+        let d = m.blocked_within(0.0, 2.0).expect("remembered");
+        assert!((d - 0.5).abs() < 0.05, "{d}");
+    }
+
+    #[test]
+    fn off_remembers_nothing_and_no_pose_places_nothing() {
+        let ahead = scan_toward(&map_with(28, 36, 1.0), W, H, &MaskParams::default(), 675.0, None);
+        let mut off = ObstacleMemory::new(MemoryParams { enabled: false, ..MemoryParams::default() });
+        off.track_pose(0.0, LocalPose::default());
+        off.remember(0.0, &ahead);
+        assert!(off.is_empty());
+        let mut blind = memory();
+        blind.remember(0.0, &ahead);
+        assert!(blind.is_empty());
+    }
+}
