@@ -64,9 +64,15 @@ pub fn sibling(exe: &str, name: &str) -> PathBuf {
     p
 }
 
-/// The repository's root folder.
+/// The repository's root folder: the nearest folder with a `Cargo.lock` above the running
+/// test's package (cargo sets `CARGO_MANIFEST_DIR` when it runs a test). This crate's own
+/// compile-time folder is the fallback only: a build cache shared by two checkouts can keep
+/// this crate built from the other one, with the other's path inside it.
 pub fn root() -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+    let run_time = std::env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
+    run_time
+        .and_then(|dir| dir.ancestors().find(|d| d.join("Cargo.lock").is_file()).map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/..")))
 }
 
 /// The Python with the test helpers (pymavlink, onnx): `IBVS_PYTHON`, else the venv that
