@@ -21,17 +21,17 @@ fn the_report_draws_both_runs_and_measured_velocity_follows_the_command() {
             && truth.iter().all(|v| v.is_finite())
             && yaw_rate.iter().all(|v| v.is_finite())
     );
-    // Flying north on the first leg: the forward command shows in the north velocity
-    // half a second later (the vehicle's response), within 0.15 m/s once settled.
+    // Flying north on the first gate's forward leg (2 s, from a hover): the forward command
+    // shows in the north velocity once the vehicle has sped up, over the leg's last half
+    // second, within 0.2 m/s (the estimate's noise is about 0.1 m/s).
     let t = number(&with, "time_s");
-    let settled: Vec<(f64, f64)> = (0..t.len())
+    let leg: Vec<(f64, f64)> = (0..t.len())
         .filter(|&k| with.column("state")[k] == "pass-forward" && t[k] < 20.0)
         .map(|k| (cmd[k], vn[k]))
-        .skip(45)
         .collect();
-    assert!(settled.len() > 20, "{} rows", settled.len());
-    for (c, v) in &settled {
-        assert!((c - v).abs() < 0.15, "commanded {c} m/s, measured {v} m/s");
+    assert!(leg.len() > 45, "{} rows", leg.len());
+    for (c, v) in &leg[leg.len() - 15..] {
+        assert!((c - v).abs() < 0.2, "commanded {c} m/s, measured {v} m/s");
     }
     let out = TempDir::new("report-out");
     let (code, o, e) = run(

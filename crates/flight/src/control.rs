@@ -48,7 +48,9 @@ impl StepResult {
 /// Which avoidance rule acts now, as the dialect names it.
 pub fn avoid_mode(mission: &Mission) -> groundlink::dialect::ibvs_drone::IbvsAvoidMode {
     use common::mission::{MissionState, PassPhase};
-    let gate_wait = matches!(mission.state(), MissionState::Pass { phase: PassPhase::Wait, .. });
+    // The paper's rule alone waits there only to centre on the opening: no gate check.
+    let gate_wait =
+        mission.motion_enabled() && matches!(mission.state(), MissionState::Pass { phase: PassPhase::Wait, .. });
     groundlink::status::mode_code(mission.motion_enabled(), mission.is_yielding() && !gate_wait, gate_wait)
 }
 

@@ -272,8 +272,9 @@ pub enum SearchPhase {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum PassPhase {
     Climb,
-    /// At the pass altitude, in front of the opening: wait for it to be clear (see
-    /// `[avoidance.motion] gate_wait_s`); only with the moving-obstacle rule on.
+    /// At the pass altitude, in front of the opening (with avoidance on): centre on the
+    /// opening the depth maps show, and, with the moving-obstacle rule, wait for it to be
+    /// clear (see `[avoidance.motion] gate_wait_s`).
     Wait,
     Forward,
     Descend,
