@@ -377,8 +377,12 @@ impl Mission {
                     || v.altitude_m >= pass_altitude_m - PASS_ALTITUDE_TOLERANCE_M
                     || elapsed > vertical_cap_s =>
             {
-                // With depth maps, the climb's end waits to centre on the opening.
-                Some(if self.avoidance_enabled { PassPhase::Wait } else { PassPhase::Forward })
+                // With depth maps, the climb's end waits to centre on the opening (and, with
+                // the moving-obstacle rule, checks it).
+                let centring = self.params.pass_centre_on_opening;
+                let watching = self.avoidance.motion_params().enabled;
+                let wait = self.avoidance_enabled && (centring || watching);
+                Some(if wait { PassPhase::Wait } else { PassPhase::Forward })
             }
             PassPhase::Wait => match self.wait_verdict(now_s, input, gate, since_s) {
                 Opening::Clear if elapsed > WAIT_BEFORE_RESERVO_S => {
@@ -489,7 +493,7 @@ impl Mission {
         } else {
             Opening::Clear
         };
-        if check != Opening::Clear {
+        if check != Opening::Clear || !self.params.pass_centre_on_opening {
             return check;
         }
         match self.fresh_opening(now_s).filter(|_| self.last_opening.is_some_and(|(t, _)| t >= since_s)) {
@@ -520,8 +524,8 @@ impl Mission {
     /// the opening the depth maps show ([`crate::avoidance::opening_of`]), nothing when
     /// they show none.
     fn opening_lateral(&self, now_s: f64) -> f64 {
-        self.fresh_opening(now_s)
-            .map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
+        let o = self.fresh_opening(now_s).filter(|_| self.params.pass_centre_on_opening);
+        o.map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
     }
 }
 

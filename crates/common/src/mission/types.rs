@@ -121,6 +121,11 @@ pub struct MissionParams {
     pub pass_speed_m_s: f64,
     /// Climb speed of a gate pass, m/s: blind for most of the climb, so faster drifts less.
     pub pass_climb_speed_m_s: f64,
+    /// Once the tag is below the view, hold the pass on the opening the depth maps show
+    /// (`common::avoidance::opening_of`): the climb's end waits to centre on it and the
+    /// forward leg steers toward it. Measured on the simulator's depth; on the project's
+    /// network its map of the posts misled it (`docs/eval/textures-22000/`).
+    pub pass_centre_on_opening: bool,
     /// Forward speed of the search's relocation leg, m/s (toward what the depth network
     /// has only just judged clear).
     pub relocate_speed_m_s: f64,
@@ -180,6 +185,7 @@ impl Default for MissionParams {
             pass_speed_m_s: 1.0,
             relocate_speed_m_s: 0.5,
             pass_climb_speed_m_s: 0.8,
+            pass_centre_on_opening: true,
             search_yaw_rate_rad_s: 0.4,
             hint_turn_rad: std::f64::consts::FRAC_PI_2,
             hint_vertical_m: 0.5,

@@ -81,3 +81,18 @@ fn without_avoidance_there_is_no_map_and_no_wait() {
     let (m, _) = to_the_climb_end(false, "pass-forward");
     assert_eq!(m.state().name(), "pass-forward");
 }
+
+#[test]
+fn with_the_centring_off_the_pass_flies_as_before() {
+    let p = MissionParams { pass_centre_on_opening: false, ..params() };
+    let mut rows = to_search();
+    rows.extend([
+        (2.1, step(FLY, 1.0, View::AtGoal(0)), "track"),
+        (2.8, step(FLY, 1.0, View::AtGoal(0)), "track"),
+        (3.3, step(FLY, 1.0, View::AtGoal(0)), "pass-climb"),
+        (3.9, step(FLY, 1.49, View::Nothing), "pass-forward"),
+    ]);
+    let (mut m, _) = run(mission_with(p, true), &rows);
+    let sp = fly(&mut m, 4.0, 1.5, Some(opening_report(4.0, 0.2))).setpoint.expect("sp");
+    assert_eq!(sp.right_m_s, 0.0, "the opening steers nothing: {sp:?}");
+}
