@@ -145,6 +145,11 @@ pub struct EvalRunArgs {
     /// about twice as fast, and the telemetry lacks the detections no decision used.
     #[arg(long)]
     pub every_frame: bool,
+    /// Keep what `air replay` needs in each run folder's replay/ (every frame read, each
+    /// depth map a decision used, the supervisor's inputs), as `air sim --record-frames`
+    /// does: about 3.7 MB per second of flight, so for a few arenas, not a batch.
+    #[arg(long)]
+    pub record_frames: bool,
     /// The fault matrix: fly every arena once per fault of this TOML list
     /// (`faults = ["px4-heartbeat@10+5", "gust=1@15+2"]`, each entry KIND@T[+D] as for
     /// `air sim --fault`); each result line names its fault, and the report gets a section
@@ -297,6 +302,19 @@ pub struct DepthThresholdArgs {
     #[cfg(feature = "sim")]
     #[arg(long, requires = "render", conflicts_with = "model")]
     pub sim_depth: bool,
+    /// With --render: view the cylinders of this many evaluation arenas as the flight
+    /// meets them (gates, other cylinders and the room's textures behind them; the trained
+    /// families lab, wood and brick in turn) instead of one cylinder in an empty room. A
+    /// network reads a cylinder differently in front of a busy scene: this is the
+    /// threshold to fly the simulator's arenas with.
+    #[cfg(feature = "sim")]
+    #[arg(long, value_name = "N", requires = "render")]
+    pub arenas: Option<usize>,
+    /// With --arenas: the first arena seed (the default spec's generator; keep it away
+    /// from the seeds an evaluation flies).
+    #[cfg(feature = "sim")]
+    #[arg(long, value_name = "SEED", default_value_t = 90_000, requires = "arenas")]
+    pub arena_seed: u64,
     /// Mission file whose camera (intrinsics, tilt) renders the views (default: built-in).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
@@ -309,7 +327,7 @@ pub struct DepthThresholdArgs {
     #[arg(long)]
     pub floor_calibration: bool,
     /// With --floor-calibration: the camera's height above the floor in the images, m
-    /// (rendered views are taken at 1 m).
+    /// (rendered views are taken at this height, 1 m if not given).
     #[arg(long, value_name = "METRES", requires = "floor_calibration")]
     pub height_m: Option<f64>,
 }

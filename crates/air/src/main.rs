@@ -283,6 +283,7 @@ fn eval(cmd: &cli::EvalCommand) -> Result<()> {
                 jobs: a.jobs,
                 runs: a.runs.clone(),
                 every_frame: a.every_frame,
+                record_frames: a.record_frames,
                 fault_matrix: a.fault_matrix.clone(),
                 depth_model: a.depth.config(),
                 tau: a.depth.tau,

@@ -114,15 +114,29 @@ fn rendered(a: &DepthThresholdArgs, net: Option<&mut dyn DepthEngine>) -> Result
         }
         None => bail!("--render needs --model FILE (or --sim-depth for the simulator's own depth source)"),
     };
-    let mut out = Vec::new();
-    for (d, frame, box_roi) in lab::commands::threshold_views(&config, &k) {
+    let height_m = a.height_m.unwrap_or(1.0);
+    let views = match a.arenas {
+        Some(0) => bail!("--arenas 0: give at least one arena, or leave --arenas out for the empty room"),
+        Some(n) => lab::commands::threshold_views_in_arenas(&config, &k, height_m, n, a.arena_seed),
+        None => lab::commands::threshold_views(&config, &k, height_m),
+    };
+    let (mut out, mut unfitted) = (Vec::new(), 0);
+    for (d, frame, box_roi) in views {
         let mut map = engine
             .infer(&frame)
             .map_err(|e| anyhow::anyhow!("{e}"))?
             .context("the depth source gave no map for a rendered frame")?;
-        calibrate(a, &mut map, a.height_m.unwrap_or(1.0), &format!("the view at {d:.1} m"))?;
+        let calibrated = calibrate(a, &mut map, height_m, &format!("the view at {d:.1} m"));
+        if a.arenas.is_some() && calibrated.is_err() {
+            unfitted += 1; // a busy scene whose floor the fit refused, as a flight would
+            continue;
+        }
+        calibrated?;
         let roi: flight::threshold::Roi = a.roi.unwrap_or(box_roi);
         out.push(Sample { name: format!("rendered cylinder, {d:.1} m"), distance_m: d, raw: roi_median(&map, roi) });
+    }
+    if unfitted > 0 {
+        eprintln!("air depth-threshold: {unfitted} rendered views left out: their floor could not be fitted");
     }
     Ok((out, what))
 }

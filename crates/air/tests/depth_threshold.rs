@@ -72,3 +72,27 @@ fn floor_calibrated_thresholds_are_in_calibrated_units() {
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("needs --height-m"), "{err}");
 }
+
+/// `--arenas N` views the cylinders of N evaluation arenas as a flight meets them: many
+/// views at several distances, and the simulator's exact source still gives a threshold
+/// that grows as the wanted distance shrinks. (Calibrated on the floor one frame at a time,
+/// the busy scenes scatter it: 763 for 1.5 m with a 55 % residual on 2026-12-24, where
+/// the empty room gives 900; in flight the median of recent frames' fits smooths this,
+/// `[avoidance.mask] floor_fit_window_s`.) `--arenas 0` says what to do.
+#[test]
+fn thresholds_from_cylinders_in_busy_arenas() {
+    let tau = |wanted: &str| {
+        let args = ["depth-threshold", "--render", "--sim-depth", "--arenas", "12", "--distance-m", wanted];
+        let (code, out, err) = run(AIR, &args);
+        assert_eq!(code, 0, "{err}");
+        let views = out.lines().filter(|l| l.starts_with("rendered cylinder")).count();
+        assert!(views >= 25, "{views} views:\n{out}");
+        out.lines().find_map(|l| l.strip_prefix("raw = ")).and_then(|v| v.trim().parse::<f64>().ok()).unwrap()
+    };
+    let (near, far) = (tau("1.0"), tau("1.5"));
+    assert!((far - 900.0).abs() < 100.0, "uncalibrated exact source, 1.5 m: {far}");
+    assert!(near > far * 1.3, "1.0 m: {near}, 1.5 m: {far}");
+    let (code, _, err) = run(AIR, &["depth-threshold", "--render", "--sim-depth", "--arenas", "0"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--arenas 0"), "{err}");
+}

@@ -49,6 +49,11 @@ pub struct MaskParams {
     /// there (raw 900 marks 1.5 m). A frame whose floor cannot be fitted gives no decision.
     #[serde(default)]
     pub floor_calibration: bool,
+    /// With `floor_calibration`: each map is calibrated with the median-scale fit of the
+    /// frames of the last this many seconds, its own included, and a frame whose floor
+    /// cannot be fitted borrows them ([`FloorCalibrator`]), s. 0: each frame on its own fit.
+    #[serde(default = "default_floor_fit_window_s")]
+    pub floor_fit_window_s: f64,
     /// The moving-obstacle watch's own threshold, in the units of `threshold`'s raw value:
     /// lower, so farther (450: 3 m in the simulator's units, against 900 for 1.5 m), so a
     /// person walking toward the line is seen while there is room to stop (see
@@ -59,6 +64,10 @@ pub struct MaskParams {
 
 fn default_watch_threshold() -> f32 {
     450.0
+}
+
+fn default_floor_fit_window_s() -> f64 {
+    0.6
 }
 
 fn default_roi_bottom() -> f64 {
@@ -77,6 +86,7 @@ impl Default for MaskParams {
             roi_bottom: default_roi_bottom(),
             gate_margin: default_gate_margin(),
             floor_calibration: false,
+            floor_fit_window_s: default_floor_fit_window_s(),
             watch_threshold: default_watch_threshold(),
         }
     }

@@ -456,6 +456,7 @@ impl Config {
         if a.mask.gate_margin.is_nan() || a.mask.gate_margin >= 0.0 {
             c.range(a.mask.gate_margin, 0.0, 2.0, "avoidance.mask.gate_margin", "(fraction; negative turns it off)")?;
         }
+        c.range(a.mask.floor_fit_window_s, 0.0, 3.0, "avoidance.mask.floor_fit_window_s", "s")?;
         c.that(
             a.mask.roi_bottom > a.mask.roi_top && a.mask.roi_bottom <= 1.0,
             "avoidance.mask.roi_bottom",

@@ -54,14 +54,15 @@ pub fn sim_depth(seed: u64) -> Box<dyn DepthEngine> {
 /// The obstacle distances `air depth-threshold --render` views a cylinder from, m.
 pub const THRESHOLD_DISTANCES_M: [f64; 6] = [0.8, 1.0, 1.5, 2.0, 3.0, 4.0];
 
+/// One rendered threshold view: the obstacle's distance, the frame, and the box of the
+/// map that holds the obstacle.
+pub type ThresholdView = (f64, vision::camera::Frame, flight::threshold::Roi);
+
 /// `air depth-threshold --render`: frames of one cylinder straight ahead in the default
 /// room, its surface at each of [`THRESHOLD_DISTANCES_M`], seen by the configured camera at
-/// 1 m height; each with the box of the map that holds the cylinder (the middle half of its
+/// `height_m`; each with the box of the map that holds the cylinder (the middle half of its
 /// width, the middle fifth of the image's height).
-pub fn threshold_views(
-    config: &Config,
-    intrinsics: &CameraIntrinsics,
-) -> Vec<(f64, vision::camera::Frame, flight::threshold::Roi)> {
+pub fn threshold_views(config: &Config, intrinsics: &CameraIntrinsics, height_m: f64) -> Vec<ThresholdView> {
     let mut arena = sim::arena::Arena::paper_default();
     arena.gates.clear();
     let (cx, radius) = (7.0, 0.25);
@@ -76,24 +77,127 @@ pub fn threshold_views(
         .iter()
         .enumerate()
         .map(|(k, &d)| {
-            let position = nalgebra::Vector3::new(cx - radius - d, 0.0, -1.0);
-            let f = camera.capture_at(position, [0.0; 3], nalgebra::Vector3::zeros(), k as f64, k as u64);
-            let c = f.canvas;
-            let frame = vision::camera::Frame {
-                sequence: k as u64,
-                time_s: k as f64,
-                width: c.rgb.width,
-                height: c.rgb.height,
-                rgb: c.rgb.data,
-                luma: Some(c.luma),
-                depth_m: Some(c.depth.data),
-            };
-            // The cylinder's half-width as a fraction of the image width.
-            let half = (radius / (d + radius)).atan() * intrinsics.fx / f64::from(intrinsics.width);
-            let roi = flight::threshold::Roi { x: 0.5 - half / 2.0, y: 0.4, w: half, h: 0.2 };
-            (d, frame, roi)
+            let position = nalgebra::Vector3::new(cx - radius - d, 0.0, -height_m);
+            threshold_view(&mut camera, intrinsics, position, 0.0, radius, d, k)
         })
         .collect()
+}
+
+/// `air depth-threshold --render --arenas N`: the cylinders of `arenas` evaluation arenas
+/// (the default spec, from arena seed `seed` on; the trained texture families lab, wood
+/// and brick in turn), each seen as the flight meets it: from the leg's start (the
+/// takeoff or the previous gate), straight at it, its surface at each of
+/// [`THRESHOLD_DISTANCES_M`], at `height_m`, with the gates, the other cylinders and the
+/// room's texture behind it. Views that would stand in another cylinder, a gate or a wall
+/// are left out. A network's map, calibrated on the floor, reads a cylinder in such a
+/// scene differently from one alone in an empty room.
+pub fn threshold_views_in_arenas(
+    config: &Config,
+    intrinsics: &CameraIntrinsics,
+    height_m: f64,
+    arenas: usize,
+    seed: u64,
+) -> Vec<ThresholdView> {
+    use sim::arena::TextureFamily;
+    let families = [TextureFamily::Lab, TextureFamily::Wood, TextureFamily::Brick];
+    let spec = crate::eval::spec::Spec::default();
+    let mut out = Vec::new();
+    let (mut arena_seed, mut used) = (seed, 0);
+    while used < arenas && arena_seed < seed + 100 * arenas as u64 {
+        arena_seed += 1;
+        let Ok(generated) = crate::eval::arenas::generate(&spec, arena_seed - 1) else { continue };
+        let mut arena = generated.arena;
+        if arena.obstacles.is_empty() {
+            continue;
+        }
+        arena.look.family = families[used % families.len()];
+        used += 1;
+        let mut camera =
+            SimCamera::new(intrinsics.clone(), &arena, config.camera.mount(), Stream::Camera.seed(arena_seed));
+        camera.noise_sigma = generated.case.noise_sigma;
+        for c in &arena.obstacles {
+            let at = nalgebra::Vector2::new(c.position_m[0], c.position_m[1]);
+            // The leg's start: the last gate (or the takeoff) before the cylinder along the course.
+            let start = std::iter::once(arena.takeoff.position_m)
+                .chain(arena.gates.iter().map(|g| g.position_m))
+                .map(|p| nalgebra::Vector2::new(p[0], p[1]))
+                .filter(|p| (p - at).norm() > c.radius_m + 1.0)
+                .min_by(|a, b| (a - at).norm().total_cmp(&(b - at).norm()));
+            let Some(start) = start else { continue };
+            let Some(toward) = (at - start).try_normalize(1e-9) else { continue };
+            for &d in &THRESHOLD_DISTANCES_M {
+                let p = at - toward * (c.radius_m + d);
+                if !clear_view_point(&arena, p) || !clear_line_of_sight(&arena, p, at, c.radius_m) {
+                    continue;
+                }
+                let position = nalgebra::Vector3::new(p.x, p.y, -height_m);
+                let yaw = toward.y.atan2(toward.x);
+                out.push(threshold_view(&mut camera, intrinsics, position, yaw, c.radius_m, d, out.len()));
+            }
+        }
+    }
+    out
+}
+
+/// Inside the room by 0.3 m, clear of every cylinder by 0.3 m and of every gate by 0.45 m.
+fn clear_view_point(arena: &sim::arena::Arena, p: nalgebra::Vector2<f64>) -> bool {
+    let r = &arena.room;
+    let inside = p.x > r.x_m[0] + 0.3 && p.x < r.x_m[1] - 0.3 && p.y > r.y_m[0] + 0.3 && p.y < r.y_m[1] - 0.3;
+    let near = |q: [f64; 2], m: f64| (p - nalgebra::Vector2::new(q[0], q[1])).norm() < m;
+    inside
+        && arena.obstacles.iter().all(|c| !near(c.position_m, c.radius_m + 0.3))
+        && arena.gates.iter().all(|g| !near(g.position_m, 0.45))
+}
+
+/// Nothing stands between `from` and the cylinder at `to`: no gate within 0.7 m of the
+/// line (its posts, bars and panel), no other cylinder within its radius and 0.1 m.
+fn clear_line_of_sight(
+    arena: &sim::arena::Arena,
+    from: nalgebra::Vector2<f64>,
+    to: nalgebra::Vector2<f64>,
+    radius: f64,
+) -> bool {
+    let length = (to - from).norm() - radius;
+    let along = (to - from) / (to - from).norm().max(1e-9);
+    let off_line = |q: [f64; 2], margin: f64| {
+        let v = nalgebra::Vector2::new(q[0], q[1]) - from;
+        let t = v.dot(&along);
+        t > -margin && t < length + margin && (v - along * t).norm() < margin
+    };
+    arena.gates.iter().all(|g| !off_line(g.position_m, 0.7))
+        && arena
+            .obstacles
+            .iter()
+            .filter(|o| (nalgebra::Vector2::new(o.position_m[0], o.position_m[1]) - to).norm() > 1e-6)
+            .all(|o| !off_line(o.position_m, o.radius_m + 0.1))
+}
+
+/// The frame at `position` looking along `yaw`, level, with the box that holds a cylinder
+/// of `radius` whose surface is `d` ahead.
+fn threshold_view(
+    camera: &mut SimCamera,
+    intrinsics: &CameraIntrinsics,
+    position: nalgebra::Vector3<f64>,
+    yaw: f64,
+    radius: f64,
+    d: f64,
+    k: usize,
+) -> ThresholdView {
+    let f = camera.capture_at(position, [0.0, 0.0, yaw], nalgebra::Vector3::zeros(), k as f64, k as u64);
+    let c = f.canvas;
+    let frame = vision::camera::Frame {
+        sequence: k as u64,
+        time_s: k as f64,
+        width: c.rgb.width,
+        height: c.rgb.height,
+        rgb: c.rgb.data,
+        luma: Some(c.luma),
+        depth_m: Some(c.depth.data),
+    };
+    // The cylinder's half-width as a fraction of the image width.
+    let half = (radius / (d + radius)).atan() * intrinsics.fx / f64::from(intrinsics.width);
+    let roi = flight::threshold::Roi { x: 0.5 - half / 2.0, y: 0.4, w: half, h: 0.2 };
+    (d, frame, roi)
 }
 
 /// A depth network through ONNX Runtime, as `air run` loads it.
@@ -323,6 +427,8 @@ pub struct EvalRunCommand {
     /// Where the run folders go (`None`: runs/ beside the results file).
     pub runs: Option<PathBuf>,
     pub every_frame: bool,
+    /// Keep each flight's replay/ folder (`air eval run --record-frames`).
+    pub record_frames: bool,
     /// Fly every arena once per fault of this TOML list.
     pub fault_matrix: Option<PathBuf>,
     /// Fly on this depth network instead of the simulator's source.
@@ -347,6 +453,7 @@ pub fn eval_run(c: &EvalRunCommand) -> Result<(usize, usize)> {
         jobs: c.jobs.max(1),
         runs_dir,
         every_frame: c.every_frame,
+        record_frames: c.record_frames,
         scenarios: match &c.fault_matrix {
             None => vec![None],
             Some(file) => read_fault_list(file)?.faults.into_iter().map(Some).collect(),

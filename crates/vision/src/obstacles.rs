@@ -2,8 +2,8 @@
 //! with the capture time of the frame it came from.
 
 use common::avoidance::{
-    DecisionParams, FloorError, FloorView, MaskParams, MemoryParams, ObstacleReport, Region, analyze_toward, classify,
-    opening_of, scan_toward, watch_of,
+    DecisionParams, FloorCalibrator, FloorError, FloorView, MaskParams, MemoryParams, ObstacleReport, Region,
+    analyze_toward, classify, opening_of, scan_toward, watch_of,
 };
 
 use crate::depth::DepthMap;
@@ -15,6 +15,8 @@ pub struct ObstacleDetector {
     pub decision: DecisionParams,
     /// The obstacle memory's reach and units (its scan, and a gate's opening).
     pub memory: MemoryParams,
+    /// The recent floor fits (`[avoidance.mask] floor_fit_window_s`).
+    pub calibrator: FloorCalibrator,
 }
 
 /// A depth map no decision is taken from.
@@ -31,12 +33,12 @@ pub enum RejectedMap {
 impl ObstacleDetector {
     /// A detector with the memory's default reach.
     pub fn new(mask: MaskParams, decision: DecisionParams) -> ObstacleDetector {
-        ObstacleDetector { mask, decision, memory: MemoryParams::default() }
+        ObstacleDetector { mask, decision, memory: MemoryParams::default(), calibrator: calibrator(&mask) }
     }
 
     /// The detector of a configuration's `[avoidance]` section.
     pub fn for_avoidance(a: &common::config::AvoidanceSection) -> ObstacleDetector {
-        ObstacleDetector { mask: a.mask, decision: a.decision, memory: a.memory }
+        ObstacleDetector { mask: a.mask, decision: a.decision, memory: a.memory, calibrator: calibrator(&a.mask) }
     }
 
     /// The report of one map, or why it was rejected: a map with any NaN or infinite
@@ -69,9 +71,10 @@ impl ObstacleDetector {
 
     /// [`ObstacleDetector::report_toward`], with the map first calibrated on the floor in
     /// place when `[avoidance.mask] floor_calibration` is on (`floor`: where the floor is
-    /// in this frame; `None` when the vehicle's height is unknown).
+    /// in this frame; `None` when the vehicle's height is unknown). The fit applied is the
+    /// calibrator's: the median of the recent frames' fits, this one's included.
     pub fn report_calibrated(
-        &self,
+        &mut self,
         map: &mut DepthMap,
         frame_time_s: f64,
         tag: Option<Region>,
@@ -84,12 +87,16 @@ impl ObstacleDetector {
             }
             let total = map.data.len();
             let unknown = FloorError::TooLittleFloor { pixels: 0, total, height_m: f64::NAN };
-            let view = floor.ok_or(RejectedMap::NoFloor(unknown))?;
-            let fit = view.fit(&map.data, map.width, map.height).map_err(RejectedMap::NoFloor)?;
+            let own = floor.map_or(Err(unknown), |view| view.fit(&map.data, map.width, map.height));
+            let fit = self.calibrator.calibrate(frame_time_s, own).map_err(RejectedMap::NoFloor)?;
             fit.apply(&mut map.data);
         }
         self.report_toward(map, frame_time_s, tag)
     }
+}
+
+fn calibrator(mask: &MaskParams) -> FloorCalibrator {
+    FloorCalibrator::new(mask.floor_fit_window_s)
 }
 
 #[cfg(test)]

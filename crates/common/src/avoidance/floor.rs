@@ -131,6 +131,53 @@ impl FloorFit {
     }
 }
 
+/// The floor fits of the last `window_s`, and the one applied: the fit of the median
+/// scale among them. One frame's fit is poorly conditioned (the floor in view spans
+/// inverse depths of 0.125-0.5 /m, and an obstacle at 1 m reads at 1.0, twice as far out
+/// of it), and in flight on the project's network one map in ten read a cylinder at
+/// under a third of its inverse depth, or below zero, after its own fit. Consecutive
+/// frames see nearly the same room, so their fits should agree; the median of a few
+/// throws out the odd one. It also carries the calibration through a frame or two whose
+/// floor could not be fitted (the vehicle close to a wall or a cylinder filling the lower
+/// image), which had ended flights on a depth stall.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FloorCalibrator {
+    /// How long a fit is kept, s (0: each frame on its own fit, as before this filter).
+    pub window_s: f64,
+    fits: std::collections::VecDeque<(f64, FloorFit)>,
+}
+
+impl FloorCalibrator {
+    pub fn new(window_s: f64) -> FloorCalibrator {
+        FloorCalibrator { window_s: window_s.max(0.0), fits: Default::default() }
+    }
+
+    /// The fit to apply to the map of a frame captured at `time_s` whose own fit is
+    /// `fit`: the median-scale fit of those within `window_s`, this one included; this
+    /// frame's error only when no fit is that recent.
+    pub fn calibrate(&mut self, time_s: f64, fit: Result<FloorFit, FloorError>) -> Result<FloorFit, FloorError> {
+        if self.fits.back().is_some_and(|(t, _)| *t > time_s) {
+            self.fits.clear(); // a new flight, or a clock that went back
+        }
+        while self.fits.front().is_some_and(|(t, _)| time_s - t > self.window_s) {
+            self.fits.pop_front();
+        }
+        let error = match fit {
+            Ok(f) => {
+                self.fits.push_back((time_s, f));
+                None
+            }
+            Err(e) => Some(e),
+        };
+        let mut kept: Vec<FloorFit> = self.fits.iter().map(|(_, f)| *f).collect();
+        if kept.is_empty() {
+            return Err(error.unwrap_or(FloorError::TooLittleFloor { pixels: 0, total: 0, height_m: f64::NAN }));
+        }
+        let mid = kept.len() / 2;
+        Ok(*kept.select_nth_unstable_by(mid, |a, b| a.scale.total_cmp(&b.scale)).1)
+    }
+}
+
 /// The least-squares line `y = a x + b` through the points, if they are not all at one x.
 fn least_squares(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     let n = points.len() as f64;
@@ -214,5 +261,32 @@ mod tests {
         let depth: Vec<f32> =
             v.floor_inverse_depth(w, h).iter().map(|x| if *x > 0.0 { (1.0 / x) as f32 } else { 9.0 }).collect();
         assert!(matches!(v.fit(&depth, w, h), Err(FloorError::NotInverseDepth { .. })));
+    }
+
+    fn fit(scale: f64) -> FloorFit {
+        FloorFit { scale, shift: -scale / 10.0, pixels: 100, rms: 1.0 }
+    }
+
+    /// The odd frame's fit is outvoted by its neighbours, a lost floor is carried through
+    /// while a fit is recent, and not longer.
+    #[test]
+    fn the_calibrator_takes_the_median_and_holds_through_short_losses() {
+        let lost = FloorError::TooLittleFloor { pixels: 3, total: 100, height_m: 1.0 };
+        let mut c = FloorCalibrator::new(0.6);
+        assert_eq!(c.calibrate(0.0, Ok(fit(40.0))), Ok(fit(40.0)));
+        assert_eq!(c.calibrate(0.1, Ok(fit(42.0))), Ok(fit(42.0)));
+        // A wild fit is not applied: the median of 40, 42, 5 is 40.
+        assert_eq!(c.calibrate(0.2, Ok(fit(5.0))), Ok(fit(40.0)));
+        // No floor: the recent fits still calibrate...
+        assert_eq!(c.calibrate(0.5, Err(lost)), Ok(fit(40.0)));
+        // ...until none is within the window.
+        assert_eq!(c.calibrate(0.85, Err(lost)), Err(lost));
+        // Without a window each frame stands alone, as before.
+        let mut alone = FloorCalibrator::new(0.0);
+        alone.calibrate(0.0, Ok(fit(40.0))).expect("fits");
+        assert_eq!(alone.calibrate(0.1, Ok(fit(5.0))), Ok(fit(5.0)));
+        assert_eq!(alone.calibrate(0.2, Err(lost)), Err(lost));
+        // A clock that goes back starts again.
+        assert_eq!(c.calibrate(0.0, Ok(fit(7.0))), Ok(fit(7.0)));
     }
 }

@@ -97,7 +97,7 @@ pub struct DepthResult {
 /// passed on through `errors` (bounded: the oldest are dropped).
 pub fn spawn_depth(
     mut engine: Box<dyn DepthEngine>,
-    obstacles: ObstacleDetector,
+    mut obstacles: ObstacleDetector,
     input: Arc<LatestSlot<DepthJob>>,
     output: Arc<LatestSlot<DepthResult>>,
     errors: Arc<Mutex<Vec<DepthError>>>,

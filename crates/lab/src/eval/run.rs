@@ -261,6 +261,8 @@ pub struct FlyOptions<'a> {
     /// Draw the frames no decision reads too (see [`SimOptions::lazy_frames`]; the flight
     /// is the same).
     pub every_frame: bool,
+    /// Keep the flight's replay/ folder (`SimOptions::record_frames`).
+    pub record_frames: bool,
     /// Fly on the arena's estimator (`false`: on the true state).
     pub estimator: bool,
     /// A fault to inject.
@@ -310,6 +312,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
     opts.estimator = how.estimator;
     opts.threads = how.threads;
     opts.lazy_frames = !how.every_frame;
+    opts.record_frames = how.record_frames;
     opts.replace_run_dir = true;
     opts.faults = FaultPlan { faults: how.fault.into_iter().copied().collect() };
     opts.depth_model = how.depth_model.cloned();
@@ -391,6 +394,8 @@ pub struct Batch {
     pub runs_dir: PathBuf,
     /// Draw every frame, also those no decision reads.
     pub every_frame: bool,
+    /// Keep each flight's replay/ folder.
+    pub record_frames: bool,
     /// Each case is flown once per entry: `None` without a fault (the default, `[None]`),
     /// or with that fault (the fault matrix).
     pub scenarios: Vec<Option<Fault>>,
@@ -465,6 +470,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                         static_rule: b.static_rule,
                         threads,
                         every_frame: b.every_frame,
+                        record_frames: b.record_frames,
                         estimator: b.estimator,
                         fault: fault.as_ref(),
                         depth_model: b.depth_model.as_ref(),
