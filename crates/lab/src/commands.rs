@@ -127,7 +127,7 @@ pub fn threshold_views_in_arenas(
             let Some(toward) = (at - start).try_normalize(1e-9) else { continue };
             for &d in &THRESHOLD_DISTANCES_M {
                 let p = at - toward * (c.radius_m + d);
-                if !clear_view_point(&arena, p) || !clear_line_of_sight(&arena, p, at, c.radius_m) {
+                if !crate::dataset::clear_point(&arena, p.x, p.y) || !clear_line_of_sight(&arena, p, at, c.radius_m) {
                     continue;
                 }
                 let position = nalgebra::Vector3::new(p.x, p.y, -height_m);
@@ -137,16 +137,6 @@ pub fn threshold_views_in_arenas(
         }
     }
     out
-}
-
-/// Inside the room by 0.3 m, clear of every cylinder by 0.3 m and of every gate by 0.45 m.
-fn clear_view_point(arena: &sim::arena::Arena, p: nalgebra::Vector2<f64>) -> bool {
-    let r = &arena.room;
-    let inside = p.x > r.x_m[0] + 0.3 && p.x < r.x_m[1] - 0.3 && p.y > r.y_m[0] + 0.3 && p.y < r.y_m[1] - 0.3;
-    let near = |q: [f64; 2], m: f64| (p - nalgebra::Vector2::new(q[0], q[1])).norm() < m;
-    inside
-        && arena.obstacles.iter().all(|c| !near(c.position_m, c.radius_m + 0.3))
-        && arena.gates.iter().all(|g| !near(g.position_m, 0.45))
 }
 
 /// Nothing stands between `from` and the cylinder at `to`: no gate within 0.7 m of the

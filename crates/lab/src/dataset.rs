@@ -110,21 +110,21 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     placed(arena, p, yaw, rng)
 }
 
+/// `(x, y)` lies inside the room by 0.3 m, more than 0.3 m from every cylinder's surface
+/// and more than 0.45 m from every gate's centre: where a camera can stand.
+pub(crate) fn clear_point(arena: &Arena, x: f64, y: f64) -> bool {
+    let r = &arena.room;
+    let inside_room = x > r.x_m[0] + 0.3 && x < r.x_m[1] - 0.3 && y > r.y_m[0] + 0.3 && y < r.y_m[1] - 0.3;
+    let from = |q: [f64; 2]| ((x - q[0]).powi(2) + (y - q[1]).powi(2)).sqrt();
+    inside_room
+        && arena.obstacles.iter().all(|c| from(c.position_m) > c.radius_m + 0.3)
+        && arena.gates.iter().all(|g| from(g.position_m) > 0.45)
+}
+
 /// The pose at `p` looking along `yaw`, with the tilt and rates of a manoeuvring
 /// quadrotor; `None` inside a cylinder or a gate, or outside the room.
 fn placed(arena: &Arena, p: Vector3<f64>, yaw: f64, rng: &mut SplitMix64) -> Option<Pose> {
-    let gates = &arena.gates;
-    let r = &arena.room;
-    let inside_room = p.x > r.x_m[0] + 0.3 && p.x < r.x_m[1] - 0.3 && p.y > r.y_m[0] + 0.3 && p.y < r.y_m[1] - 0.3;
-    let clear_of_cylinders = arena.obstacles.iter().all(|c| {
-        let d = ((p.x - c.position_m[0]).powi(2) + (p.y - c.position_m[1]).powi(2)).sqrt();
-        d > c.radius_m + 0.3
-    });
-    let clear_of_gates = gates.iter().all(|g| {
-        let d = ((p.x - g.position_m[0]).powi(2) + (p.y - g.position_m[1]).powi(2)).sqrt();
-        d > 0.45
-    });
-    if !(inside_room && clear_of_cylinders && clear_of_gates) {
+    if !clear_point(arena, p.x, p.y) {
         return None;
     }
     let tilt = 0.08;
