@@ -176,12 +176,11 @@ impl Mission {
     }
 
     /// The relocation leg: `search_relocate_m` forward, then the second full turn. With
-    /// avoidance on, it flies only once a depth map captured since the leg began has shown
-    /// its corridor clear to `stop_m` beyond its end (it waits `RELOCATION_DEPTH_WAIT_S`
-    /// for one, then turns where it stands). The obstacle memory judges the corridor where
-    /// it can (on, with a pose); otherwise the map's side decision does. An obstacle turns
-    /// it `search_sidestep_rad` away, at most `MAX_SIDESTEPS` times, and the leg starts
-    /// again from there. Without avoidance it flies blind, as the rest of that variant does.
+    /// avoidance on, it flies only on a depth map captured since the leg began that decided
+    /// nothing ahead (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it
+    /// stands); an obstacle ahead turns it `search_sidestep_rad` away, at most
+    /// `MAX_SIDESTEPS` times, and the leg starts again from there. Without avoidance it
+    /// flies blind, as the rest of that variant does.
     #[allow(clippy::too_many_arguments)]
     fn relocate(
         &mut self,
@@ -196,51 +195,40 @@ impl Mission {
         let leg = self.relocation;
         let fresh = input.obstacle.filter(|r| self.avoidance_enabled && r.frame_time_s >= leg.since_s);
         let mut end = None;
-        // The leg must be clear to `stop_m` beyond its end, as a manoeuvre's forward leg.
-        let remaining = (self.params.search_relocate_m - progress).max(0.0);
-        let memory = self.avoidance.memory();
-        let needed_m = remaining + memory.params().stop_m.max(memory.params().half_width_m);
-        // Where the memory can judge the leg's own corridor (it is on and has a pose: it has
-        // just taken in this step's map), it decides, in metres. The mask's side decision
-        // looks at anything within τ (about 1.5 m) anywhere in the view: in a cluttered room
-        // it stopped a 0.8 m leg whose corridor was clear, twice, and the second full turn
-        // then began where the first had found nothing.
-        let judged = memory.params().enabled && memory.pose().is_some();
-        let blocked = memory.blocking(0.0, needed_m).filter(|_| self.avoidance_enabled);
         // What the memory holds on the leg counts as an obstacle ahead (a post beside the
         // vehicle that the turn brought in front of it, too near for the map to show).
-        let obstacle = match (blocked, fresh) {
-            (Some((d, across)), _) if leg.clear_ahead || (judged && fresh.is_some()) => {
-                self.event(now_s, format!("memory: something {d:.1} m ahead on the relocation leg"));
-                Some(if across > 0.0 { SearchHint::Left } else { SearchHint::Right })
+        let remaining = (self.params.search_relocate_m - progress).max(0.0);
+        let memory = self.avoidance.memory();
+        if self.avoidance_enabled
+            && leg.clear_ahead
+            && let Some((d, across)) = memory.blocking(0.0, remaining + memory.params().half_width_m)
+        {
+            self.event(now_s, format!("memory: something {d:.1} m ahead on the relocation leg"));
+            self.relocation.clear_ahead = false;
+            if sidesteps < MAX_SIDESTEPS {
+                let away = if across > 0.0 { SearchHint::Left } else { SearchHint::Right };
+                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
+                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
+                return BodyVelocitySetpoint::HOLD;
             }
-            (None, Some(_)) if judged => {
+            end = Some("something remembered on the relocation leg again: turning here".to_string());
+        }
+        if let Some(report) = fresh.filter(|_| end.is_none()) {
+            if report.side == ObstacleSide::Clear {
                 self.relocation.clear_ahead = true;
-                None
-            }
-            (_, Some(report)) if report.side != ObstacleSide::Clear => {
+            } else if sidesteps < MAX_SIDESTEPS {
                 let away = away_from(report, self.params.gates[gate].search);
                 let deg = self.params.search_sidestep_rad.to_degrees();
                 self.event(
                     now_s,
                     format!("obstacle {} on the relocation leg: turning {deg:.0}° {away:?}", report.side),
                 );
-                Some(away)
-            }
-            (_, Some(_)) => {
-                self.relocation.clear_ahead = true;
-                None
-            }
-            (_, None) => None,
-        };
-        if let Some(away) = obstacle {
-            self.relocation.clear_ahead = false;
-            if sidesteps < MAX_SIDESTEPS {
                 let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
                 self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
                 return BodyVelocitySetpoint::HOLD;
+            } else {
+                end = Some(format!("obstacle {} on the relocation leg again: turning here", report.side));
             }
-            end = Some("something on the relocation leg again: turning here".to_string());
         }
         let waiting = self.avoidance_enabled && !self.relocation.clear_ahead;
         if waiting && now_s - leg.since_s > RELOCATION_DEPTH_WAIT_S {

@@ -130,33 +130,3 @@ fn without_a_depth_map_the_relocation_leg_turns_where_it_stands_and_without_avoi
     assert!(outs.iter().skip(1).all(|o| o.setpoint.is_some_and(|s| s.forward_m_s > 0.0)), "IBVS alone: no depth");
     assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
 }
-
-/// Where the memory can judge the leg's own corridor (it is on and the vehicle's pose is
-/// known), it decides, in metres: a map whose mask says LEFT (something within τ somewhere
-/// in the view) but whose scan has nothing in the corridor lets the leg fly, and a thing
-/// ahead in the corridor that the mask missed (thin, too few pixels) turns it away.
-#[test]
-fn the_memory_judges_the_relocation_legs_own_corridor() {
-    use crate::avoidance::{LocalPose, MemoryParams, SCAN_BANDS};
-    let mission = mission_with(params(), true).with_memory(MemoryParams::default());
-    let (mut m, _) = run(mission, &to_search());
-    let (mut t, _) = search_blind(&mut m, 2.0, 21.8, None);
-    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
-    let pose = Some(LocalPose::default());
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose };
-    let scale = MemoryParams::default().inverse_depth_scale;
-    let posed = |m: &mut Mission, t: f64, side: ObstacleSide, band: usize, depth_m: f64| {
-        let mut report = report_at(t, side, Some(40.0));
-        report.scan.bands[band] = Some((scale / depth_m) as f32);
-        m.step(t, &StepInput { vehicle, tags: &[], obstacle: Some(&report) }).setpoint.expect("flying")
-    };
-    // 1 m out in the third band from the left: 0.36 m left of the leg, outside its 0.3 m.
-    t += 0.1;
-    let sp = posed(&mut m, t, ObstacleSide::Left, 2, 1.0);
-    assert!(sp.forward_m_s > 0.0, "the corridor is clear: {sp:?} {:?}", m.state());
-    assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
-    // 1.2 m out, just right of the axis, in a map whose mask saw nothing: turn left.
-    t += 0.1;
-    assert_eq!(posed(&mut m, t, ObstacleSide::Clear, SCAN_BANDS / 2, 1.2), BodyVelocitySetpoint::HOLD);
-    assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away: SearchHint::Left, sidesteps: 1 }), "{:?}", m.state());
-}
