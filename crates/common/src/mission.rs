@@ -89,6 +89,9 @@ struct BlindSide {
     seen_s: f64,
 }
 
+/// Horizontal field of view the edge bearing is estimated with, rad (a D435i's 69°; only
+/// the side and "behind" need it).
+const BLIND_SIDE_HFOV_RAD: f64 = 1.2;
 /// Set pixels (share of the analysed map) that count as a sighting at the edge.
 const BLIND_SIDE_MIN_WHITE: f64 = 0.01;
 /// A blind side is forgotten after this long whatever was flown, s (a servo that barely
@@ -465,11 +468,7 @@ impl Mission {
         if f >= band && f <= 1.0 - band {
             return;
         }
-        let b = BlindSide {
-            bearing_rad: self.avoidance.memory().params().bearing_of(f),
-            forward_left_m: distance,
-            seen_s: now_s,
-        };
+        let b = BlindSide { bearing_rad: (f - 0.5) * BLIND_SIDE_HFOV_RAD, forward_left_m: distance, seen_s: now_s };
         let left = b.bearing_rad < 0.0;
         match self.blind_sides.iter_mut().find(|o| (o.bearing_rad < 0.0) == left) {
             Some(old) => *old = b,

@@ -98,11 +98,10 @@ mod tests {
     #[test]
     fn the_opening_is_found_where_it_is() {
         let p = MemoryParams::default();
-        // At 1.6 m the 55° view is 1.66 m wide: both posts are in it up to 0.27 m off.
         for centre in [-0.2, 0.0, 0.12] {
-            let o = opening_of(&gate_map(centre, 1.6), W, H, &p).expect("seen");
+            let o = opening_of(&gate_map(centre, 1.25), W, H, &p).expect("seen");
             assert!((o.centre_m - centre).abs() < 0.02, "{centre}: {o:?}");
-            assert!((o.width_m - 1.0).abs() < 0.05 && (o.depth_m - 1.6).abs() < 0.05, "{o:?}");
+            assert!((o.width_m - 1.0).abs() < 0.05 && (o.depth_m - 1.25).abs() < 0.05, "{o:?}");
         }
     }
 
