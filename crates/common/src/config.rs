@@ -508,6 +508,9 @@ impl Config {
         c.range(me.stop_m, 0.0, 5.0, name("stop_m"), "m")?;
         c.positive(me.hfov_rad, 3.0, name("hfov_rad"), "rad")?;
         c.positive(me.inverse_depth_scale, 1e9, name("inverse_depth_scale"), "")?;
+        c.range(me.guard_m, 0.0, 2.0, name("guard_m"), "m")?;
+        c.range(me.guard_push_m_s, 0.0, 1.0, name("guard_push_m_s"), "m/s")?;
+        c.range(me.guard_brake_s, 0.0, 10.0, name("guard_brake_s"), "s")?;
         let w = a.mask.watch_threshold;
         c.that(
             w.is_finite() && w > 0.0,

@@ -65,6 +65,11 @@ pub struct Mission {
     opening_ahead_m: Option<f64>,
     /// The last gate opening a depth map showed in a pass (capture time, view).
     last_opening: Option<(f64, crate::avoidance::OpeningView)>,
+    /// Whether the near guard changed the last setpoint (its event is said once a spell).
+    guarding: bool,
+    /// When the takeoff ended: maps captured before it are not remembered (low over the
+    /// floor, the floor just ahead reads as an obstacle a few decimetres away).
+    airborne_since_s: Option<f64>,
 }
 
 /// A relocation leg: when it began, and whether a depth map captured since then has
@@ -134,6 +139,8 @@ impl Mission {
             opening_seen: None,
             opening_ahead_m: None,
             last_opening: None,
+            guarding: false,
+            airborne_since_s: None,
         })
     }
 
@@ -292,6 +299,7 @@ impl Mission {
                     }
                     self.pending.requests.extend([VehicleRequest::Arm, VehicleRequest::StartOffboard]);
                     self.gates_flown = 0;
+                    self.airborne_since_s = None;
                     self.transition(now_s, MissionState::Arming { since_s: now_s });
                     Ok(())
                 }
@@ -369,7 +377,10 @@ impl Mission {
         if let Some(pose) = v.pose {
             self.avoidance.track_pose(now_s, pose);
         }
-        if let Some(report) = input.obstacle.filter(|_| self.avoidance_enabled) {
+        let airborne = self.airborne_since_s;
+        if let Some(report) =
+            input.obstacle.filter(|r| self.avoidance_enabled && airborne.is_some_and(|t| r.frame_time_s >= t))
+        {
             self.avoidance.remember(report);
         }
         if self.is_yielding() {
@@ -400,6 +411,7 @@ impl Mission {
             }
             MissionState::Takeoff => {
                 if v.altitude_m >= self.params.takeoff_altitude_m - 0.05 {
+                    self.airborne_since_s = Some(now_s);
                     self.start_search(now_s, 0);
                     Some(BodyVelocitySetpoint::HOLD)
                 } else {
@@ -439,6 +451,7 @@ impl Mission {
         if let Some(note) = self.avoidance.take_memory_note() {
             self.event(now_s, note);
         }
+        let setpoint = setpoint.map(|sp| self.guard_near(now_s, sp));
         let mut out = std::mem::take(&mut self.pending);
         out.setpoint = setpoint;
         self.last_setpoint = setpoint;
@@ -478,6 +491,31 @@ impl Mission {
                 self.blind_sides.push(b);
             }
         }
+    }
+
+    /// The near guard ([`crate::avoidance::ObstacleMemory::guard`]) on the setpoint of a
+    /// search, a servo or a manoeuvre: flown on the estimate, each drifts, and a post just
+    /// out of view is where the drift ends. A gate's pass is left alone: it flies between
+    /// the posts of the frame on purpose.
+    fn guard_near(&mut self, now_s: f64, sp: BodyVelocitySetpoint) -> BodyVelocitySetpoint {
+        let guarded =
+            matches!(self.state, MissionState::Search { .. } | MissionState::Track { .. } | MissionState::Avoid { .. });
+        let near = if self.avoidance_enabled && guarded {
+            let (forward_m_s, right_m_s, near) = self.avoidance.memory().guard(sp.forward_m_s, sp.right_m_s);
+            near.map(|n| (n, BodyVelocitySetpoint { forward_m_s, right_m_s, ..sp }))
+        } else {
+            None
+        };
+        let Some(((d, bearing), out)) = near else {
+            self.guarding = false;
+            return sp;
+        };
+        if !self.guarding {
+            let deg = bearing.to_degrees();
+            self.event(now_s, format!("guard: something {d:.2} m away at {deg:.0}°: not closing on it"));
+        }
+        self.guarding = true;
+        out
     }
 
     /// Keeps a servo setpoint from sliding toward an obstacle beside the vehicle.

@@ -72,6 +72,18 @@ pub struct MemoryParams {
     pub hfov_rad: f64,
     /// Depth = this / inverse depth (the map's units, as the mask's threshold).
     pub inverse_depth_scale: f64,
+    /// The near guard (PX4's collision prevention, on the memory): a remembered point
+    /// nearer than this to the vehicle's centre takes from every setpoint its motion toward
+    /// the point, m (0: off). See [`ObstacleMemory::guard`].
+    pub guard_m: f64,
+    /// How fast the guard moves the vehicle away from the nearest such point when it is
+    /// at the centre (in proportion to how far inside `guard_m` it is), m/s: it brakes the
+    /// drift of a blind turn or hold on the estimate, which a zero setpoint does not.
+    pub guard_push_m_s: f64,
+    /// Outside `guard_m`, the speed toward a point is at most its distance beyond
+    /// `guard_m` over this, s (the time the vehicle takes to stop, its latency included;
+    /// 0: no limit outside `guard_m`).
+    pub guard_brake_s: f64,
 }
 
 impl Default for MemoryParams {
@@ -84,6 +96,9 @@ impl Default for MemoryParams {
             stop_m: 0.6,
             hfov_rad: 1.2,
             inverse_depth_scale: 1350.0,
+            guard_m: 0.45,
+            guard_push_m_s: 0.25,
+            guard_brake_s: 1.0,
         }
     }
 }
@@ -240,6 +255,58 @@ impl ObstacleMemory {
             .any(|(x, y)| x.abs() < w && (if right { y } else { -y }) > 0.0 && y.abs() < clearance_m)
     }
 
+    /// The near guard: the horizontal setpoint (forward, right), m/s, with its speed toward
+    /// each remembered point cut to what stops short of `guard_m` from it in
+    /// `guard_brake_s` (none inside `guard_m`), and a push away from the nearest point
+    /// inside `guard_m` in proportion to how far inside it is; and, when it changed the
+    /// setpoint, the nearest point (distance, bearing: positive right). PX4's collision
+    /// prevention (CP_DIST) does this with a distance sensor: a setpoint may slide along an
+    /// obstacle, and close on it only as fast as it can still stop.
+    pub fn guard(&self, forward_m_s: f64, right_m_s: f64) -> (f64, f64, Option<(f64, f64)>) {
+        let (g, brake) = (self.params.guard_m, self.params.guard_brake_s);
+        if !self.params.enabled || g <= 0.0 {
+            return (forward_m_s, right_m_s, None);
+        }
+        // Unit vectors toward the points, their distances, and the speed allowed toward each.
+        let points: Vec<(f64, f64, f64, f64)> = self
+            .body_points()
+            .into_iter()
+            .filter_map(|(x, y)| {
+                let d = x.hypot(y);
+                let allowed = if d <= g {
+                    0.0
+                } else if brake > 0.0 {
+                    (d - g) / brake
+                } else {
+                    f64::INFINITY
+                };
+                (d > 1e-6 && allowed.is_finite()).then_some((x / d, y / d, d, allowed))
+            })
+            .collect();
+        let Some(&(ux, uy, d, _)) = points.iter().min_by(|a, b| a.2.total_cmp(&b.2)) else {
+            return (forward_m_s, right_m_s, None);
+        };
+        let limit = |f: &mut f64, r: &mut f64| {
+            for &(ux, uy, _, allowed) in &points {
+                let excess = *f * ux + *r * uy - allowed;
+                if excess > 0.0 {
+                    *f -= excess * ux;
+                    *r -= excess * uy;
+                }
+            }
+        };
+        // Twice: taking out the motion toward one point may add motion toward another.
+        let (mut f, mut r) = (forward_m_s, right_m_s);
+        limit(&mut f, &mut r);
+        limit(&mut f, &mut r);
+        // Then the push, away from the nearest (and not toward another inside the guard).
+        let push = self.params.guard_push_m_s * (1.0 - d / g).max(0.0);
+        (f, r) = (f - push * ux, r - push * uy);
+        limit(&mut f, &mut r);
+        let changed = (f - forward_m_s).hypot(r - right_m_s) > 1e-3;
+        (f, r, changed.then_some((d, uy.atan2(ux))))
+    }
+
     pub fn len(&self) -> usize {
         self.points.len()
     }
@@ -337,6 +404,70 @@ mod tests {
         // Seen 1 m ahead of where the vehicle was: 0.5 m ahead of where it is.
         let d = m.blocked_within(0.0, 2.0).expect("remembered");
         assert!((d - 0.5).abs() < 0.05, "{d}");
+    }
+
+    /// A memory holding one point at body (x, y), m.
+    fn memory_with_point(x: f64, y: f64) -> ObstacleMemory {
+        let mut m = memory();
+        m.track_pose(0.0, LocalPose::default());
+        m.points.push(Point { north_m: x, east_m: y, seen_s: 0.0 });
+        m
+    }
+
+    #[test]
+    fn the_guard_slides_along_a_near_point_and_pushes_away_from_it() {
+        // 0.3 m to the right: a servo's forward motion is kept, its slide right is not, and
+        // the vehicle is pushed left.
+        let m = memory_with_point(0.0, 0.3);
+        let (f, r, near) = m.guard(0.5, 0.2);
+        assert!((f - 0.5).abs() < 1e-9, "{f}");
+        assert!(r < 0.0, "pushed left: {r}");
+        let (d, bearing) = near.expect("inside the guard");
+        assert!((d - 0.3).abs() < 1e-9 && (bearing - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        // A hold beside it drifts away from it, slowly.
+        let (f, r, _) = m.guard(0.0, 0.0);
+        assert!(f.abs() < 1e-9 && r < 0.0 && r > -0.25, "{f} {r}");
+        // Ahead and to the right at 45°: a forward setpoint keeps only its motion along it.
+        let m = memory_with_point(0.25, 0.25);
+        let (f, r, _) = m.guard(0.4, 0.0);
+        let (ux, uy) = (0.5f64.sqrt(), 0.5f64.sqrt());
+        assert!(f * ux + r * uy <= 1e-9, "no motion toward it: {f} {r}");
+        assert!(f > 0.0 && r < 0.0, "slides forward-left past it: {f} {r}");
+    }
+
+    #[test]
+    fn the_guard_slows_an_approach_to_what_can_stop_in_time() {
+        // 1.0 m ahead: 0.55 m beyond the guard, so at most 0.55 m/s toward it with 1 s to stop.
+        let m = memory_with_point(1.0, 0.0);
+        let (f, r, near) = m.guard(0.8, 0.0);
+        assert!((f - 0.55).abs() < 1e-9 && r.abs() < 1e-9, "{f} {r}");
+        assert!(near.is_some());
+        let (f, _, near) = m.guard(0.4, 0.0);
+        assert!((f - 0.4).abs() < 1e-9 && near.is_none(), "slow enough: left alone");
+    }
+
+    #[test]
+    fn the_guard_leaves_a_setpoint_alone_beyond_its_reach_or_when_off() {
+        let m = memory_with_point(0.0, 0.6);
+        assert_eq!(m.guard(0.5, 0.1), (0.5, 0.1, None));
+        let mut off = ObstacleMemory::new(MemoryParams { guard_m: 0.0, ..MemoryParams::default() });
+        off.track_pose(0.0, LocalPose::default());
+        off.points.push(Point { north_m: 0.0, east_m: 0.2, seen_s: 0.0 });
+        assert_eq!(off.guard(0.5, 0.2), (0.5, 0.2, None));
+        // Moving away from a near point is not changed but for the push.
+        let m = memory_with_point(0.0, 0.3);
+        let (f, r, _) = m.guard(0.5, -0.2);
+        assert!((f - 0.5).abs() < 1e-9 && r < -0.2, "{f} {r}");
+    }
+
+    #[test]
+    fn the_guard_between_two_points_does_not_close_on_either() {
+        let mut m = memory_with_point(0.0, 0.3);
+        m.points.push(Point { north_m: 0.0, east_m: -0.35, seen_s: 0.0 });
+        for (f0, r0) in [(0.0, 0.3), (0.0, -0.3), (0.4, 0.0), (0.0, 0.0)] {
+            let (f, r, _) = m.guard(f0, r0);
+            assert!(r.abs() < 1e-9, "{f0} {r0} -> {f} {r}");
+        }
     }
 
     #[test]

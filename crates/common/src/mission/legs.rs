@@ -462,12 +462,16 @@ impl Mission {
             }
             PassPhase::Climb => BodyVelocitySetpoint::HOLD,
             // Hold the pass altitude in front of the opening, and back away from what stands
-            // in it when the hover has drifted nearer than the goal distance.
+            // in it when the hover has drifted nearer than the goal distance. While the gate
+            // check sees something in the opening, the opening the maps show is not the
+            // gate's (a person in it leaves two gaps, and centring on one of them takes the
+            // vehicle behind a post): the wait holds still.
             PassPhase::Wait => {
                 let near = self.opening_ahead_m.is_some_and(|d| d < self.params.gates[gate].z_star_m - WAIT_DRIFT_M);
+                let blocked = self.opening_seen.is_some_and(|(t, n)| t >= since_s && n == 0);
                 BodyVelocitySetpoint {
                     forward_m_s: if near { -WAIT_BACK_M_S } else { 0.0 },
-                    right_m_s: self.opening_lateral(now_s),
+                    right_m_s: if blocked { 0.0 } else { self.opening_lateral(now_s) },
                     ..vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max))
                 }
             }

@@ -5,6 +5,7 @@ use super::*;
 use crate::avoidance::{MaskAnalysis, ObstacleReport, ObstacleSide, Scan, Watch};
 use crate::ibvs::DesiredFeatures;
 
+mod guard;
 mod movers;
 mod opening;
 mod pass;
