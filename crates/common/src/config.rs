@@ -487,6 +487,7 @@ impl Config {
         c.range(mv.hold_s, 0.0, 30.0, "avoidance.manoeuvre.hold_s", "s")?;
         c.range(mv.sidestep_m_s, 0.0, 2.0, "avoidance.manoeuvre.sidestep_m_s", "m/s")?;
         c.range(mv.leg_stop_white_fraction, 0.0, 1.0, "avoidance.manoeuvre.leg_stop_white_fraction", "")?;
+        c.range(mv.leg_past_m, 0.0, 5.0, "avoidance.manoeuvre.leg_past_m", "m")?;
         let mo = &a.motion;
         let name = |f: &str| format!("avoidance.motion.{f}");
         c.positive(mo.window_s, 5.0, name("window_s"), "s")?;

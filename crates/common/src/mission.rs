@@ -52,6 +52,19 @@ pub struct Mission {
     last_setpoint: Option<BodyVelocitySetpoint>,
     /// The search's relocation leg in progress (`SearchPhase::Relocate`).
     relocation: RelocationLeg,
+    /// Which way the search in progress turns: -1 left, +1 right (its hint's way, so the
+    /// full turn continues the hinted one).
+    search_dir: f64,
+    /// The turn the relocation leg makes first toward where the tag was last seen square on
+    /// (`tag_fix`): `Left` or `Right`, rad.
+    turn_to_fix: (SearchHint, f64),
+    /// The length of the next relocation leg, m.
+    relocate_m: f64,
+    /// The point in front of a tracked tag, on its axis at `z*`, from the last view of it
+    /// taken nearly square on (local frame): a failed search flies back there.
+    tag_fix: Option<TagFix>,
+    /// The estimated pose of the last step (`VehicleState::pose`), when the link gives one.
+    pose: Option<crate::avoidance::LocalPose>,
     /// Gates the mission believes it flew through: each pass whose forward leg ran to its
     /// end (the switching law's own belief; the simulator's truth may disagree).
     gates_flown: usize,
@@ -79,6 +92,8 @@ pub struct Mission {
 struct RelocationLeg {
     since_s: f64,
     clear_ahead: bool,
+    /// How far it flies, m.
+    length_m: f64,
 }
 
 /// An obstacle last seen at the left or right edge of the depth map: as the vehicle flies
@@ -134,6 +149,11 @@ impl Mission {
             blind_sides: Vec::new(),
             last_setpoint: None,
             relocation: RelocationLeg::default(),
+            search_dir: 1.0,
+            turn_to_fix: (SearchHint::Unknown, 0.0),
+            relocate_m: 0.0,
+            tag_fix: None,
+            pose: None,
             gates_flown: 0,
             yield_time_s: 0.0,
             opening_seen: None,
@@ -377,6 +397,7 @@ impl Mission {
         if let Some(pose) = v.pose {
             self.avoidance.track_pose(now_s, pose);
         }
+        self.pose = v.pose;
         let airborne = self.airborne_since_s;
         if let Some(report) =
             input.obstacle.filter(|r| self.avoidance_enabled && airborne.is_some_and(|t| r.frame_time_s >= t))
@@ -536,6 +557,8 @@ impl Mission {
 }
 
 mod legs;
+mod search;
+use search::TagFix;
 mod types;
 
 #[cfg(test)]

@@ -7,6 +7,10 @@ use super::{
 };
 use crate::frames::BodyVelocitySetpoint;
 
+/// How far either side of a forward leg's track a remembered point is what the leg flies
+/// past, m (the turn puts the obstacle beside the track, up to about a metre off it).
+pub const LEG_BAND_M: f64 = 1.0;
+
 /// Manoeuvre parameters (`[avoidance.manoeuvre]`).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -28,6 +32,11 @@ pub struct ManoeuvreParams {
     /// fraction: the obstacle is near (a far one in the centre band is what the leg flies
     /// past), [0, 1].
     pub leg_stop_white_fraction: f64,
+    /// A turn's forward leg ends early once everything the memory holds beside its track
+    /// (within [`LEG_BAND_M`] across it) is at least this far behind the vehicle's beam, m:
+    /// the leg is past what it turned away from (0: off, the leg runs `forward_s`). A leg
+    /// whose memory never held anything there runs `forward_s`.
+    pub leg_past_m: f64,
 }
 
 impl Default for ManoeuvreParams {
@@ -40,6 +49,7 @@ impl Default for ManoeuvreParams {
             hold_s: 1.5,
             sidestep_m_s: 0.2,
             leg_stop_white_fraction: 0.3,
+            leg_past_m: 0.3,
         }
     }
 }
@@ -151,6 +161,11 @@ pub struct AvoidancePolicy {
     stopped_turn: Option<Manoeuvre>,
     /// The side of the obstacle the current forward leg last saw beside it.
     leg_side: Option<ObstacleSide>,
+    /// Whether the memory held something beside the current forward leg's track, not yet
+    /// behind it (see `ManoeuvreParams::leg_past_m`).
+    leg_has_beside: bool,
+    /// Forward legs that ended early, past what they turned away from.
+    pub legs_past: u64,
     /// CENTER holds since the last turn or CLEAR view: a second CENTER in a row turns
     /// away instead of holding again (an obstacle between the vehicle and the tag stays
     /// there however long the vehicle holds).
@@ -193,6 +208,8 @@ impl AvoidancePolicy {
             legs_stopped: 0,
             stopped_turn: None,
             leg_side: None,
+            leg_has_beside: false,
+            legs_past: 0,
             centre_holds: 0,
             centre_escapes: 0,
             motion: MotionWatch::new(MotionParams { enabled: false, ..MotionParams::default() }),
@@ -404,6 +421,7 @@ impl AvoidancePolicy {
         self.lock = LockState::Locked { manoeuvre, since_s: now_s };
         self.ahead_in_leg = 0;
         self.leg_side = None;
+        self.leg_has_beside = false;
         Some(manoeuvre)
     }
 
@@ -443,6 +461,13 @@ impl AvoidancePolicy {
             self.ahead_in_leg = 0;
             return self.command(now_s);
         }
+        if turning && elapsed >= self.manoeuvre.turn_s && self.leg_is_past() {
+            self.legs_past += 1;
+            self.memory_note = Some("memory: the forward leg is past what it turned from: it ends here".into());
+            self.lock = LockState::Unlocked;
+            self.filter.reset();
+            return AvoidanceCommand::Completed { manoeuvre };
+        }
         // A back-off flies blind, the way the vehicle came: it ends early at what the
         // memory holds behind (the gate just flown through).
         let behind = manoeuvre == Manoeuvre::BackOff
@@ -474,12 +499,28 @@ impl AvoidancePolicy {
         }
     }
 
+    /// Whether the forward leg in progress is past what the memory held beside its track:
+    /// something was there (not yet `leg_past_m` behind the beam), nothing is now, and
+    /// something is behind (it was flown past, not forgotten).
+    fn leg_is_past(&mut self) -> bool {
+        let past_m = self.manoeuvre.leg_past_m;
+        if past_m <= 0.0 {
+            return false;
+        }
+        let band: Vec<f64> =
+            self.memory.body_points().iter().filter(|(_, y)| y.abs() < LEG_BAND_M).map(|&(x, _)| x).collect();
+        let beside = band.iter().any(|&x| x > -past_m);
+        let was = std::mem::replace(&mut self.leg_has_beside, beside);
+        was && !beside && !band.is_empty()
+    }
+
     /// Drops any manoeuvre and history (used when the mission leaves a state that avoids).
     pub fn reset(&mut self) {
         self.lock = LockState::Unlocked;
         self.filter.reset();
         self.ahead_in_leg = 0;
         self.leg_side = None;
+        self.leg_has_beside = false;
         self.centre_holds = 0;
         self.motion.reset();
         self.yield_clear = 0;

@@ -444,9 +444,7 @@ fn a_sidestep_does_not_slide_into_something_remembered_beside() {
     let mp = ManoeuvreParams::default();
     let mut p = remembering();
     let origin = LocalPose::default();
-    p.track_pose(0.0, origin);
-    p.on_report(0.0, &report(0.0, ObstacleSide::Left));
-    p.on_report(0.1, &report(0.1, ObstacleSide::Left));
+    turn_right_at_origin(&mut p);
     let in_leg = 0.1 + mp.turn_s + 0.1;
     // The leg sees the obstacle on its left: it would slide right...
     p.on_report(in_leg, &report(in_leg, ObstacleSide::Left));
@@ -461,4 +459,74 @@ fn a_sidestep_does_not_slide_into_something_remembered_beside() {
     p.remember(&ObstacleReport { scan: scan_at(8, 0.3), ..report(in_leg + 0.02, ObstacleSide::Clear) });
     p.track_pose(in_leg + 0.03, origin);
     assert_eq!(slide(&mut p, in_leg + 0.03), 0.0);
+}
+
+#[test]
+fn a_forward_leg_ends_once_what_it_turned_from_is_behind_it() {
+    let leg_s = 0.1 + ManoeuvreParams::default().turn_s;
+    let origin = LocalPose::default();
+    // Turned right from something on the left; the turn leaves it 0.9 m ahead, on the
+    // left of the leg's track. `north_m` is how far the leg has flown.
+    let fly = |p: &mut AvoidancePolicy, t: f64, north_m: f64| {
+        p.track_pose(t, LocalPose { north_m, ..origin });
+        p.command(t)
+    };
+    let start = |params: ManoeuvreParams| {
+        let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, params)
+            .with_memory(MemoryParams::default());
+        turn_right_at_origin(&mut p);
+        p.track_pose(leg_s, origin);
+        p.remember(&ObstacleReport { scan: scan_at(2, 0.9), ..report(leg_s, ObstacleSide::Clear) });
+        let (x, y) = p.memory().body_points()[0];
+        assert!(x > 0.8 && (-1.0..-0.2).contains(&y), "ahead on the left: ({x:.2}, {y:.2})");
+        p
+    };
+    let mut p = start(ManoeuvreParams::default());
+    // Beside it, and just past its beam: the leg flies on.
+    for (k, north) in [0.1, 0.5, 0.9, 1.1].into_iter().enumerate() {
+        let t = leg_s + 0.3 * (k + 1) as f64;
+        assert!(matches!(fly(&mut p, t, north), AvoidanceCommand::Manoeuvre { .. }), "{north} m along");
+    }
+    // 0.3 m behind its beam, 1.2 s into a 4 s leg: the leg is over.
+    let done = fly(&mut p, leg_s + 1.5, 1.3);
+    assert_eq!(done, AvoidanceCommand::Completed { manoeuvre: Manoeuvre::TurnRightThenForward });
+    assert_eq!(p.legs_past, 1);
+    assert!(p.take_memory_note().is_some_and(|n| n.contains("past what it turned from")));
+    // Off, the same leg runs its time.
+    let mut off = start(ManoeuvreParams { leg_past_m: 0.0, ..ManoeuvreParams::default() });
+    for (k, north) in [0.1, 0.5, 0.9, 1.1, 1.3].into_iter().enumerate() {
+        assert!(matches!(fly(&mut off, leg_s + 0.3 * (k + 1) as f64, north), AvoidanceCommand::Manoeuvre { .. }));
+    }
+}
+
+#[test]
+fn a_forward_leg_with_nothing_remembered_beside_it_runs_its_time() {
+    let mp = ManoeuvreParams::default();
+    let mut p = remembering();
+    let origin = LocalPose::default();
+    turn_right_at_origin(&mut p);
+    // Something 1.2 m to the left (seen looking left), outside the leg's band, falls
+    // behind: not what the leg flies past.
+    let leg_s = 0.1 + mp.turn_s;
+    p.track_pose(leg_s - 0.05, LocalPose { yaw_rad: -std::f64::consts::FRAC_PI_2, ..origin });
+    p.remember(&ObstacleReport { scan: scan_at(8, 1.2), ..report(leg_s - 0.05, ObstacleSide::Clear) });
+    p.track_pose(leg_s, origin);
+    let (x, y) = p.memory().body_points()[0];
+    assert!(x.abs() < 0.2 && y < -1.0, "beside on the left, outside the band: ({x:.2}, {y:.2})");
+    let end = leg_s + mp.forward_s;
+    let mut t = leg_s;
+    while t < end - 0.15 {
+        t += 0.1;
+        let north = mp.forward_m_s * (t - 0.1 - mp.turn_s);
+        p.track_pose(t, LocalPose { north_m: north, ..origin });
+        assert!(matches!(p.command(t), AvoidanceCommand::Manoeuvre { .. }), "at {t:.1} s");
+    }
+    assert_eq!(p.legs_past, 0);
+}
+
+/// Two LEFT reports at the origin at 0 and 0.1 s: the policy turns right.
+fn turn_right_at_origin(p: &mut AvoidancePolicy) {
+    p.track_pose(0.0, LocalPose::default());
+    p.on_report(0.0, &report(0.0, ObstacleSide::Left));
+    assert_eq!(p.on_report(0.1, &report(0.1, ObstacleSide::Left)), Some(Manoeuvre::TurnRightThenForward));
 }

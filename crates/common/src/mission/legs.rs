@@ -1,7 +1,7 @@
-//! The legs of the switching law: take off, search, track (with avoidance first), avoid,
+//! The legs of the switching law: take off, track (with avoidance first), avoid,
 //! pass a gate.
 
-use crate::avoidance::{AvoidanceCommand, Manoeuvre, ObstacleReport, ObstacleSide};
+use crate::avoidance::{AvoidanceCommand, Manoeuvre};
 use crate::frames::BodyVelocitySetpoint;
 
 use super::*;
@@ -9,248 +9,6 @@ use super::*;
 impl Mission {
     pub(super) fn climb(&self) -> BodyVelocitySetpoint {
         BodyVelocitySetpoint { down_m_s: -self.params.vertical_speed_m_s, ..BodyVelocitySetpoint::HOLD }
-    }
-
-    pub(super) fn start_search(&mut self, now_s: f64, gate: usize) {
-        let hint = self.params.gates[gate].search;
-        self.start_search_with(now_s, gate, hint);
-    }
-
-    pub(super) fn start_search_with(&mut self, now_s: f64, gate: usize, hint: SearchHint) {
-        let phase = if hint == SearchHint::Unknown { SearchPhase::FullTurn } else { SearchPhase::Hinted(hint) };
-        self.converge.reset();
-        self.transition(now_s, MissionState::Search { gate, phase, since_s: now_s, progress: 0.0 });
-    }
-
-    pub(super) fn visible<'a>(&self, gate: usize, input: &StepInput<'a>) -> Option<&'a TagObservation> {
-        let id = self.params.gates[gate].tag_id;
-        input.tags.iter().find(|t| t.id == id)
-    }
-
-    /// How far right of its goal position the tag's centroid is, normalized units.
-    fn off_centre(&self, gate: usize, tag: &TagObservation) -> Option<f64> {
-        let desired = self.params.gates[gate].desired();
-        crate::ibvs::features(&tag.corners, &desired).ok().map(|f| f.xg - desired.xg_star)
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn search(
-        &mut self,
-        now_s: f64,
-        dt: f64,
-        input: &StepInput,
-        gate: usize,
-        phase: SearchPhase,
-        since_s: f64,
-        progress: f64,
-    ) -> BodyVelocitySetpoint {
-        if let Some(tag) = self.visible(gate, input) {
-            return self.search_found(now_s, dt, input, gate, tag, (phase, since_s, progress));
-        }
-        if now_s - since_s > self.params.search_timeout_s {
-            let reason = format!(
-                "tag {} not found within {:.0} s",
-                self.params.gates[gate].tag_id, self.params.search_timeout_s
-            );
-            self.lost_tag(now_s, &reason);
-            return BodyVelocitySetpoint::HOLD;
-        }
-        let (sp, step, limit) = match phase {
-            SearchPhase::Relocate { sidesteps } => {
-                return self.relocate(now_s, dt, input, gate, since_s, progress, sidesteps);
-            }
-            SearchPhase::Sidestep { away, sidesteps } => {
-                return self.sidestep(now_s, dt, gate, since_s, progress, (away, sidesteps));
-            }
-            SearchPhase::Hinted(hint) => self.hinted_turn(gate, hint, dt),
-            SearchPhase::FullTurn | SearchPhase::SecondTurn => self.hinted_turn(gate, SearchHint::Unknown, dt),
-        };
-        let progress = progress + step;
-        if progress < limit {
-            self.state = MissionState::Search { gate, phase, since_s, progress };
-            return sp;
-        }
-        match self.next_search_phase(now_s, gate, phase, since_s) {
-            Some(next) => {
-                self.transition(now_s, MissionState::Search { gate, phase: next, since_s, progress: 0.0 });
-                sp
-            }
-            None => BodyVelocitySetpoint::HOLD,
-        }
-    }
-
-    /// The searched-for tag is in view. Off-centre: keep turning toward it (the turn still
-    /// counts toward the search); centred, or past the search's time limit: track it.
-    fn search_found(
-        &mut self,
-        now_s: f64,
-        dt: f64,
-        input: &StepInput,
-        gate: usize,
-        tag: &TagObservation,
-        (phase, since_s, progress): (SearchPhase, f64, f64),
-    ) -> BodyVelocitySetpoint {
-        let centring = self.params.search_centre_xg > 0.0 && now_s - since_s <= self.params.search_timeout_s;
-        match self.off_centre(gate, tag) {
-            Some(dx) if centring && dx.abs() > self.params.search_centre_xg => {
-                let rate = self.params.search_yaw_rate_rad_s;
-                let sp = yaw((CENTRE_GAIN_RAD_S * dx).clamp(-rate, rate));
-                self.last_xg = Some(dx);
-                let progress = progress + sp.yaw_rate_rad_s.abs() * dt;
-                self.state = MissionState::Search { gate, phase, since_s, progress };
-                sp
-            }
-            _ => {
-                self.transition(now_s, MissionState::Track { gate, last_seen_s: now_s });
-                self.track(now_s, input, gate, now_s)
-            }
-        }
-    }
-
-    /// A turning (or climbing) phase of the search: its setpoint, how far it gets in `dt`,
-    /// and how far the phase goes. `Unknown` is the full turn, the way the hint pointed.
-    fn hinted_turn(&self, gate: usize, hint: SearchHint, dt: f64) -> (BodyVelocitySetpoint, f64, f64) {
-        let p = &self.params;
-        match hint {
-            SearchHint::Left => (yaw(-p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad),
-            SearchHint::Right => (yaw(p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, p.hint_turn_rad),
-            SearchHint::Up => (vertical(-p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m),
-            SearchHint::Down => (vertical(p.vertical_speed_m_s), p.vertical_speed_m_s * dt, p.hint_vertical_m),
-            SearchHint::Unknown => {
-                // Keep turning the way the hint pointed, so the full turn continues it.
-                let dir = if p.gates[gate].search == SearchHint::Left { -1.0 } else { 1.0 };
-                (yaw(dir * p.search_yaw_rate_rad_s), p.search_yaw_rate_rad_s * dt, std::f64::consts::TAU)
-            }
-        }
-    }
-
-    /// What follows a turning phase that ended without the tag: the full turn, a relocation
-    /// for another view, or the lost-tag failsafe (`None`: the mission left the search).
-    fn next_search_phase(&mut self, now_s: f64, gate: usize, phase: SearchPhase, since_s: f64) -> Option<SearchPhase> {
-        let tag = self.params.gates[gate].tag_id;
-        match phase {
-            SearchPhase::Hinted(_) => Some(SearchPhase::FullTurn),
-            SearchPhase::FullTurn if self.params.search_relocate_m > 0.0 => {
-                let m = self.params.search_relocate_m;
-                self.event(now_s, format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"));
-                self.start_relocation(now_s, gate, since_s, 0);
-                None
-            }
-            // (The relocation's own phases return before this.)
-            SearchPhase::FullTurn
-            | SearchPhase::SecondTurn
-            | SearchPhase::Relocate { .. }
-            | SearchPhase::Sidestep { .. } => {
-                let turns = if phase == SearchPhase::SecondTurn { "two full turns" } else { "a full turn" };
-                self.lost_tag(now_s, &format!("tag {tag} not found after {turns}"));
-                None
-            }
-        }
-    }
-
-    /// Turning away from an obstacle the relocation leg met; then the leg starts again.
-    fn sidestep(
-        &mut self,
-        now_s: f64,
-        dt: f64,
-        gate: usize,
-        since_s: f64,
-        progress: f64,
-        (away, sidesteps): (SearchHint, u8),
-    ) -> BodyVelocitySetpoint {
-        let rate = self.params.search_yaw_rate_rad_s;
-        let progress = progress + rate * dt;
-        if progress >= self.params.search_sidestep_rad {
-            self.start_relocation(now_s, gate, since_s, sidesteps);
-        } else {
-            let phase = SearchPhase::Sidestep { away, sidesteps };
-            self.state = MissionState::Search { gate, phase, since_s, progress };
-        }
-        yaw(if away == SearchHint::Left { -rate } else { rate })
-    }
-
-    fn start_relocation(&mut self, now_s: f64, gate: usize, since_s: f64, sidesteps: u8) {
-        self.relocation = RelocationLeg { since_s: now_s, clear_ahead: false };
-        let phase = SearchPhase::Relocate { sidesteps };
-        self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
-    }
-
-    /// The relocation leg: `search_relocate_m` forward, then the second full turn. With
-    /// avoidance on, it flies only on a depth map captured since the leg began that decided
-    /// nothing ahead (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it
-    /// stands); an obstacle ahead turns it `search_sidestep_rad` away, at most
-    /// `MAX_SIDESTEPS` times, and the leg starts again from there. Without avoidance it
-    /// flies blind, as the rest of that variant does.
-    #[allow(clippy::too_many_arguments)]
-    fn relocate(
-        &mut self,
-        now_s: f64,
-        dt: f64,
-        input: &StepInput,
-        gate: usize,
-        since_s: f64,
-        progress: f64,
-        sidesteps: u8,
-    ) -> BodyVelocitySetpoint {
-        let leg = self.relocation;
-        let fresh = input.obstacle.filter(|r| self.avoidance_enabled && r.frame_time_s >= leg.since_s);
-        let mut end = None;
-        // What the memory holds on the leg counts as an obstacle ahead (a post beside the
-        // vehicle that the turn brought in front of it, too near for the map to show).
-        let remaining = (self.params.search_relocate_m - progress).max(0.0);
-        let memory = self.avoidance.memory();
-        if self.avoidance_enabled
-            && leg.clear_ahead
-            && let Some((d, across)) = memory.blocking(0.0, remaining + memory.params().half_width_m)
-        {
-            self.event(now_s, format!("memory: something {d:.1} m ahead on the relocation leg"));
-            self.relocation.clear_ahead = false;
-            if sidesteps < MAX_SIDESTEPS {
-                let away = if across > 0.0 { SearchHint::Left } else { SearchHint::Right };
-                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
-                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
-                return BodyVelocitySetpoint::HOLD;
-            }
-            end = Some("something remembered on the relocation leg again: turning here".to_string());
-        }
-        if let Some(report) = fresh.filter(|_| end.is_none()) {
-            if report.side == ObstacleSide::Clear {
-                self.relocation.clear_ahead = true;
-            } else if sidesteps < MAX_SIDESTEPS {
-                let away = away_from(report, self.params.gates[gate].search);
-                let deg = self.params.search_sidestep_rad.to_degrees();
-                self.event(
-                    now_s,
-                    format!("obstacle {} on the relocation leg: turning {deg:.0}° {away:?}", report.side),
-                );
-                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
-                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
-                return BodyVelocitySetpoint::HOLD;
-            } else {
-                end = Some(format!("obstacle {} on the relocation leg again: turning here", report.side));
-            }
-        }
-        let waiting = self.avoidance_enabled && !self.relocation.clear_ahead;
-        if waiting && now_s - leg.since_s > RELOCATION_DEPTH_WAIT_S {
-            end = Some("no depth map for the relocation leg: turning here".into());
-        }
-        let progress = if waiting { progress } else { progress + self.params.relocate_speed_m_s * dt };
-        if end.is_some() || progress >= self.params.search_relocate_m {
-            if let Some(why) = end {
-                self.event(now_s, why);
-            }
-            self.transition(
-                now_s,
-                MissionState::Search { gate, phase: SearchPhase::SecondTurn, since_s, progress: 0.0 },
-            );
-            return BodyVelocitySetpoint::HOLD;
-        }
-        self.state = MissionState::Search { gate, phase: SearchPhase::Relocate { sidesteps }, since_s, progress };
-        if waiting {
-            BodyVelocitySetpoint::HOLD
-        } else {
-            BodyVelocitySetpoint { forward_m_s: self.params.relocate_speed_m_s, ..BodyVelocitySetpoint::HOLD }
-        }
     }
 
     pub(super) fn track(
@@ -276,6 +34,7 @@ impl Mission {
             return BodyVelocitySetpoint::HOLD;
         };
         self.last_xg = Some(servo.features.xg);
+        self.note_tag_fix(gate, &servo.features);
         self.state = MissionState::Track { gate, last_seen_s: now_s };
         self.pending.ibvs = Some(servo);
 
@@ -613,38 +372,10 @@ const PASS_ALTITUDE_TOLERANCE_M: f64 = 0.03;
 /// The slowest the climb gets near its end, m/s (so that it ends).
 const PASS_MIN_CLIMB_M_S: f64 = 0.1;
 
-/// Yaw rate per normalized unit of centroid offset while a search centres a found tag,
-/// rad/s (an offset of 0.5, near the image edge, turns at the search rate or more).
-const CENTRE_GAIN_RAD_S: f64 = 1.5;
-
-/// Turns the relocation leg makes away from obstacles before it gives up on going further.
-const MAX_SIDESTEPS: u8 = 2;
-/// How long the relocation leg waits for a depth map captured since it began, s (the
-/// paper's MiDaS delivers one in about 0.5 s at 4 Hz with 0.25 s latency).
-const RELOCATION_DEPTH_WAIT_S: f64 = 1.0;
-
-/// Which way to turn from an obstacle the depth network decided on: away from its side;
-/// for one ahead, away from its mask's centroid (or against the plan's hint without one).
-fn away_from(report: &ObstacleReport, hint: SearchHint) -> SearchHint {
-    match report.side {
-        ObstacleSide::Left => SearchHint::Right,
-        ObstacleSide::Right => SearchHint::Left,
-        ObstacleSide::Center | ObstacleSide::Clear => {
-            let a = &report.analysis;
-            match a.centroid_px {
-                Some((x, _)) if x < a.width as f64 / 2.0 => SearchHint::Right,
-                Some(_) => SearchHint::Left,
-                None if hint == SearchHint::Left => SearchHint::Right,
-                None => SearchHint::Left,
-            }
-        }
-    }
-}
-
-fn yaw(rate: f64) -> BodyVelocitySetpoint {
+pub(super) fn yaw(rate: f64) -> BodyVelocitySetpoint {
     BodyVelocitySetpoint { yaw_rate_rad_s: rate, ..BodyVelocitySetpoint::HOLD }
 }
 
-fn vertical(down_m_s: f64) -> BodyVelocitySetpoint {
+pub(super) fn vertical(down_m_s: f64) -> BodyVelocitySetpoint {
     BodyVelocitySetpoint { down_m_s, ..BodyVelocitySetpoint::HOLD }
 }

@@ -263,10 +263,16 @@ pub enum SearchPhase {
     Hinted(SearchHint),
     /// A full turn in place (continuing the hinted turn, so it ends facing the hint).
     FullTurn,
-    /// Flying `search_relocate_m` forward, toward the hinted side, for another view (an
-    /// obstacle can hide the tag from where the first turn stood). With avoidance on, the
-    /// leg flies only on depth maps captured since it began that decided nothing; an
-    /// obstacle ahead turns it aside (`Sidestep`). `sidesteps`: the turns made so far.
+    /// After a full turn without the tag, when the tag was seen nearly square on earlier in
+    /// this approach: turning toward the point in front of it (`Mission::note_tag_fix`);
+    /// the relocation leg then flies there.
+    TurnToFix,
+    /// Flying for another view (an obstacle can hide the tag from where the first turn
+    /// stood, or a manoeuvre carried the vehicle beside the gate, where its tag is seen
+    /// edge on): back to where the tag was seen square on, up to 3 m, after `TurnToFix`; with
+    /// no such view, `search_relocate_m` forward, toward the hinted side. With avoidance
+    /// on, the leg flies only on depth maps captured since it began that decided nothing;
+    /// an obstacle ahead turns it aside (`Sidestep`). `sidesteps`: the turns made so far.
     Relocate { sidesteps: u8 },
     /// The relocation leg met an obstacle: turning `search_sidestep_rad` away from it
     /// (`away` is `Left` or `Right`), then the leg starts again from there.

@@ -130,3 +130,64 @@ fn without_a_depth_map_the_relocation_leg_turns_where_it_stands_and_without_avoi
     assert!(outs.iter().skip(1).all(|o| o.setpoint.is_some_and(|s| s.forward_m_s > 0.0)), "IBVS alone: no depth");
     assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
 }
+
+#[test]
+fn a_failed_search_flies_back_to_where_the_tag_was_seen_square_on() {
+    use crate::avoidance::LocalPose;
+    let (mut m, _) = run(mission_with(params(), true), &to_search());
+    let mut t = 2.0;
+    let fly = |m: &mut Mission, t: f64, east_m: f64, view: View, side: Option<ObstacleSide>| {
+        let pose = Some(LocalPose { north_m: 0.0, east_m, yaw_rad: 0.0 });
+        let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose };
+        let tags = view.tags();
+        let report = side.map(|side| report_at(t, side, None));
+        m.step(t, &StepInput { vehicle, tags: &tags, obstacle: report.as_ref() })
+    };
+    // Tag 0 seen square on, 3 m ahead and 0.3 m left: its fix is z* = 1 m out on its axis,
+    // 2 m ahead, 0.3 m left.
+    t += 0.1;
+    fly(&mut m, t, 0.0, View::FarLeft(0), None);
+    assert_eq!(m.state().name(), "track");
+    // Carried 1.5 m right (a manoeuvre, a drift), the tag gone: the search starts.
+    let mut said = vec![];
+    while !matches!(m.state(), MissionState::Search { phase: SearchPhase::TurnToFix, .. }) {
+        t += 0.1;
+        said.extend(fly(&mut m, t, 1.5, View::Nothing, None).events.into_iter().map(|e| e.message));
+        assert!(t < 30.0, "the full turn ends: {:?}", m.state());
+    }
+    let back = said.iter().find(|s| s.contains("square on")).expect("said where it flies");
+    assert!(back.contains("flying 2.7 m at -42°"), "{back}");
+    // It turns left toward the fix, 2 m ahead and 1.8 m left (42° at 0.4 rad/s: 1.8 s), then
+    // flies the 2.7 m to it (5.4 s at 0.5 m/s, on clear maps), not the 0.8 m of a blind
+    // relocation.
+    let (mut turned, mut flown) = (0.0, 0.0);
+    while !matches!(m.state(), MissionState::Search { phase: SearchPhase::SecondTurn, .. }) {
+        t += 0.1;
+        let sp = fly(&mut m, t, 1.5, View::Nothing, Some(ObstacleSide::Clear)).setpoint.expect("flying");
+        turned += sp.yaw_rate_rad_s * 0.1;
+        flown += sp.forward_m_s * 0.1;
+        assert!(t < 50.0, "the leg ends: {:?}", m.state());
+    }
+    assert!((turned + 42f64.to_radians()).abs() < 0.05, "turned {turned} rad");
+    assert!((flown - 2.69).abs() < 0.1, "flew {flown} m");
+}
+
+#[test]
+fn a_view_of_the_tag_far_from_square_on_gives_no_fix() {
+    use crate::avoidance::LocalPose;
+    let mut m = mission_with(params(), true);
+    let pose = Some(LocalPose::default());
+    m.pose = pose;
+    let goal = crate::ibvs::DesiredFeatures::facing(0.16, 1.0);
+    let square = crate::ibvs::features(&goal.corners(), &goal).expect("features");
+    m.note_tag_fix(0, &square);
+    assert!(m.tag_fix.is_some(), "square on: a fix");
+    m.tag_fix = None;
+    let mut turned = square;
+    turned.q[3] = 0.5;
+    m.note_tag_fix(0, &turned);
+    assert_eq!(m.tag_fix, None, "30° off square: none");
+    m.pose = None;
+    m.note_tag_fix(0, &square);
+    assert_eq!(m.tag_fix, None, "no pose from the link: none");
+}
