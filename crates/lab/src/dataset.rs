@@ -61,12 +61,16 @@ pub struct Pose {
     pub rates: Vector3<f64>,
 }
 
-/// Draws one pose of the flight through `arena`: a point on a leg (from the takeoff or a
-/// gate's exit to the next gate's approach point), off the line by up to half a metre, at
-/// 0.6-1.6 m, looking toward the gate with the heading error servoing has, or anywhere
-/// (a search turn) one time in five; or, one time in three where the arena has
-/// cylinders, 0.5-3 m from one and turned toward it within 25° (what avoidance decides
-/// on). `None` when the point lies inside a cylinder, a gate, or outside the room.
+/// Draws one pose of the flight through `arena`. One time in three where the arena has
+/// cylinders, 0.4-3 m from one and turned toward it within 25° (what avoidance decides
+/// on), seen from the course's side of it (from the leg it stands on) one time in two.
+/// Otherwise a point on a leg (from the takeoff or a gate's exit to the next gate's
+/// approach point), off the line by up to half a metre, at 0.6-1.6 m, looking toward the
+/// gate with the heading error servoing has, or anywhere (a search turn) one time in five;
+/// one leg point in three is within [`NEAR_M`] of the gate, where servoing ends and the pass
+/// begins. The last metres before a gate or a cylinder are where the floor calibration
+/// needs the network most: the floor fills the lower image and the obstacle the rest.
+/// `None` when the point lies inside a cylinder, a gate, or outside the room.
 pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     let gates = &arena.gates;
     if gates.is_empty() {
@@ -74,7 +78,13 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     }
     if !arena.obstacles.is_empty() && rng.next_u64().is_multiple_of(3) {
         let c = &arena.obstacles[(rng.next_u64() % arena.obstacles.len() as u64) as usize];
-        let (bearing, gap) = (rng.uniform(-std::f64::consts::PI, std::f64::consts::PI), rng.uniform(0.5, 3.0));
+        let mut bearing = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
+        if rng.next_u64().is_multiple_of(2) {
+            // From where the course comes: the takeoff or the gate before the nearest one.
+            let from = course_origin_before(arena, c.position_m);
+            bearing = (from[1] - c.position_m[1]).atan2(from[0] - c.position_m[0]) + rng.uniform(-0.6, 0.6);
+        }
+        let gap = rng.uniform(0.4, 3.0);
         let r = c.radius_m + gap;
         let p = Vector3::new(
             c.position_m[0] + r * bearing.cos(),
@@ -96,8 +106,13 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
     let tag = Vector3::new(gate.position_m[0], gate.position_m[1], 0.0);
     // The flight servoes to about z* = 1 m in front of the tag.
     let end = tag - heading(gate) * 0.9;
-    let along = rng.uniform(0.0, 1.0);
     let line = end - start;
+    let along = if rng.next_u64().is_multiple_of(3) && line.norm() > 1e-6 {
+        // Within NEAR_M of the approach point's gate: 0.9-NEAR_M m short of the tag.
+        (1.0 - rng.uniform(0.0, NEAR_M - 0.9) / line.norm()).max(0.0)
+    } else {
+        rng.uniform(0.0, 1.0)
+    };
     let across = Vector3::new(-line.y, line.x, 0.0).try_normalize(1e-9).unwrap_or_else(Vector3::y);
     let mut p = start + line * along + across * rng.uniform(-0.5, 0.5);
     p.z = -rng.uniform(0.6, 1.6);
@@ -108,6 +123,27 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
         to_tag.y.atan2(to_tag.x) + rng.uniform(-0.35, 0.35)
     };
     placed(arena, p, yaw, rng)
+}
+
+/// How near a gate the leg's near views are, metres from its tag.
+pub const NEAR_M: f64 = 2.5;
+
+/// Where the course comes from toward the point `p`: the start (the takeoff, or the gate
+/// before) of the leg that passes nearest `p`.
+fn course_origin_before(arena: &Arena, p: [f64; 2]) -> [f64; 2] {
+    let mut best = (f64::INFINITY, arena.takeoff.position_m);
+    let mut start = arena.takeoff.position_m;
+    for gate in &arena.gates {
+        let end = gate.position_m;
+        let (dx, dy) = (end[0] - start[0], end[1] - start[1]);
+        let t = (((p[0] - start[0]) * dx + (p[1] - start[1]) * dy) / (dx * dx + dy * dy).max(1e-9)).clamp(0.0, 1.0);
+        let d = (p[0] - start[0] - t * dx).hypot(p[1] - start[1] - t * dy);
+        if d < best.0 {
+            best = (d, start);
+        }
+        start = end;
+    }
+    best.1
 }
 
 /// `(x, y)` lies inside the room by 0.3 m, more than 0.3 m from every cylinder's surface
@@ -288,6 +324,43 @@ mod tests {
                 assert!(d > c.radius_m + 0.3, "{p:?} inside cylinder {c:?}");
             }
         }
+    }
+
+    /// The last metres before a gate, where servoing ends and the floor calibration
+    /// leans on the network most, are a third of a long leg's views, not their share of
+    /// its length: within NEAR_M of the tag and looking at it within 30°.
+    #[test]
+    fn a_long_legs_last_metres_are_a_third_of_its_views() {
+        let mut arena = Arena::paper_default();
+        arena.obstacles.clear();
+        arena.room.x_m = [-1.0, 15.0];
+        arena.gates.truncate(1);
+        arena.gates[0].position_m = [13.0, 0.0];
+        let mut rng = SplitMix64::new(5);
+        let poses: Vec<Pose> = (0..2000).filter_map(|_| draw_pose(&arena, &mut rng)).collect();
+        let tag = arena.gates[0].position_m;
+        let near = poses
+            .iter()
+            .filter(|p| {
+                let (dx, dy) = (tag[0] - p.position.x, tag[1] - p.position.y);
+                let off = (dy.atan2(dx) - p.rpy[2] + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                dx.hypot(dy) < NEAR_M && off.abs() < 0.52
+            })
+            .count();
+        let share = near as f64 / poses.len() as f64;
+        assert!((0.3..0.5).contains(&share), "{near} of {} views are near the gate", poses.len());
+    }
+
+    /// The course's side of a cylinder is the start of the leg it stands beside: both of
+    /// the default arena's stand on the leg from the first gate to the second.
+    #[test]
+    fn a_cylinder_is_seen_from_the_start_of_its_leg() {
+        let arena = Arena::paper_default();
+        for c in &arena.obstacles {
+            assert_eq!(course_origin_before(&arena, c.position_m), arena.gates[0].position_m, "{c:?}");
+        }
+        assert_eq!(course_origin_before(&arena, [1.0, 0.2]), arena.takeoff.position_m);
     }
 
     /// A written `.npy` file has numpy's header: magic, version 1.0, a header padded to 64
