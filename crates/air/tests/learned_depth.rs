@@ -48,8 +48,8 @@ fn ibvs_alone_on_the_network_hits_the_first_cylinder() {
     assert_eq!(s["outcome"], "collision", "{s}");
 }
 
-/// `air eval run --depth-model` flies the arenas on the network: each line names it and the
-/// arena's texture family, and the run folders are apart from the oracle's.
+/// `air eval run --depth-model` flies the arenas on the network: each line names it (file
+/// and SHA-256) and the arena's texture family, and the run folders are apart from the oracle's.
 #[test]
 fn an_evaluation_batch_on_the_network_says_so_in_each_line() {
     let tmp = TempDir::new("eval-net");
@@ -60,10 +60,14 @@ fn an_evaluation_batch_on_the_network_says_so_in_each_line() {
     let (code, _, err) = run(AIR, &["eval", "run", &cases, "--out", &results, "--depth-model", MODEL]);
     assert_eq!(code, 0, "{err}");
     let text = std::fs::read_to_string(&results).unwrap();
+    let sums = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/depth/SHA256SUMS")).unwrap();
+    let sha256sums = sums.lines().find(|l| l.ends_with(" tiny-depth.onnx")).and_then(|l| l.split_whitespace().next());
+    let sha256sums = sha256sums.expect("SHA256SUMS names tiny-depth.onnx");
     let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(lines.len(), 2, "{text}");
     for l in &lines {
         assert_eq!(l["depth"], "tiny-depth.onnx", "{l}");
+        assert_eq!(l["depth_sha256"], sha256sums, "the model's hash, as SHA256SUMS has it: {l}");
         assert!(["lab", "wood", "brick", "camo"].contains(&l["texture"].as_str().unwrap()), "{l}");
         assert!(l["run_dir"].as_str().unwrap().ends_with("-avoidance-net"), "{l}");
         assert!(l["depth_inference_ms_p50"].as_f64().is_some(), "{l}");

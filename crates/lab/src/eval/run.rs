@@ -133,6 +133,10 @@ pub struct ResultLine {
     /// network's file name; empty in lines written before networks flew.
     #[serde(default)]
     pub depth: String,
+    /// The network file's SHA-256 (hex, as `sha256sum` prints it), so that two models of
+    /// the same name are told apart; absent for the oracle and in older lines.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub depth_sha256: String,
     /// The arena's texture family.
     #[serde(default)]
     pub texture: String,
@@ -271,6 +275,15 @@ pub struct FlyOptions<'a> {
     pub depth_model: Option<&'a vision::depth::DepthConfig>,
     /// The mask's raw threshold for it (`air depth-threshold`); `None`: the mission's.
     pub tau: Option<f32>,
+    /// The network file's SHA-256 ([`model_sha256`]; empty for the oracle).
+    pub depth_sha256: &'a str,
+}
+
+/// A model file's SHA-256 in hex, as `sha256sum` prints it.
+pub fn model_sha256(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read the depth model {}", path.display()))?;
+    Ok(sha2::Sha256::digest(&bytes).iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// Flies one case; `out_dir` gets its run folder.
@@ -348,6 +361,7 @@ pub fn fly(case_dir: &Path, case: &Case, how: FlyOptions, out_dir: &Path) -> Res
         build: s.build,
         cases_dir: case_dir.parent().map(|p| p.display().to_string()).unwrap_or_default(),
         depth: depth_name(how.depth_model),
+        depth_sha256: how.depth_sha256.to_string(),
         texture,
         avoidance_manoeuvres: s.avoidance_manoeuvres.unwrap_or(0),
         false_manoeuvres: s.false_manoeuvres.unwrap_or(0),
@@ -418,11 +432,13 @@ pub fn variant_name(avoidance: bool, static_rule: bool) -> &'static str {
 }
 
 /// The (arena, variant, estimator, fault, depth) flights already in a results file, so a rerun
-/// resumes.
-fn done_in(out: &Path) -> Vec<(String, String, bool, String, String)> {
+/// resumes; a network is named by its file name and hash (a line without a hash is taken
+/// for the file of that name).
+fn done_in(out: &Path, sha256: &str) -> Vec<(String, String, bool, String, String)> {
     let text = std::fs::read_to_string(out).unwrap_or_default();
     text.lines()
         .filter_map(|l| serde_json::from_str::<ResultLine>(l).ok())
+        .filter(|r| r.depth_sha256.is_empty() || r.depth_sha256 == sha256)
         .map(|r| (r.arena, r.variant, r.estimator, r.fault, if r.depth.is_empty() { "oracle".into() } else { r.depth }))
         .collect()
 }
@@ -431,7 +447,11 @@ fn done_in(out: &Path) -> Vec<(String, String, bool, String, String)> {
 pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let all = cases(&b.dir)?;
     let variant = variant_name(b.avoidance, b.static_rule);
-    let done = done_in(&b.out);
+    let sha256 = match &b.depth_model {
+        Some(m) => model_sha256(&m.model)?,
+        None => String::new(),
+    };
+    let done = done_in(&b.out, &sha256);
     let key = |c: &Case, f: &Option<Fault>| {
         let fault = f.map(|f| f.to_string()).unwrap_or_default();
         (c.name.clone(), variant.to_string(), b.estimator, fault, depth_name(b.depth_model.as_ref()))
@@ -459,8 +479,8 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
     let threads = (cores / b.jobs.max(1)).max(1);
     std::thread::scope(|scope| {
         for j in 0..b.jobs.max(1) {
-            let (mine, sink, next, ok, finished, errors, progress) =
-                (&mine, &sink, &next, &ok, &finished, &errors, &progress);
+            let (mine, sink, next, ok, finished, errors, progress, sha256) =
+                (&mine, &sink, &next, &ok, &finished, &errors, &progress, &sha256);
             let spawned = std::thread::Builder::new().name(format!("eval-{j}")).spawn_scoped(scope, move || {
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
@@ -475,6 +495,7 @@ pub fn run_batch(b: &Batch) -> Result<(usize, usize)> {
                         fault: fault.as_ref(),
                         depth_model: b.depth_model.as_ref(),
                         tau: b.tau,
+                        depth_sha256: sha256,
                     };
                     match fly(dir, case, how, &b.runs_dir) {
                         Ok(line) => {
