@@ -40,6 +40,9 @@ fn the_default_mission_completes_on_the_network_with_avoidance() {
     let late: Vec<&str> = events.lines().filter(|l| l.contains("not calibrated") && time(l) >= takeoff).collect();
     assert!(late.len() <= 2, "maps refused in flight: {late:?}");
     assert!(s["avoidance_manoeuvres"].as_u64().unwrap() >= 1, "{s}");
+    // And no manoeuvre, or yield, to nothing: when the floor's fit followed the gate's
+    // panel instead of the floor, this flight made 49 of them and took 217 s.
+    assert!(s["false_manoeuvres"].as_u64().unwrap() <= 1, "{s}");
 }
 
 #[test]

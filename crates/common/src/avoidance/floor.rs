@@ -12,8 +12,10 @@
 //! plane's margin) applies as it does to an exact map.
 //!
 //! Obstacles standing on the floor, and walls met before the floor, are nearer than the
-//! floor they hide: their pixels lie above the fitted line and are dropped by the fit's
-//! trimming (the median absolute residual, three rounds), so they do not bend it.
+//! floor they hide: their pixels lie above the floor's line, never below it. The fit
+//! starts from the floor's lower envelope (a low quantile of each distance band), so that
+//! an obstacle hiding most of the floor does not bend it, and then trims what lies farther
+//! from the line than the floor's own spread (three rounds).
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -100,12 +102,19 @@ impl FloorView {
         if points.len() < enough {
             return Err(too_little(points.len()));
         }
-        let mut line = least_squares(&points).ok_or_else(|| too_little(points.len()))?;
+        let mut line =
+            lower_envelope(&points).or_else(|| least_squares(&points)).ok_or_else(|| too_little(points.len()))?;
         for _ in 0..3 {
-            let mut residuals: Vec<f64> = points.iter().map(|(x, y)| (y - (line.0 * x + line.1)).abs()).collect();
-            residuals.sort_by(f64::total_cmp);
-            let mad = residuals[residuals.len() / 2].max(1e-9);
-            points.retain(|(x, y)| (y - (line.0 * x + line.1)).abs() <= 2.5 * mad);
+            // The floor's own spread, from the points below the line: what stands on the
+            // floor lies above it, however much of the floor it hides.
+            let mut below: Vec<f64> =
+                points.iter().map(|(x, y)| y - (line.0 * x + line.1)).filter(|r| *r <= 0.0).map(f64::abs).collect();
+            if below.is_empty() {
+                break;
+            }
+            below.sort_by(f64::total_cmp);
+            let mad = below[below.len() / 2].max(1e-9);
+            points.retain(|(x, y)| (y - (line.0 * x + line.1)).abs() <= TRIM_MADS * mad);
             if points.len() < enough {
                 return Err(too_little(points.len()));
             }
@@ -178,6 +187,51 @@ impl FloorCalibrator {
     }
 }
 
+/// The floor's pixels are binned by the floor's inverse depth into this many bins...
+const ENVELOPE_BINS: usize = 16;
+/// ...and in each this quantile of the map's values stands for the floor.
+const ENVELOPE_QUANTILE: f64 = 0.2;
+/// The fit keeps the points within this many median absolute residuals of the line (the
+/// residuals of the points below it: the floor's own spread).
+const TRIM_MADS: f64 = 3.0;
+
+/// The line through the floor's lower envelope: the points binned by x (the floor's
+/// inverse depth, so by distance), each bin's [`ENVELOPE_QUANTILE`] of y, and the
+/// least-squares line through those, weighted by the bins' sizes. What stands on the floor
+/// (a cylinder, a gate's panel, a wall met before the floor) is nearer than the floor it
+/// hides, so it reads above the floor's line and never below; near a gate or a cylinder it
+/// can hide most of the floor's pixels in the lower image, and a fit through all the points
+/// (or one trimmed symmetrically about it) then follows the obstacle instead: a scale near
+/// zero or below it, which amplifies everything else. A low quantile of each distance band
+/// is the floor's as long as a fifth of the band is floor. `None` with fewer than three
+/// bins of at least four points.
+fn lower_envelope(points: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let (lo, hi) = points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| (a.min(*x), b.max(*x)));
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let mut bins: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ENVELOPE_BINS];
+    for &(x, y) in points {
+        let k = (((x - lo) / (hi - lo)) * ENVELOPE_BINS as f64) as usize;
+        bins[k.min(ENVELOPE_BINS - 1)].push((x, y));
+    }
+    let mut weighted = Vec::new();
+    for bin in bins.iter_mut().filter(|b| b.len() >= 4) {
+        let mx = bin.iter().map(|p| p.0).sum::<f64>() / bin.len() as f64;
+        let q = ((bin.len() - 1) as f64 * ENVELOPE_QUANTILE).round() as usize;
+        let y = *bin.iter().map(|p| p.1).collect::<Vec<f64>>().select_nth_unstable_by(q, f64::total_cmp).1;
+        weighted.push((mx, y, bin.len() as f64));
+    }
+    if weighted.len() < 3 {
+        return None;
+    }
+    let w: f64 = weighted.iter().map(|p| p.2).sum();
+    let (mx, my) = weighted.iter().fold((0.0, 0.0), |(a, b), (x, y, n)| (a + x * n / w, b + y * n / w));
+    let (sxx, sxy) =
+        weighted.iter().fold((0.0, 0.0), |(a, b), (x, y, n)| (a + n * (x - mx).powi(2), b + n * (x - mx) * (y - my)));
+    (sxx > 1e-12).then(|| (sxy / sxx, my - sxy / sxx * mx))
+}
+
 /// The least-squares line `y = a x + b` through the points, if they are not all at one x.
 fn least_squares(points: &[(f64, f64)]) -> Option<(f64, f64)> {
     let n = points.len() as f64;
@@ -247,6 +301,33 @@ mod tests {
         let k = (h - 2) * w + 5;
         let want = CALIBRATED_SCALE * floor[k];
         assert!((f64::from(calibrated[k]) - want).abs() < 0.03 * want, "{} vs {want}", calibrated[k]);
+    }
+
+    /// Close to a gate's panel or a cylinder, what stands on the floor hides most of the
+    /// floor's pixels in the lower image: the fit still follows the floor, not the obstacle.
+    #[test]
+    fn the_fit_follows_the_floor_when_an_obstacle_hides_most_of_it() {
+        let (w, h) = (128, 96);
+        let v = view(1.0, 0.0);
+        let floor = v.floor_inverse_depth(w, h);
+        let (scale, shift) = (300.0, 40.0);
+        let mut rng = crate::rng::SplitMix64::new(9);
+        let mut map: Vec<f32> = floor
+            .iter()
+            .map(|x| (scale * if *x > 0.0 { *x } else { 0.1 } + shift + 2.0 * rng.normal()) as f32)
+            .collect();
+        // A panel 0.7 m away across 70 % of the width, from the horizon down to the floor
+        // it stands on: it hides the floor beyond 0.7 m, not the floor before it.
+        for r in h / 2..h {
+            for c in 15 * w / 100..85 * w / 100 {
+                if floor[r * w + c] < 1.0 / 0.7 {
+                    map[r * w + c] = (scale / 0.7 + shift + 2.0 * rng.normal()) as f32;
+                }
+            }
+        }
+        let fit = v.fit(&map, w, h).expect("fits");
+        assert!((fit.scale - scale).abs() < 0.05 * scale, "{fit:?}");
+        assert!((fit.shift - shift).abs() < 10.0, "{fit:?}");
     }
 
     /// A camera with no floor in view (on the ground, or pitched far up) has no fit, and a
