@@ -8,7 +8,9 @@ into depth (clamped to 0.1-100 m), and compared with the true depth:
 - AbsRel = mean(|z_pred - z| / z);
 - delta < 1.25 = share of pixels with max(z_pred / z, z / z_pred) < 1.25;
 
-over all pixels and per distance band. Timing is bare ONNX Runtime (Python) on 1 and 2
+over all pixels and per distance band; and, where the set has the floor's pixels
+(`floor.npy`), the map calibrated on the floor as the flight calibrates it, on the pixels
+off the floor nearer than 3 m (what avoidance reads). Timing is bare ONNX Runtime (Python) on 1 and 2
 threads, median of 50 runs; `cargo bench -p lab --features opencv,onnx --bench perception -- tiny_depth` measures
 the same models through air's own path in the same run as bare ONNX Runtime from Rust.
 
@@ -44,13 +46,43 @@ def aligned_depth(pred, z):
     return 1.0 / inv
 
 
+def floor_calibrated_depth(pred, floor_inv, min_share=0.04):
+    """As the flight calibrates a map (`[avoidance.mask] floor_calibration`): the line
+    raw = scale / z + shift fitted on the floor's pixels, then inverted; None where the
+    floor is too little or the fit is not inverse depth. The pixels are the floor's true
+    ones (`floor.npy`), so nothing stands on them, and a least-squares fit trimmed three
+    times at 2.5 median absolute residuals does; in flight the floor's pixels come from the
+    geometry alone and common::avoidance::FloorView::fit starts from their lower envelope,
+    because obstacles hide part of them."""
+    f = floor_inv > 0
+    if f.mean() < min_share:
+        return None
+    x, y = floor_inv[f], pred[f]
+    keep = np.ones(x.size, bool)
+    for k in range(4):
+        if keep.sum() < 8:
+            return None
+        s, t = np.polyfit(x[keep], y[keep], 1)
+        if k < 3:
+            r = np.abs(y - (s * x + t))
+            keep = r <= 2.5 * max(np.median(r[keep]), 1e-9)
+    if not s > 0:
+        return None
+    inv = np.clip((pred - t) / s, 1.0 / 100.0, 1.0 / 0.1)
+    return 1.0 / inv
+
+
 def evaluate(sess, folder):
     rgb = np.load(os.path.join(folder, "rgb.npy"), mmap_mode="r")
     depth = np.load(os.path.join(folder, "depth.npy"), mmap_mode="r")
+    floor_path = os.path.join(folder, "floor.npy")
+    floor = np.load(floor_path, mmap_mode="r") if os.path.exists(floor_path) else None
     name = sess.get_inputs()[0].name
     sums = {"all": [0.0, 0.0, 0]}
     for band in BANDS:
         sums[band] = [0.0, 0.0, 0]
+    # Floor-calibrated, what avoidance reads: pixels off the floor nearer than 3 m.
+    cal = {"images": 0, "calibrated": 0, "abs_rel": 0.0, "delta_1_25": 0.0, "pixels": 0}
     for i in range(rgb.shape[0]):
         x = (rgb[i : i + 1].astype(np.float32).transpose(0, 3, 1, 2) / 255.0 - MEAN) / STD
         y = sess.run(None, {name: x})[0].reshape(256, 256).astype(np.float64)
@@ -67,11 +99,30 @@ def evaluate(sess, folder):
             s[0] += rel[sel].sum()
             s[1] += good[sel].sum()
             s[2] += sel.sum()
+        if floor is not None:
+            fl = floor[i].astype(np.float64)
+            cal["images"] += 1
+            zc = floor_calibrated_depth(y, fl)
+            if zc is not None:
+                cal["calibrated"] += 1
+                sel = (fl == 0) & (z < 3.0)
+                cal["abs_rel"] += (np.abs(zc - z) / z)[sel].sum()
+                cal["delta_1_25"] += (np.maximum(zc / z, z / zc) < 1.25)[sel].sum()
+                cal["pixels"] += int(sel.sum())
     out = {}
     for key, (r, g, n) in sums.items():
         label = key if key == "all" else (f"{key[0]:g}-{key[1]:g} m" if key[1] < 1e8 else f">{key[0]:g} m")
         out[label] = {"abs_rel": r / max(n, 1), "delta_1_25": g / max(n, 1), "pixels": int(n)}
     out["images"] = int(rgb.shape[0])
+    if floor is not None:
+        n = max(cal["pixels"], 1)
+        out["floor-calibrated, off the floor, < 3 m"] = {
+            "abs_rel": cal["abs_rel"] / n,
+            "delta_1_25": cal["delta_1_25"] / n,
+            "pixels": cal["pixels"],
+            "images_calibrated": cal["calibrated"],
+            "images": cal["images"],
+        }
     return out
 
 

@@ -22,9 +22,9 @@ class Calibration:
     """ONNX Runtime's CalibrationDataReader over a few training images."""
 
     def __init__(self, folder, count, name):
-        rgb, depth = T.load(folder)
+        rgb, depth, _ = T.load(folder)
         idx = np.linspace(0, rgb.shape[0] - 1, count).astype(int)
-        x, _ = T.batch_of(rgb, depth, idx, False, None)
+        x, _, _ = T.batch_of(rgb, depth, idx, False, None)
         self.items = [{name: x[i : i + 1].numpy()} for i in range(count)]
 
     def get_next(self):

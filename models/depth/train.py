@@ -156,15 +156,49 @@ def ssi_loss(pred, target_inv, mask, trim=0.0, alpha=0.5):
     return torch.stack(losses).mean() + alpha * gradient_loss(p, t, mask)
 
 
+def floor_calibrated_loss(pred, target_inv, floor_inv, min_share=0.04, near_m=5.0):
+    """What the flight does with the map, as a loss: each map is fitted to the floor's true
+    inverse depth on the floor's pixels (`floor.npy`, the pixels `[avoidance.mask]
+    floor_calibration` fits on in flight), by least squares, and the fitted map is then
+    compared with the true inverse depth (1/m, L1) on every pixel nearer than `near_m`,
+    where avoidance decides. The flight fits the map on the floor (raw = scale / z + shift)
+    and divides; here the truth is fitted on the map (1/z = a raw + b), which needs no
+    division and agrees with it when the floor is read right. The scale-and-shift-invariant
+    loss alone lets a network read the floor nearly flat near a gate or a cylinder (its
+    share of the image is small), and the flight's fit then amplifies everything else;
+    this term is large exactly there. Images with less than `min_share` floor are left out,
+    as the flight leaves them uncalibrated."""
+    n = pred.shape[0]
+    losses = []
+    for i in range(n):
+        f = floor_inv[i] > 0
+        if f.float().mean() < min_share:
+            continue
+        x, y = pred[i][f], floor_inv[i][f]
+        mx, my = x.mean(), y.mean()
+        vx = ((x - mx) ** 2).mean().clamp_min(1e-6)
+        a = ((x - mx) * (y - my)).mean() / vx
+        b = my - a * mx
+        near = target_inv[i] > 1.0 / near_m
+        if near.any():
+            losses.append(((a * pred[i][near] + b) - target_inv[i][near]).abs().mean())
+    if not losses:
+        return pred.sum() * 0.0
+    return torch.stack(losses).mean()
+
+
 def load(folder):
     rgb = np.load(os.path.join(folder, "rgb.npy"), mmap_mode="r")
     depth = np.load(os.path.join(folder, "depth.npy"), mmap_mode="r")
-    return rgb, depth
+    path = os.path.join(folder, "floor.npy")
+    floor = np.load(path, mmap_mode="r") if os.path.exists(path) else None
+    return rgb, depth, floor
 
 
-def batch_of(rgb, depth, idx, augment, rng):
+def batch_of(rgb, depth, idx, augment, rng, floor=None):
     x = torch.from_numpy(np.ascontiguousarray(rgb[idx])).permute(0, 3, 1, 2).float() / 255.0
     z = torch.from_numpy(np.ascontiguousarray(depth[idx])).float()
+    f = torch.from_numpy(np.ascontiguousarray(floor[idx])).float() if floor is not None else torch.zeros_like(z)
     if augment:
         n = x.shape[0]
         # Light and contrast the renderer's families do not have.
@@ -173,11 +207,12 @@ def batch_of(rgb, depth, idx, augment, rng):
         x = (x * gain * tint).clamp(0, 1)
         flip = rng.random(n) < 0.5
         if flip.any():
-            f = torch.from_numpy(np.nonzero(flip)[0])
-            x[f] = x[f].flip(-1)
-            z[f] = z[f].flip(-1)
+            k = torch.from_numpy(np.nonzero(flip)[0])
+            x[k] = x[k].flip(-1)
+            z[k] = z[k].flip(-1)
+            f[k] = f[k].flip(-1)
     x = (x - MEAN) / STD
-    return x, z
+    return x, z, f
 
 
 def main():
@@ -191,6 +226,12 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--minutes", type=float, default=55.0, help="stop after this long, whatever the epoch")
     ap.add_argument(
+        "--floor-weight",
+        type=float,
+        default=1.0,
+        help="weight of the floor-calibrated loss (floor_calibrated_loss; needs the set's floor.npy; 0: the scale-and-shift-invariant loss alone)",
+    )
+    ap.add_argument(
         "--stop-after",
         type=int,
         help="stop after this many epochs of the --epochs schedule (the learning rate is then not annealed to its end)",
@@ -199,7 +240,9 @@ def main():
     torch.manual_seed(a.seed)
     torch.set_num_threads(a.threads)
     rng = np.random.default_rng(a.seed)
-    rgb, depth = load(a.data)
+    rgb, depth, floor = load(a.data)
+    if a.floor_weight > 0 and floor is None:
+        raise SystemExit(f"{a.data}/floor.npy is missing: render the set again with air depth-dataset, or pass --floor-weight 0")
     n = rgb.shape[0]
     model = TinyDepth()
     params = sum(p.numel() for p in model.parameters())
@@ -209,7 +252,9 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     log = open(os.path.join(a.out, "train.log"), "w")
     say = lambda s: (print(s, flush=True), log.write(s + "\n"), log.flush())
-    say(f"{n} samples from {a.data}, {params} parameters, {a.epochs} epochs of {n // a.batch} steps, seed {a.seed}")
+    say(
+        f"{n} samples from {a.data}, {params} parameters, {a.epochs} epochs of {n // a.batch} steps, seed {a.seed}, floor weight {a.floor_weight}"
+    )
     start = time.time()
     step = 0
     for epoch in range(a.epochs):
@@ -218,12 +263,14 @@ def main():
         total, count = 0.0, 0
         for b in range(n // a.batch):
             idx = np.sort(order[b * a.batch : (b + 1) * a.batch])
-            x, z = batch_of(rgb, depth, idx, True, rng)
+            x, z, f = batch_of(rgb, depth, idx, True, rng, floor)
             target = 1.0 / z.clamp(0.1, 100.0)
             mask = torch.ones_like(target, dtype=torch.bool)
             pred = model.half(x)[:, 0]
             pred = F.interpolate(pred[:, None], size=target.shape[-2:], mode="bilinear", align_corners=False)[:, 0]
             loss = ssi_loss(pred, target, mask)
+            if a.floor_weight > 0:
+                loss = loss + a.floor_weight * floor_calibrated_loss(pred, target, f)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -250,6 +297,7 @@ def main():
         "batch": a.batch,
         "lr": a.lr,
         "seed": a.seed,
+        "floor_weight": a.floor_weight,
         "minutes": round((time.time() - start) / 60, 1),
         "torch": torch.__version__,
     }

@@ -24,7 +24,7 @@ mkdir -p "$work"
 "$air" depth-dataset --out "$work/train" --count 6000 --seed 50000 --families lab,wood,brick
 "$air" depth-dataset --out "$work/test" --count 600 --seed 60000 --families lab,wood,brick
 "$air" depth-dataset --out "$work/test-camo" --count 600 --seed 70000 --families camo
-"$py" models/depth/train.py --data "$work/train" --out "$work/run" --epochs 12 --stop-after 6 --seed 7
+"$py" models/depth/train.py --data "$work/train" --out "$work/run" --epochs 12 --seed 7
 cp "$work/run/train.log" "$work/run/train.json" models/depth/
 "$py" models/depth/export.py --checkpoint "$work/run/model.pt" --out models/depth/tiny-depth.onnx \
   --int8 models/depth/tiny-depth-int8.onnx --calibration "$work/train"

@@ -1,6 +1,6 @@
 //! `air depth-dataset`: a depth network's training set rendered from the evaluation's arenas,
-//! as NumPy files whose headers numpy reads (checked with numpy itself), one CSV line per
-//! sample, and the recipe; bad options say what is wrong.
+//! as NumPy files whose headers numpy reads (checked with numpy itself: images, depth and
+//! the floor the calibration fits on), one CSV line per sample, and the recipe; bad options say what is wrong.
 
 use tests::{TempDir, run};
 
@@ -20,14 +20,21 @@ fn a_small_set_is_written_as_numpy_arrays_with_its_recipe() {
     assert!(csv.lines().nth(5).unwrap().contains(",camo,"), "{csv}");
     let recipe = std::fs::read_to_string(out.join("recipe.json")).unwrap();
     assert!(recipe.contains("\"families\": [\"lab\", \"camo\"]"), "{recipe}");
-    // numpy reads both arrays: shapes, types, and depths that are metres in a room.
+    // numpy reads the arrays: shapes, types, and depths that are metres in a room; the
+    // floor's pixels are a good share of the views, and there 1 / depth is the floor's
+    // inverse depth.
     let script = format!(
-        "import numpy as np\nr = np.load('{o}/rgb.npy'); d = np.load('{o}/depth.npy')\n\
-         print(r.shape, r.dtype, d.shape, d.dtype, float(d.min()) > 0.1, float(d.max()) < 30.0, int(r.std() > 10))"
+        "import numpy as np\nr = np.load('{o}/rgb.npy'); d = np.load('{o}/depth.npy'); f = np.load('{o}/floor.npy')\n\
+         print(r.shape, r.dtype, d.shape, d.dtype, float(d.min()) > 0.1, float(d.max()) < 30.0, int(r.std() > 10))\n\
+         m = f > 0\nprint(f.shape, f.dtype, float(m.mean()) > 0.1, float(np.abs(f[m] * d[m] - 1).max()) < 0.05)"
     );
     let (code, py, err) = run(tests::python().to_str().unwrap(), &["-c", &script]);
     assert_eq!(code, 0, "{err}");
-    assert_eq!(py.trim(), "(12, 256, 256, 3) uint8 (12, 128, 128) float32 True True 1", "{py}");
+    assert_eq!(
+        py.trim(),
+        "(12, 256, 256, 3) uint8 (12, 128, 128) float32 True True 1\n(12, 128, 128) float32 True True",
+        "{py}"
+    );
     for (args, want) in [
         (vec!["--families", "plaid"], "unknown texture family `plaid`"),
         (vec!["--count", "0"], "at least 1"),

@@ -10,7 +10,9 @@
 //! with the attitude and the body rates a manoeuvring quadrotor has.
 //!
 //! The files are NumPy arrays (`rgb.npy`: `N x H x W x 3` uint8; `depth.npy`: `N x H/2 x
-//! W/2` float32 metres), `samples.csv` (one line per sample: arena seed, family, pose) and
+//! W/2` float32 metres; `floor.npy`: the same size, the floor's inverse depth where the
+//! floor calibration in flight would take a pixel for floor and the pixel truly sees the
+//! floor, 0 elsewhere), `samples.csv` (one line per sample: arena seed, family, pose) and
 //! `recipe.json` (the command's options, so that anyone can render the same set again).
 
 use std::io::Write;
@@ -184,6 +186,7 @@ pub fn render_dataset(cmd: &DatasetCommand, mut progress: impl FnMut(&str)) -> R
     let (s, d) = (cmd.size, cmd.size / 2);
     let mut rgb = NpyWriter::create(&cmd.out.join("rgb.npy"), "|u1", &[cmd.count, s, s, 3])?;
     let mut depth = NpyWriter::create(&cmd.out.join("depth.npy"), "<f4", &[cmd.count, d, d])?;
+    let mut floor = NpyWriter::create(&cmd.out.join("floor.npy"), "<f4", &[cmd.count, d, d])?;
     let csv_path = cmd.out.join("samples.csv");
     let mut csv = std::io::BufWriter::new(
         std::fs::File::create(&csv_path).with_context(|| format!("cannot create {}", csv_path.display()))?,
@@ -220,6 +223,8 @@ pub fn render_dataset(cmd: &DatasetCommand, mut progress: impl FnMut(&str)) -> R
             let metres = camera.develop_network_depth(&mut frame);
             let floats: Vec<u8> = metres.data.iter().flat_map(|v| v.to_le_bytes()).collect();
             depth.write(&floats)?;
+            let seen = floor_seen(cmd, &pose, &metres.data, d);
+            floor.write(&seen.iter().flat_map(|v| v.to_le_bytes()).collect::<Vec<u8>>())?;
             let [roll, pitch, yaw] = pose.rpy;
             let p = pose.position;
             writeln!(
@@ -241,6 +246,7 @@ pub fn render_dataset(cmd: &DatasetCommand, mut progress: impl FnMut(&str)) -> R
     }
     rgb.finish()?;
     depth.finish()?;
+    floor.finish()?;
     csv.flush()?;
     let names: Vec<String> = cmd.families.iter().map(|f| format!("\"{f}\"")).collect();
     let recipe = format!(
@@ -262,6 +268,28 @@ pub fn render_dataset(cmd: &DatasetCommand, mut progress: impl FnMut(&str)) -> R
     );
     std::fs::write(cmd.out.join("recipe.json"), recipe)?;
     Ok(DatasetSummary { samples: written, arenas, by_family })
+}
+
+/// The floor's inverse depth at each pixel of a `size` x `size` true depth map where the
+/// flight's floor calibration (`common::avoidance::FloorView`, from the camera's height and
+/// attitude) takes the pixel for floor and the true depth agrees within 5 % (the pixel is
+/// not hidden by what stands on the floor); 0 elsewhere. This is what a network's map is
+/// fitted on in flight, so a training loss can fit it there too.
+pub fn floor_seen(cmd: &DatasetCommand, pose: &Pose, depth_m: &[f32], size: usize) -> Vec<f32> {
+    let view = common::avoidance::FloorView {
+        intrinsics: cmd.intrinsics.clone(),
+        r_level_cam: common::frames::Tilt { roll_rad: pose.rpy[0], pitch_rad: pose.rpy[1] }.r_level_body()
+            * cmd.mount.r_body_cam(),
+        height_m: -pose.position.z,
+    };
+    view.floor_inverse_depth(size, size)
+        .iter()
+        .zip(depth_m)
+        .map(|(inv, z)| {
+            let agrees = *inv > 0.0 && (f64::from(*z) * inv - 1.0).abs() < 0.05;
+            if agrees { *inv as f32 } else { 0.0 }
+        })
+        .collect()
 }
 
 /// A NumPy `.npy` file (format 1.0) written one record at a time; its shape is fixed up
