@@ -82,7 +82,7 @@ pub fn draw_pose(arena: &Arena, rng: &mut SplitMix64) -> Option<Pose> {
         let c = &arena.obstacles[(rng.next_u64() % arena.obstacles.len() as u64) as usize];
         let mut bearing = rng.uniform(-std::f64::consts::PI, std::f64::consts::PI);
         if rng.next_u64().is_multiple_of(2) {
-            // From where the course comes: the takeoff or the gate before the nearest one.
+            // From where the course comes: the start of the leg that passes nearest it.
             let from = course_origin_before(arena, c.position_m);
             bearing = (from[1] - c.position_m[1]).atan2(from[0] - c.position_m[0]) + rng.uniform(-0.6, 0.6);
         }
