@@ -4,6 +4,7 @@
 use crate::avoidance::{AvoidanceCommand, Manoeuvre};
 use crate::frames::BodyVelocitySetpoint;
 
+use super::pass_line::{PassLine, ViewVerdict};
 use super::*;
 
 impl Mission {
@@ -61,6 +62,8 @@ impl Mission {
         if self.converge.update(now_s, servo.error_norm) {
             let start_altitude_m = input.vehicle.altitude_m;
             self.converge.reset();
+            let g = &self.params.gates[gate];
+            self.pass_line = self.pose.map(|origin| PassLine::new(origin, g.z_star_m, g.opening_width_m));
             self.transition(
                 now_s,
                 MissionState::Pass { gate, phase: PassPhase::Climb, since_s: now_s, start_altitude_m },
@@ -121,7 +124,7 @@ impl Mission {
         since_s: f64,
         start_altitude_m: f64,
     ) -> BodyVelocitySetpoint {
-        self.see_opening(input);
+        self.see_opening(now_s, input, gate);
         let v = input.vehicle;
         let g = &self.params.gates[gate];
         let (climb, distance) = (g.climb_m, g.pass_distance_m);
@@ -215,7 +218,7 @@ impl Mission {
                     let limit = self.controllers[gate].params().saturation.lateral_m_s;
                     sp.right_m_s = (PASS_LATERAL_GAIN * servo.error[0]).clamp(-limit, limit);
                 } else {
-                    sp.right_m_s = self.opening_lateral(now_s);
+                    sp.right_m_s = self.opening_lateral();
                 }
                 sp
             }
@@ -230,13 +233,13 @@ impl Mission {
                 let blocked = self.opening_seen.is_some_and(|(t, n)| t >= since_s && n == 0);
                 BodyVelocitySetpoint {
                     forward_m_s: if near { -WAIT_BACK_M_S } else { 0.0 },
-                    right_m_s: if blocked { 0.0 } else { self.opening_lateral(now_s) },
+                    right_m_s: if blocked { 0.0 } else { self.opening_lateral() },
                     ..vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max))
                 }
             }
             PassPhase::Forward => BodyVelocitySetpoint {
                 forward_m_s: p.pass_speed_m_s,
-                right_m_s: self.opening_lateral(now_s),
+                right_m_s: self.opening_lateral(),
                 down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
                 ..BodyVelocitySetpoint::HOLD
             },
@@ -259,8 +262,11 @@ impl Mission {
         if check != Opening::Clear || !self.params.pass_centre_on_opening {
             return check;
         }
-        match self.fresh_opening(now_s).filter(|_| self.last_opening.is_some_and(|(t, _)| t >= since_s)) {
-            Some(o) if o.centre_m.abs() <= OPENING_CENTRED_M => Opening::Clear,
+        // Centred, by views that agreed since the wait began, the last of them fresh.
+        let agreed = self.pass_line.and_then(|l| l.agreed_at());
+        let fresh = agreed.is_some_and(|t| t >= since_s && now_s - t <= OPENING_FRESH_S);
+        match self.opening_centre().filter(|_| fresh) {
+            Some(c) if c.abs() <= OPENING_CENTRED_M => Opening::Clear,
             // Not centred in time: the forward leg goes on centring while it sees the posts.
             Some(_) if now_s - since_s >= OPENING_ALIGN_MAX_S => Opening::Clear,
             Some(_) => Opening::Unknown,
@@ -269,26 +275,29 @@ impl Mission {
         }
     }
 
-    /// Takes in the opening a fresh depth map shows (in a pass).
-    fn see_opening(&mut self, input: &StepInput) {
-        if let Some(r) = input.obstacle
-            && let Some(o) = r.opening
-        {
-            self.last_opening = Some((r.frame_time_s, o));
+    /// Takes in the opening a fresh depth map shows (in a pass), seen from the pose the
+    /// frame was captured at; says once a pass when the views first agree.
+    fn see_opening(&mut self, now_s: f64, input: &StepInput, gate: usize) {
+        let (Some(r), Some(line)) = (input.obstacle, self.pass_line.as_mut()) else { return };
+        let (Some(view), Some(pose)) = (r.opening, self.avoidance.memory().pose_at(r.frame_time_s)) else { return };
+        let first = line.agreed_at().is_none();
+        if line.see(r.frame_time_s, &view, &pose) == ViewVerdict::Agreed && first {
+            let c = line.centre_from(&pose).unwrap_or(0.0);
+            self.event(now_s, format!("gate {}: two views agree on the opening, {c:+.2} m right", gate + 1));
         }
     }
 
-    /// The opening last seen, if seen within `OPENING_FRESH_S`.
-    fn fresh_opening(&self, now_s: f64) -> Option<crate::avoidance::OpeningView> {
-        self.last_opening.filter(|(t, _)| now_s - t <= OPENING_FRESH_S).map(|(_, o)| o)
+    /// The centre of the opening right of the vehicle, once two views agreed on it (and
+    /// with `pass_centre_on_opening`).
+    fn opening_centre(&self) -> Option<f64> {
+        let (line, pose) = (self.pass_line?, self.pose?);
+        line.centre_from(&pose).filter(|_| self.params.pass_centre_on_opening)
     }
 
-    /// The lateral command of a pass once the tag is below the view: toward the centre of
-    /// the opening the depth maps show ([`crate::avoidance::opening_of`]), nothing when
-    /// they show none.
-    fn opening_lateral(&self, now_s: f64) -> f64 {
-        let o = self.fresh_opening(now_s).filter(|_| self.params.pass_centre_on_opening);
-        o.map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
+    /// The lateral command of a pass once the tag is below the view: toward the line
+    /// through the opening's centre ([`PassLine`]), nothing before two views agree on it.
+    fn opening_lateral(&self) -> f64 {
+        self.opening_centre().map_or(0.0, |c| (OPENING_GAIN * c).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
     }
 }
 
@@ -358,7 +367,7 @@ const PASS_LATERAL_GAIN: f64 = 1.5;
 const OPENING_GAIN: f64 = 1.2;
 /// The most sideways speed that hold asks for, m/s.
 const OPENING_LIMIT_M_S: f64 = 0.25;
-/// An opening seen longer ago than this steers nothing, s.
+/// A line last agreed longer ago than this does not say the wait is centred, s.
 const OPENING_FRESH_S: f64 = 0.6;
 /// The wait at the climb's end goes on until the opening's centre is this near the
 /// camera's axis, m...
