@@ -362,16 +362,17 @@ const PASS_ALTITUDE_GAIN: f64 = 1.5;
 /// Gain of the climb's lateral hold on the tag's centroid (`e_xn`, m), 1/s: faster than
 /// the servo's λ, since the tag is in view for only part of the climb.
 const PASS_LATERAL_GAIN: f64 = 1.5;
-/// Gain of the pass's lateral hold on the opening's centre in the depth map, 1/s (the maps
-/// come at 4-10 Hz, 0.1-0.3 s late: more would overshoot).
-const OPENING_GAIN: f64 = 1.2;
+/// Gain of the pass's lateral hold on the opening's centre, 1/s. 1.2 was chosen when the
+/// centre was read in the map's metres, which the oracle's maps put about 1.5 times too
+/// far out; 1.8 keeps the hold that was measured (`common::mission::PassLine`).
+const OPENING_GAIN: f64 = 1.8;
 /// The most sideways speed that hold asks for, m/s.
 const OPENING_LIMIT_M_S: f64 = 0.25;
 /// A line last agreed longer ago than this does not say the wait is centred, s.
 const OPENING_FRESH_S: f64 = 0.6;
 /// The wait at the climb's end goes on until the opening's centre is this near the
-/// camera's axis, m...
-const OPENING_CENTRED_M: f64 = 0.06;
+/// camera's axis, m (0.06 in the map's metres was about 0.04 m)...
+const OPENING_CENTRED_M: f64 = 0.04;
 /// ...or no map has shown the opening for this long since the wait began, s...
 const OPENING_NOT_SEEN_S: f64 = 0.6;
 /// ...or it has centred this long, s.
