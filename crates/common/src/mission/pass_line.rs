@@ -39,8 +39,14 @@ pub const AGREE_M: f64 = 0.08;
 /// ...and the second came at most this long after the first, s.
 pub const AGREE_S: f64 = 1.0;
 
-/// Nearer the gate's plane than this, one-post views are read as if from this far, m.
-const MIN_DISTANCE_M: f64 = 0.2;
+/// Nearer the gate's plane than this (on the estimate), no view is taken: the posts are
+/// beside the vehicle or behind it, m.
+pub const MIN_DISTANCE_M: f64 = 0.3;
+/// Nearer than this, no view of one post: the other is placed with the distance, whose
+/// error (the estimate's forward drift, where the servo ended) then moves it more than the
+/// view corrects, m. (Flown down to 0.3 m, the pass ended 0.28 m off the axis at the 90th
+/// percentile against 0.23 m with none, on search-27000's arenas.)
+pub const ONE_POST_MIN_M: f64 = 0.8;
 
 /// Why a view of the opening did not steer, or that it did.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,8 +55,9 @@ pub enum ViewVerdict {
     Agreed,
     /// Plausible; waits for a second view to agree with it.
     Candidate,
-    /// The edges are not an opening (the right one not right of the left one), or one post
-    /// only before any view of both.
+    /// The edges are not an opening (the right one not right of the left one), one post
+    /// only before any view of both or nearer than [`ONE_POST_MIN_M`], or the gate is
+    /// nearer than [`MIN_DISTANCE_M`].
     NoEdges,
     /// Too far from the line the pass began on.
     OffAxis,
@@ -82,11 +89,15 @@ impl PassLine {
     /// Takes in a view of the opening captured at `time_s` from `pose`.
     pub fn see(&mut self, time_s: f64, view: &OpeningView, pose: &LocalPose) -> ViewVerdict {
         let (ahead_m, _) = self.origin.to_body(pose.north_m, pose.east_m);
-        let distance_m = (self.start_distance_m - ahead_m).max(MIN_DISTANCE_M);
+        let distance_m = self.start_distance_m - ahead_m;
+        if distance_m < MIN_DISTANCE_M {
+            return ViewVerdict::NoEdges;
+        }
         let w = self.width_m;
+        // The spread both posts would have from here, in the tangents' units (one-post
+        // views only from far enough).
+        let spread_here = self.spread_m.filter(|_| distance_m >= ONE_POST_MIN_M).map(|s| s / distance_m);
         // Where the centre is from the vehicle, right of it, m.
-        // The spread both posts would have from here, in the tangents' units.
-        let spread_here = self.spread_m.map(|s| s / distance_m);
         let right_m = match (view.left_tan, view.right_tan, spread_here) {
             (Some(l), Some(r), _) if r - l > 1e-6 => {
                 self.spread_m = Some((r - l) * distance_m);
@@ -231,12 +242,24 @@ mod tests {
         let mut line = PassLine::new(ORIGIN, 1.2, 1.0);
         let (_, start) = view_from(0.0, 0.0, 0.0);
         line.see(1.0, &seen(0.0, 1.2, true, true), &start);
-        // 0.15 m right and 0.4 m on, the left post is out of view: the opening's centre,
+        // 0.15 m right and 0.3 m on, the left post is out of view: the opening's centre,
         // 0.15 m left of the vehicle, from the right post alone.
-        let (_, p) = view_from(0.4, 0.15, 0.0);
-        assert_eq!(line.see(1.1, &seen(-0.15, 0.8, false, true), &p), ViewVerdict::Agreed, "with the view of both");
+        let (_, p) = view_from(0.3, 0.15, 0.0);
+        assert_eq!(line.see(1.1, &seen(-0.15, 0.9, false, true), &p), ViewVerdict::Agreed, "with the view of both");
         let c = line.centre_from(&p).expect("agreed");
         assert!((c + 0.15).abs() < 1e-9, "{c}");
+    }
+
+    #[test]
+    fn near_the_gate_one_post_gives_no_view_and_beside_it_nothing_does() {
+        let mut line = PassLine::new(ORIGIN, 1.2, 1.0);
+        let (_, start) = view_from(0.0, 0.0, 0.0);
+        line.see(1.0, &view_of(0.0, 1.0, 1.2), &start);
+        let (both, p) = view_from(0.6, 0.0, 0.0);
+        assert_eq!(line.see(1.1, &OpeningView { left_tan: None, ..both }, &p), ViewVerdict::NoEdges);
+        assert_eq!(line.see(1.2, &both, &p), ViewVerdict::Agreed, "both posts: still a view");
+        let (both, p) = view_from(1.0, 0.0, 0.0);
+        assert_eq!(line.see(1.3, &both, &p), ViewVerdict::NoEdges);
     }
 
     #[test]
