@@ -438,7 +438,6 @@ impl Config {
             c.range(g.yg_star, -1.0, 1.0, f("yg_star"), "(normalized)")?;
             c.range(g.climb_m, 0.0, 10.0, f("climb_m"), "m")?;
             c.positive(g.pass_distance_m, 50.0, f("pass_distance_m"), "m")?;
-            c.range(g.opening_width_m, 0.3, 10.0, f("opening_width_m"), "m (between the posts' inner edges)")?;
         }
         Ok(())
     }

@@ -76,8 +76,8 @@ pub struct Mission {
     /// How far ahead the gate check last saw something, m (the waiting vehicle keeps its
     /// distance from it: hovering on the estimate drifts).
     opening_ahead_m: Option<f64>,
-    /// The line the pass in progress holds once its tag is out of view ([`PassLine`]).
-    pass_line: Option<PassLine>,
+    /// The last gate opening a depth map showed in a pass (capture time, view).
+    last_opening: Option<(f64, crate::avoidance::OpeningView)>,
     /// Whether the near guard changed the last setpoint (its event is said once a spell).
     guarding: bool,
     /// When the takeoff ended: maps captured before it are not remembered (low over the
@@ -158,7 +158,7 @@ impl Mission {
             yield_time_s: 0.0,
             opening_seen: None,
             opening_ahead_m: None,
-            pass_line: None,
+            last_opening: None,
             guarding: false,
             airborne_since_s: None,
         })
@@ -557,8 +557,6 @@ impl Mission {
 }
 
 mod legs;
-mod pass_line;
-pub use pass_line::PassLine;
 mod search;
 use search::TagFix;
 mod types;

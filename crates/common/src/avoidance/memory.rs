@@ -181,7 +181,7 @@ impl ObstacleMemory {
     }
 
     /// The pose at `t_s` (the one nearest in time).
-    pub fn pose_at(&self, t_s: f64) -> Option<LocalPose> {
+    fn pose_at(&self, t_s: f64) -> Option<LocalPose> {
         self.poses.iter().min_by(|a, b| (a.0 - t_s).abs().total_cmp(&(b.0 - t_s).abs())).map(|(_, p)| *p)
     }
 

@@ -14,40 +14,21 @@ const WIDTH_M: (f64, f64) = (0.5, 2.0);
 /// Columns beside an edge whose median gives the post's depth.
 const EDGE_COLUMNS: usize = 3;
 
-/// Where the opening's posts are, seen from the camera: the tangents of the bearings of
-/// their inner edges (positive right), computed with the memory's field of view. Their
-/// ratios depend neither on the map's scale nor on that field of view being right, which
-/// is how the pass reads them (`mission::PassLine`); metres need both.
+/// Where the opening is, seen from the camera.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct OpeningView {
-    /// The left post's inner edge; `None` when it is out of view.
-    #[serde(default)]
-    pub left_tan: Option<f64>,
-    /// The right post's inner edge; `None` when it is out of view.
-    #[serde(default)]
-    pub right_tan: Option<f64>,
-    /// The seen posts' mean depth, m (in the map's scale).
+    /// The opening's centre right of the camera's axis, m (negative: left).
+    pub centre_m: f64,
+    /// Between the posts' inner edges, m.
+    pub width_m: f64,
+    /// The posts' mean depth, m.
     pub depth_m: f64,
-}
-
-impl OpeningView {
-    /// The opening's centre right of the camera's axis, m, read with the map's depth:
-    /// only with both posts in view.
-    pub fn centre_m(&self) -> Option<f64> {
-        Some(self.depth_m * (self.left_tan? + self.right_tan?) / 2.0)
-    }
-
-    /// Between the posts' inner edges, m, read with the map's depth.
-    pub fn width_m(&self) -> Option<f64> {
-        Some(self.depth_m * (self.right_tan? - self.left_tan?))
-    }
 }
 
 /// The opening in `map` (inverse depth, the memory's units): from the centre column
 /// outward, the first columns nearer than the memory's reach on each side are the posts.
 /// `None` when the centre itself is near (something stands in the opening, or there is no
-/// opening), when neither post is in view, or when the width read with the map's depth is
-/// not a gate's. One post in view gives a view with that post only.
+/// opening), when a post is out of view, or when the width is not a gate's.
 pub fn opening_of(map: &[f32], width: usize, height: usize, p: &MemoryParams) -> Option<OpeningView> {
     if width < 2 * EDGE_COLUMNS + 2 || height < 4 || map.len() < width * height {
         return None;
@@ -68,8 +49,8 @@ pub fn opening_of(map: &[f32], width: usize, height: usize, p: &MemoryParams) ->
     if near(centre) || near(centre - 1) {
         return None;
     }
-    let left = (0..centre).rev().find(|&u| near(u));
-    let right = (centre..width).find(|&u| near(u));
+    let left = (0..centre).rev().find(|&u| near(u))?;
+    let right = (centre..width).find(|&u| near(u))?;
     let depth = |edge: usize, outward: bool| {
         let cols: Vec<usize> = if outward {
             (edge.saturating_sub(EDGE_COLUMNS - 1)..=edge).collect()
@@ -83,17 +64,11 @@ pub fn opening_of(map: &[f32], width: usize, height: usize, p: &MemoryParams) ->
     };
     let tan_half = (p.hfov_rad / 2.0).tan();
     // The inner edge of a post: the boundary between its first column and the opening.
-    let tan = |boundary: f64| (2.0 * boundary / width as f64 - 1.0) * tan_half;
-    let depths: Vec<f64> = left.map(|u| depth(u, true)).into_iter().chain(right.map(|u| depth(u, false))).collect();
-    if depths.is_empty() {
-        return None;
-    }
-    let view = OpeningView {
-        left_tan: left.map(|u| tan(u as f64 + 1.0)),
-        right_tan: right.map(|u| tan(u as f64)),
-        depth_m: depths.iter().sum::<f64>() / depths.len() as f64,
-    };
-    view.width_m().is_none_or(|w| (WIDTH_M.0..=WIDTH_M.1).contains(&w)).then_some(view)
+    let lateral = |boundary: f64, z: f64| z * (2.0 * boundary / width as f64 - 1.0) * tan_half;
+    let (zl, zr) = (depth(left, true), depth(right, false));
+    let (yl, yr) = (lateral(left as f64 + 1.0, zl), lateral(right as f64, zr));
+    let view = OpeningView { centre_m: (yl + yr) / 2.0, width_m: yr - yl, depth_m: (zl + zr) / 2.0 };
+    (view.width_m >= WIDTH_M.0 && view.width_m <= WIDTH_M.1).then_some(view)
 }
 
 #[cfg(test)]
@@ -125,24 +100,9 @@ mod tests {
         let p = MemoryParams::default();
         for centre in [-0.2, 0.0, 0.12] {
             let o = opening_of(&gate_map(centre, 1.25), W, H, &p).expect("seen");
-            assert!((o.centre_m().expect("both") - centre).abs() < 0.02, "{centre}: {o:?}");
-            assert!((o.width_m().expect("both") - 1.0).abs() < 0.05 && (o.depth_m - 1.25).abs() < 0.05, "{o:?}");
-            let (l, r) = ((centre - 0.5) / 1.25, (centre + 0.5) / 1.25);
-            let (ol, or) = (o.left_tan.expect("left"), o.right_tan.expect("right"));
-            assert!((ol - l).abs() < 0.01 && (or - r).abs() < 0.01, "{o:?}");
+            assert!((o.centre_m - centre).abs() < 0.02, "{centre}: {o:?}");
+            assert!((o.width_m - 1.0).abs() < 0.05 && (o.depth_m - 1.25).abs() < 0.05, "{o:?}");
         }
-    }
-
-    #[test]
-    fn the_edges_bearings_do_not_depend_on_the_maps_scale() {
-        // A network's map is inverse depth up to a scale: the edges stay where they are.
-        let p = MemoryParams::default();
-        let exact = opening_of(&gate_map(0.1, 1.25), W, H, &p).expect("seen");
-        let scaled: Vec<f32> = gate_map(0.1, 1.25).iter().map(|v| v * 0.8).collect();
-        let o = opening_of(&scaled, W, H, &p).expect("seen");
-        assert!((o.depth_m - 1.25 / 0.8).abs() < 0.05, "{o:?}");
-        assert_eq!((o.left_tan, o.right_tan), (exact.left_tan, exact.right_tan));
-        assert!(o.left_tan.is_some() && o.right_tan.is_some());
     }
 
     #[test]
@@ -156,10 +116,8 @@ mod tests {
             }
         }
         assert_eq!(opening_of(&m, W, H, &p), None);
-        // Too near to see both posts: the one in view.
-        let one = opening_of(&gate_map(0.3, 0.5), W, H, &p).expect("one post");
-        assert_eq!(one.right_tan, None);
-        assert!((one.left_tan.expect("left") + 0.2 / 0.5).abs() < 0.02, "{one:?}");
+        // A post out of view (too near to see both).
+        assert_eq!(opening_of(&gate_map(0.3, 0.5), W, H, &p), None);
         // An empty room.
         assert_eq!(opening_of(&vec![100.0; W * H], W, H, &p), None);
     }

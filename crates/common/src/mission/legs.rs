@@ -4,7 +4,6 @@
 use crate::avoidance::{AvoidanceCommand, Manoeuvre};
 use crate::frames::BodyVelocitySetpoint;
 
-use super::pass_line::{PassLine, ViewVerdict};
 use super::*;
 
 impl Mission {
@@ -62,8 +61,6 @@ impl Mission {
         if self.converge.update(now_s, servo.error_norm) {
             let start_altitude_m = input.vehicle.altitude_m;
             self.converge.reset();
-            let g = &self.params.gates[gate];
-            self.pass_line = self.pose.map(|origin| PassLine::new(origin, g.z_star_m, g.opening_width_m));
             self.transition(
                 now_s,
                 MissionState::Pass { gate, phase: PassPhase::Climb, since_s: now_s, start_altitude_m },
@@ -124,7 +121,7 @@ impl Mission {
         since_s: f64,
         start_altitude_m: f64,
     ) -> BodyVelocitySetpoint {
-        self.see_opening(now_s, input, gate);
+        self.see_opening(input);
         let v = input.vehicle;
         let g = &self.params.gates[gate];
         let (climb, distance) = (g.climb_m, g.pass_distance_m);
@@ -218,7 +215,7 @@ impl Mission {
                     let limit = self.controllers[gate].params().saturation.lateral_m_s;
                     sp.right_m_s = (PASS_LATERAL_GAIN * servo.error[0]).clamp(-limit, limit);
                 } else {
-                    sp.right_m_s = self.opening_lateral();
+                    sp.right_m_s = self.opening_lateral(now_s);
                 }
                 sp
             }
@@ -233,13 +230,13 @@ impl Mission {
                 let blocked = self.opening_seen.is_some_and(|(t, n)| t >= since_s && n == 0);
                 BodyVelocitySetpoint {
                     forward_m_s: if near { -WAIT_BACK_M_S } else { 0.0 },
-                    right_m_s: if blocked { 0.0 } else { self.opening_lateral() },
+                    right_m_s: if blocked { 0.0 } else { self.opening_lateral(now_s) },
                     ..vertical((-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max))
                 }
             }
             PassPhase::Forward => BodyVelocitySetpoint {
                 forward_m_s: p.pass_speed_m_s,
-                right_m_s: self.opening_lateral(),
+                right_m_s: self.opening_lateral(now_s),
                 down_m_s: if climb > 0.0 { (-PASS_ALTITUDE_GAIN * error_m).clamp(-v_max, v_max) } else { 0.0 },
                 ..BodyVelocitySetpoint::HOLD
             },
@@ -262,11 +259,8 @@ impl Mission {
         if check != Opening::Clear || !self.params.pass_centre_on_opening {
             return check;
         }
-        // Centred, by views that agreed since the wait began, the last of them fresh.
-        let agreed = self.pass_line.and_then(|l| l.agreed_at());
-        let fresh = agreed.is_some_and(|t| t >= since_s && now_s - t <= OPENING_FRESH_S);
-        match self.opening_centre().filter(|_| fresh) {
-            Some(c) if c.abs() <= OPENING_CENTRED_M => Opening::Clear,
+        match self.fresh_opening(now_s).filter(|_| self.last_opening.is_some_and(|(t, _)| t >= since_s)) {
+            Some(o) if o.centre_m.abs() <= OPENING_CENTRED_M => Opening::Clear,
             // Not centred in time: the forward leg goes on centring while it sees the posts.
             Some(_) if now_s - since_s >= OPENING_ALIGN_MAX_S => Opening::Clear,
             Some(_) => Opening::Unknown,
@@ -275,29 +269,26 @@ impl Mission {
         }
     }
 
-    /// Takes in the opening a fresh depth map shows (in a pass), seen from the pose the
-    /// frame was captured at; says once a pass when the views first agree.
-    fn see_opening(&mut self, now_s: f64, input: &StepInput, gate: usize) {
-        let (Some(r), Some(line)) = (input.obstacle, self.pass_line.as_mut()) else { return };
-        let (Some(view), Some(pose)) = (r.opening, self.avoidance.memory().pose_at(r.frame_time_s)) else { return };
-        let first = line.agreed_at().is_none();
-        if line.see(r.frame_time_s, &view, &pose) == ViewVerdict::Agreed && first {
-            let c = line.centre_from(&pose).unwrap_or(0.0);
-            self.event(now_s, format!("gate {}: two views agree on the opening, {c:+.2} m right", gate + 1));
+    /// Takes in the opening a fresh depth map shows (in a pass).
+    fn see_opening(&mut self, input: &StepInput) {
+        if let Some(r) = input.obstacle
+            && let Some(o) = r.opening
+        {
+            self.last_opening = Some((r.frame_time_s, o));
         }
     }
 
-    /// The centre of the opening right of the vehicle, once two views agreed on it (and
-    /// with `pass_centre_on_opening`).
-    fn opening_centre(&self) -> Option<f64> {
-        let (line, pose) = (self.pass_line?, self.pose?);
-        line.centre_from(&pose).filter(|_| self.params.pass_centre_on_opening)
+    /// The opening last seen, if seen within `OPENING_FRESH_S`.
+    fn fresh_opening(&self, now_s: f64) -> Option<crate::avoidance::OpeningView> {
+        self.last_opening.filter(|(t, _)| now_s - t <= OPENING_FRESH_S).map(|(_, o)| o)
     }
 
-    /// The lateral command of a pass once the tag is below the view: toward the line
-    /// through the opening's centre ([`PassLine`]), nothing before two views agree on it.
-    fn opening_lateral(&self) -> f64 {
-        self.opening_centre().map_or(0.0, |c| (OPENING_GAIN * c).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
+    /// The lateral command of a pass once the tag is below the view: toward the centre of
+    /// the opening the depth maps show ([`crate::avoidance::opening_of`]), nothing when
+    /// they show none.
+    fn opening_lateral(&self, now_s: f64) -> f64 {
+        let o = self.fresh_opening(now_s).filter(|_| self.params.pass_centre_on_opening);
+        o.map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
     }
 }
 
@@ -362,17 +353,16 @@ const PASS_ALTITUDE_GAIN: f64 = 1.5;
 /// Gain of the climb's lateral hold on the tag's centroid (`e_xn`, m), 1/s: faster than
 /// the servo's λ, since the tag is in view for only part of the climb.
 const PASS_LATERAL_GAIN: f64 = 1.5;
-/// Gain of the pass's lateral hold on the opening's centre, 1/s. 1.2 was chosen when the
-/// centre was read in the map's metres, which the oracle's maps put about 1.5 times too
-/// far out; 1.8 keeps the hold that was measured (`common::mission::PassLine`).
-const OPENING_GAIN: f64 = 1.8;
+/// Gain of the pass's lateral hold on the opening's centre in the depth map, 1/s (the maps
+/// come at 4-10 Hz, 0.1-0.3 s late: more would overshoot).
+const OPENING_GAIN: f64 = 1.2;
 /// The most sideways speed that hold asks for, m/s.
 const OPENING_LIMIT_M_S: f64 = 0.25;
-/// A line last agreed longer ago than this does not say the wait is centred, s.
+/// An opening seen longer ago than this steers nothing, s.
 const OPENING_FRESH_S: f64 = 0.6;
 /// The wait at the climb's end goes on until the opening's centre is this near the
-/// camera's axis, m (0.06 in the map's metres was about 0.04 m)...
-const OPENING_CENTRED_M: f64 = 0.04;
+/// camera's axis, m...
+const OPENING_CENTRED_M: f64 = 0.06;
 /// ...or no map has shown the opening for this long since the wait began, s...
 const OPENING_NOT_SEEN_S: f64 = 0.6;
 /// ...or it has centred this long, s.

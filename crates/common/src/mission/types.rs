@@ -39,10 +39,6 @@ pub struct GatePlan {
     pub climb_m: f64,
     /// Distance to fly forward through the gate, metres.
     pub pass_distance_m: f64,
-    /// Width of the gate's opening between its posts, metres: a depth map's view of the
-    /// opening steers the pass only when it is this wide (`mission::PassLine`).
-    #[serde(default = "GatePlan::paper_opening_m")]
-    pub opening_width_m: f64,
     /// Where the tag is expected when the search starts.
     #[serde(default)]
     pub search: SearchHint,
@@ -62,14 +58,8 @@ impl GatePlan {
             yg_star: 0.0,
             climb_m: 0.75,
             pass_distance_m: 2.2,
-            opening_width_m: GatePlan::paper_opening_m(),
             search,
         }
-    }
-
-    /// The paper's gates are 1 m wide.
-    pub fn paper_opening_m() -> f64 {
-        1.0
     }
 
     pub fn desired(&self) -> DesiredFeatures {

@@ -343,7 +343,6 @@ fn mission(c: &Course) -> Config {
         .zip(&c.hints)
         .map(|(g, hint)| GatePlan {
             climb_m: ((g.opening_bottom_m + g.opening_height_m / 2.0 - g.tag.centre_height_m) * 100.0).round() / 100.0,
-            opening_width_m: g.opening_width_m,
             ..GatePlan::standard(g.tag.id, g.tag.size_m, *hint)
         })
         .collect();
