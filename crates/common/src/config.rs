@@ -438,6 +438,7 @@ impl Config {
             c.range(g.yg_star, -1.0, 1.0, f("yg_star"), "(normalized)")?;
             c.range(g.climb_m, 0.0, 10.0, f("climb_m"), "m")?;
             c.positive(g.pass_distance_m, 50.0, f("pass_distance_m"), "m")?;
+            c.positive(g.opening_width_m, 10.0, f("opening_width_m"), "m (between the posts' inner edges)")?;
         }
         Ok(())
     }
@@ -583,6 +584,7 @@ mod tests {
             "[[mission.gates]]\ntag_id = 3\ntag_size_m = 0.2\nz_star_m = 1.5\nclimb_m = 0.0\npass_distance_m = 2.0\n";
         let cfg = Config::from_toml_str(text, "m.toml").expect("minimal");
         assert_eq!(cfg.mission.gates[0].search, SearchHint::Unknown);
+        assert_eq!(cfg.mission.gates[0].opening_width_m, 1.0);
         assert_eq!(cfg.ibvs, IbvsParams::default());
         assert!(cfg.avoidance.enabled);
     }

@@ -76,8 +76,11 @@ pub struct Mission {
     /// How far ahead the gate check last saw something, m (the waiting vehicle keeps its
     /// distance from it: hovering on the estimate drifts).
     opening_ahead_m: Option<f64>,
-    /// The last gate opening a depth map showed in a pass (capture time, view).
-    last_opening: Option<(f64, crate::avoidance::OpeningView)>,
+    /// The last gate opening a depth map showed in a pass.
+    last_opening: Option<legs::OpeningFix>,
+    /// Where the pass's climb began (its start time, and the estimated pose then): the
+    /// distance to the gate's plane is z* less what has been flown since.
+    pass_origin: Option<(f64, Option<crate::avoidance::LocalPose>)>,
     /// Whether the near guard changed the last setpoint (its event is said once a spell).
     guarding: bool,
     /// When the takeoff ended: maps captured before it are not remembered (low over the
@@ -159,6 +162,7 @@ impl Mission {
             opening_seen: None,
             opening_ahead_m: None,
             last_opening: None,
+            pass_origin: None,
             guarding: false,
             airborne_since_s: None,
         })

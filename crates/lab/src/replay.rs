@@ -74,7 +74,7 @@ pub fn replay(run_dir: &Path, config: &Config, mut on_difference: impl FnMut(&Di
     };
     let mut sup = control::supervised_mission(config, params, header.avoidance, header.start_s)?;
     let mut perception = Perception::new(config, header.intrinsics.clone())?;
-    let obstacles = ObstacleDetector::for_avoidance(&config.avoidance);
+    let obstacles = ObstacleDetector::for_avoidance(&config.avoidance, &header.intrinsics);
     let (width, height) = (header.intrinsics.width as usize, header.intrinsics.height as usize);
     // Where the tracked tag was at each frame (the depth job's gate plane), and the depth
     // map the next step decides with.

@@ -6,6 +6,8 @@ use common::avoidance::{
     analyze_toward, classify, opening_of, scan_toward, watch_of,
 };
 
+use common::camera::CameraIntrinsics;
+
 use crate::depth::DepthMap;
 
 /// The per-frame part of avoidance (the persistence filter and LOCK live in the mission).
@@ -17,6 +19,9 @@ pub struct ObstacleDetector {
     pub memory: MemoryParams,
     /// The recent floor fits (`[avoidance.mask] floor_fit_window_s`).
     pub calibrator: FloorCalibrator,
+    /// The camera the maps are of (a map spans its whole frame): places a gate's posts
+    /// at their bearings.
+    pub camera: CameraIntrinsics,
 }
 
 /// A depth map no decision is taken from.
@@ -31,14 +36,34 @@ pub enum RejectedMap {
 }
 
 impl ObstacleDetector {
-    /// A detector with the memory's default reach.
+    /// A detector with the memory's default reach, for the D435i's colour camera at 640x480.
     pub fn new(mask: MaskParams, decision: DecisionParams) -> ObstacleDetector {
-        ObstacleDetector { mask, decision, memory: MemoryParams::default(), calibrator: calibrator(&mask) }
+        ObstacleDetector {
+            mask,
+            decision,
+            memory: MemoryParams::default(),
+            calibrator: calibrator(&mask),
+            camera: CameraIntrinsics::d435i_640x480(),
+        }
     }
 
     /// The detector of a configuration's `[avoidance]` section.
-    pub fn for_avoidance(a: &common::config::AvoidanceSection) -> ObstacleDetector {
-        ObstacleDetector { mask: a.mask, decision: a.decision, memory: a.memory, calibrator: calibrator(&a.mask) }
+    pub fn for_avoidance(a: &common::config::AvoidanceSection, camera: &CameraIntrinsics) -> ObstacleDetector {
+        ObstacleDetector {
+            mask: a.mask,
+            decision: a.decision,
+            memory: a.memory,
+            calibrator: calibrator(&a.mask),
+            camera: camera.clone(),
+        }
+    }
+
+    /// The tangent of the bearing of the boundary `b` columns from the left edge of a map
+    /// `width` columns wide (undistorted through the camera's lens, on its middle row).
+    fn column_tangent(&self, b: f64, width: usize) -> f64 {
+        let k = &self.camera;
+        let x = b * f64::from(k.width) / width as f64 - 0.5;
+        k.pixel_to_normalized(x, k.cy).0
     }
 
     /// The report of one map, or why it was rejected: a map with any NaN or infinite
@@ -64,7 +89,8 @@ impl ObstacleDetector {
         let analysis = analyze_toward(&map.data, map.width, map.height, &self.mask, tag);
         let watch = watch_of(&map.data, map.width, map.height, &self.mask);
         let scan = scan_toward(&map.data, map.width, map.height, &self.mask, self.memory.cut(), tag);
-        let opening = opening_of(&map.data, map.width, map.height, &self.memory);
+        let tangent = |b: f64| self.column_tangent(b, map.width);
+        let opening = opening_of(&map.data, map.width, map.height, &tangent);
         let side = classify(&analysis, &self.decision);
         Ok(ObstacleReport { frame_time_s, side, analysis, watch, scan, opening })
     }

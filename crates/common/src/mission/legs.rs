@@ -121,7 +121,7 @@ impl Mission {
         since_s: f64,
         start_altitude_m: f64,
     ) -> BodyVelocitySetpoint {
-        self.see_opening(input);
+        self.see_opening(now_s, input, gate, phase, since_s);
         let v = input.vehicle;
         let g = &self.params.gates[gate];
         let (climb, distance) = (g.climb_m, g.pass_distance_m);
@@ -259,8 +259,8 @@ impl Mission {
         if check != Opening::Clear || !self.params.pass_centre_on_opening {
             return check;
         }
-        match self.fresh_opening(now_s).filter(|_| self.last_opening.is_some_and(|(t, _)| t >= since_s)) {
-            Some(o) if o.centre_m.abs() <= OPENING_CENTRED_M => Opening::Clear,
+        match self.opening_error(now_s).filter(|_| self.last_opening.is_some_and(|f| f.time_s >= since_s)) {
+            Some(e) if e.abs() <= OPENING_CENTRED_M => Opening::Clear,
             // Not centred in time: the forward leg goes on centring while it sees the posts.
             Some(_) if now_s - since_s >= OPENING_ALIGN_MAX_S => Opening::Clear,
             Some(_) => Opening::Unknown,
@@ -269,27 +269,63 @@ impl Mission {
         }
     }
 
-    /// Takes in the opening a fresh depth map shows (in a pass).
-    fn see_opening(&mut self, input: &StepInput) {
-        if let Some(r) = input.obstacle
-            && let Some(o) = r.opening
-        {
-            self.last_opening = Some((r.frame_time_s, o));
+    /// Takes in the opening a fresh depth map shows (in a pass), placed with the gate's
+    /// known width at the distance the pass expects it: the goal distance z* at the climb
+    /// (the servo stopped there), less what the forward leg has flown. A view taken nearer
+    /// than `OPENING_MIN_DISTANCE_M` is not used: from there the posts are beside the
+    /// view, and what a map shows between them is the room beyond the gate.
+    fn see_opening(&mut self, now_s: f64, input: &StepInput, gate: usize, phase: PassPhase, since_s: f64) {
+        if phase == PassPhase::Climb && self.pass_origin.is_none_or(|(t, _)| t != since_s) {
+            self.pass_origin = Some((since_s, self.pose));
+        }
+        let Some(view) = input.obstacle.and_then(|r| r.opening.map(|o| (r.frame_time_s, o))) else {
+            return;
+        };
+        let g = &self.params.gates[gate];
+        let flown = match (self.pass_origin.and_then(|(_, o)| o), self.pose) {
+            (Some(origin), Some(now)) => origin.to_body(now.north_m, now.east_m).0.max(0.0),
+            _ if phase == PassPhase::Forward => self.params.pass_speed_m_s * (now_s - since_s),
+            _ => 0.0,
+        };
+        let distance_m = g.z_star_m - flown;
+        if distance_m < OPENING_MIN_DISTANCE_M {
+            return;
+        }
+        if let Some(centre_m) = view.1.centre_m(g.opening_width_m, distance_m) {
+            self.last_opening = Some(OpeningFix { time_s: view.0, centre_m, at: self.pose });
         }
     }
 
-    /// The opening last seen, if seen within `OPENING_FRESH_S`.
-    fn fresh_opening(&self, now_s: f64) -> Option<crate::avoidance::OpeningView> {
-        self.last_opening.filter(|(t, _)| now_s - t <= OPENING_FRESH_S).map(|(_, o)| o)
+    /// How far right of the vehicle the opening last seen is now, m, if seen within
+    /// `OPENING_FRESH_S`: placed in the local frame where it was seen, so that the
+    /// vehicle's motion since (the maps come 0.1-0.3 s apart, and late) is taken out.
+    fn opening_error(&self, now_s: f64) -> Option<f64> {
+        let fix = self.last_opening.filter(|f| now_s - f.time_s <= OPENING_FRESH_S)?;
+        Some(match (fix.at, self.pose) {
+            (Some(at), Some(now)) => {
+                let (s, c) = at.yaw_rad.sin_cos();
+                now.to_body(at.north_m - s * fix.centre_m, at.east_m + c * fix.centre_m).1
+            }
+            _ => fix.centre_m,
+        })
     }
 
     /// The lateral command of a pass once the tag is below the view: toward the centre of
     /// the opening the depth maps show ([`crate::avoidance::opening_of`]), nothing when
     /// they show none.
     fn opening_lateral(&self, now_s: f64) -> f64 {
-        let o = self.fresh_opening(now_s).filter(|_| self.params.pass_centre_on_opening);
-        o.map_or(0.0, |o| (OPENING_GAIN * o.centre_m).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
+        let e = self.opening_error(now_s).filter(|_| self.params.pass_centre_on_opening);
+        e.map_or(0.0, |e| (OPENING_GAIN * e).clamp(-OPENING_LIMIT_M_S, OPENING_LIMIT_M_S))
     }
+}
+
+/// A gate's opening seen in a pass: its centre right of the camera when seen, m, and the
+/// estimated pose it was seen from, when the link gives one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct OpeningFix {
+    pub time_s: f64,
+    pub centre_m: f64,
+    pub at: Option<crate::avoidance::LocalPose>,
 }
 
 /// What the depth maps show of a gate's opening at the climb's end.
@@ -360,6 +396,9 @@ const OPENING_GAIN: f64 = 1.2;
 const OPENING_LIMIT_M_S: f64 = 0.25;
 /// An opening seen longer ago than this steers nothing, s.
 const OPENING_FRESH_S: f64 = 0.6;
+/// Openings are read from at least this far from the gate's plane, m: nearer, a 1 m
+/// opening is wider than the camera's 0.96 rad view.
+const OPENING_MIN_DISTANCE_M: f64 = 1.0;
 /// The wait at the climb's end goes on until the opening's centre is this near the
 /// camera's axis, m...
 const OPENING_CENTRED_M: f64 = 0.06;

@@ -21,6 +21,7 @@ fn gate(tag_id: u32, search: SearchHint) -> GatePlan {
         yg_star: 0.0,
         climb_m: 0.5,
         pass_distance_m: 1.0,
+        opening_width_m: 1.0,
         search,
     }
 }

@@ -39,9 +39,18 @@ pub struct GatePlan {
     pub climb_m: f64,
     /// Distance to fly forward through the gate, metres.
     pub pass_distance_m: f64,
+    /// Width of the gate's opening between the posts' inner edges, metres: places the
+    /// opening the depth maps show in the pass ([`crate::avoidance::OpeningView::centre_m`]).
+    #[serde(default = "default_opening_width_m")]
+    pub opening_width_m: f64,
     /// Where the tag is expected when the search starts.
     #[serde(default)]
     pub search: SearchHint,
+}
+
+/// The paper's gates: a 1 m opening.
+fn default_opening_width_m() -> f64 {
+    1.0
 }
 
 impl GatePlan {
@@ -58,6 +67,7 @@ impl GatePlan {
             yg_star: 0.0,
             climb_m: 0.75,
             pass_distance_m: 2.2,
+            opening_width_m: default_opening_width_m(),
             search,
         }
     }
@@ -122,9 +132,9 @@ pub struct MissionParams {
     /// Climb speed of a gate pass, m/s: blind for most of the climb, so faster drifts less.
     pub pass_climb_speed_m_s: f64,
     /// Once the tag is below the view, hold the pass on the opening the depth maps show
-    /// (`common::avoidance::opening_of`): the climb's end waits to centre on it and the
-    /// forward leg steers toward it. Measured on the simulator's depth; on the project's
-    /// network its map of the posts misled it (`docs/eval/textures-22000/`).
+    /// (`common::avoidance::opening_of`, placed with each gate's `opening_width_m`): the
+    /// climb's end waits to centre on it and the forward leg steers toward it while the
+    /// gate's plane is 1 m or more ahead (`docs/eval/opening-29000/`).
     pub pass_centre_on_opening: bool,
     /// Forward speed of the search's relocation leg, m/s (toward what the depth network
     /// has only just judged clear).

@@ -151,7 +151,7 @@ impl Threads {
         let link_worker = threads::spawn_link(&rt.link, Arc::clone(&link), Arc::clone(&rt.clock), Arc::clone(&stop))?;
         let camera = std::mem::replace(&mut rt.camera, Box::new(NoCamera));
         let camera = CameraWorker::spawn(camera, Arc::clone(&rt.clock), Duration::from_millis(500))?;
-        let obstacles = ObstacleDetector::for_avoidance(&rt.config.avoidance);
+        let obstacles = ObstacleDetector::for_avoidance(&rt.config.avoidance, &rt.intrinsics);
         let (depth_in, reports) = (LatestSlot::new(), LatestSlot::new());
         let depth_errors = Arc::new(Mutex::new(Vec::new()));
         let depth_worker = match rt.depth.take().filter(|_| rt.avoidance) {

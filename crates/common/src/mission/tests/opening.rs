@@ -1,22 +1,37 @@
 //! The pass centred on the gate's opening in the depth maps once the tag is below the view.
 
 use super::*;
-use crate::avoidance::OpeningView;
+use crate::avoidance::{LocalPose, OpeningView};
 
-fn opening_report(t: f64, centre_m: f64) -> ObstacleReport {
+/// A map's view of gate 0's 1 m opening whose centre is `centre_m` right of the camera and
+/// whose plane is `distance_m` ahead.
+fn view(centre_m: f64, distance_m: f64) -> OpeningView {
+    OpeningView { left_tan: Some((centre_m - 0.5) / distance_m), right_tan: Some((centre_m + 0.5) / distance_m) }
+}
+
+fn report_of(t: f64, opening: OpeningView) -> ObstacleReport {
     ObstacleReport {
         frame_time_s: t,
         side: ObstacleSide::Clear,
         analysis: MaskAnalysis::default(),
         watch: Watch::default(),
         scan: Scan::default(),
-        opening: Some(OpeningView { centre_m, width_m: 1.0, depth_m: 1.2 }),
+        opening: Some(opening),
     }
 }
 
-fn fly(m: &mut Mission, t: f64, alt: f64, report: Option<ObstacleReport>) -> MissionOutput {
-    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: alt, pose: None };
+/// The test gate's opening (z* = 1 m, so its plane 1 m ahead at the climb's end).
+fn opening_report(t: f64, centre_m: f64) -> ObstacleReport {
+    report_of(t, view(centre_m, 1.0))
+}
+
+fn fly_at(m: &mut Mission, t: f64, alt: f64, report: Option<ObstacleReport>, pose: Option<LocalPose>) -> MissionOutput {
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: alt, pose };
     m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() })
+}
+
+fn fly(m: &mut Mission, t: f64, alt: f64, report: Option<ObstacleReport>) -> MissionOutput {
+    fly_at(m, t, alt, report, None)
 }
 
 /// Climbs gate 0 (z* 1 m, climb 0.5 m) with the paper's rule (`avoidance`) or none.
@@ -46,12 +61,35 @@ fn the_wait_centres_on_the_opening_then_the_leg_keeps_centring() {
     t += 0.1;
     fly(&mut m, t, 1.5, Some(opening_report(t, 0.03)));
     assert_eq!(m.state().name(), "pass-forward");
-    // The leg goes on centring while the maps show the posts, and stops when they stop.
+    // The leg steers on the last view while it is fresh; from under 1 m of the gate's
+    // plane the posts are beside the view, and a map's opening is not taken.
     t += 0.1;
-    let sp = fly(&mut m, t, 1.5, Some(opening_report(t, -0.1))).setpoint.expect("sp");
-    assert!(sp.right_m_s < 0.0 && sp.forward_m_s > 0.0, "{sp:?}");
+    let sp = fly(&mut m, t, 1.5, Some(opening_report(t, -0.3))).setpoint.expect("sp");
+    assert!(sp.right_m_s > 0.0 && sp.forward_m_s > 0.0, "{sp:?}");
     t += 1.0;
     assert_eq!(fly(&mut m, t, 1.5, None).setpoint.expect("sp").right_m_s, 0.0);
+}
+
+#[test]
+fn a_view_is_placed_where_it_was_seen_and_must_fit_the_gate() {
+    let (mut m, mut t) = to_the_climb_end(true, "pass-wait");
+    let pose = |east_m: f64| Some(LocalPose { north_m: 0.0, east_m, yaw_rad: 0.0 });
+    // Seen 0.2 m to the right; the vehicle then slides 0.1 m right: half the error is left.
+    t += 0.1;
+    let first = fly_at(&mut m, t, 1.5, Some(opening_report(t, 0.2)), pose(0.0)).setpoint.expect("sp");
+    t += 0.1;
+    let later = fly_at(&mut m, t, 1.5, None, pose(0.1)).setpoint.expect("sp");
+    assert!((later.right_m_s - first.right_m_s / 2.0).abs() < 1e-9, "{first:?} {later:?}");
+    // Posts whose spread puts them 2 m away are not this gate's at 1 m: not taken.
+    let (mut m, mut t) = to_the_climb_end(true, "pass-wait");
+    t += 0.1;
+    let sp = fly(&mut m, t, 1.5, Some(report_of(t, view(0.2, 2.0)))).setpoint.expect("sp");
+    assert_eq!(sp.right_m_s, 0.0, "{sp:?}");
+    // One post in view: placed half the gate's width beside it.
+    t += 0.1;
+    let one = OpeningView { left_tan: Some(-0.3), right_tan: None };
+    let sp = fly(&mut m, t, 1.5, Some(report_of(t, one))).setpoint.expect("sp");
+    assert!(sp.right_m_s > 0.0, "the opening's centre 0.2 m right: {sp:?}");
 }
 
 #[test]

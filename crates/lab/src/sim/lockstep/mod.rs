@@ -241,7 +241,7 @@ impl World {
             manoeuvres: 0,
             false_manoeuvres: 0,
             was_locked: false,
-            obstacles: ObstacleDetector::for_avoidance(&cfg.avoidance),
+            obstacles: ObstacleDetector::for_avoidance(&cfg.avoidance, &opts.intrinsics),
             outbox: VecDeque::new(),
             pending_depth: Vec::new(),
             faults: opts.faults.clone(),
