@@ -11,9 +11,10 @@
 //! needs no calibration. It had read the posts against the obstacle memory's reach in
 //! metres instead, which only the simulator's oracle met: a network's map calibrated on
 //! the floor is nonsense in front of a gate (the gate's panel hides the floor, and the fit
-//! then scales the map by a factor of a hundred or gives it the wrong sign), and in the
-//! last 2 m before a gate the network's opening was found in 1 map of 7 and was 0.16 m
-//! wrong at the median (`docs/eval/opening-29000/`).
+//! then scales the map by a factor of a hundred and puts the room behind the opening
+//! below zero), and in the pass, from 1 m or more before the gate, the network's opening
+//! was found in 150 of 849 maps and was 0.14 m wrong at the median
+//! (`docs/eval/opening-29000/`).
 //!
 //! What a view gives is the bearing of each post's inner edge, as a tangent. The gate's
 //! known width then places the opening in metres without the map's scale
