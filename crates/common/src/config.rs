@@ -413,6 +413,7 @@ impl Config {
         c.range(m.blind_side_m, 0.0, 20.0, "mission.blind_side_m", "m")?;
         c.range(m.search_relocate_m, 0.0, 5.0, "mission.search_relocate_m", "m")?;
         c.range(m.search_sidestep_rad, 0.0, std::f64::consts::PI, "mission.search_sidestep_rad", "rad")?;
+        c.range(m.search_look_around_m, 0.0, 3.0, "mission.search_look_around_m", "m")?;
         c.that(!m.gates.is_empty(), "mission.gates", "is empty", "add at least one [[mission.gates]] table")?;
         let mut seen = std::collections::BTreeSet::new();
         for (i, g) in m.gates.iter().enumerate() {

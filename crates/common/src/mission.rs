@@ -55,8 +55,11 @@ pub struct Mission {
     /// Which way the search in progress turns: -1 left, +1 right (its hint's way, so the
     /// full turn continues the hinted one).
     search_dir: f64,
+    /// The estimated heading when the search in progress began, rad: the course goes on
+    /// roughly that way, and a look past something near goes to the side nearer it.
+    search_heading: Option<f64>,
     /// The turn the relocation leg makes first toward where the tag was last seen square on
-    /// (`tag_fix`): `Left` or `Right`, rad.
+    /// (`tag_fix`), or to the heading that looks past something near: `Left` or `Right`, rad.
     turn_to_fix: (SearchHint, f64),
     /// The length of the next relocation leg, m.
     relocate_m: f64,
@@ -153,6 +156,7 @@ impl Mission {
             last_setpoint: None,
             relocation: RelocationLeg::default(),
             search_dir: 1.0,
+            search_heading: None,
             turn_to_fix: (SearchHint::Unknown, 0.0),
             relocate_m: 0.0,
             tag_fix: None,

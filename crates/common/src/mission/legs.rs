@@ -297,8 +297,10 @@ impl Mission {
     }
 
     /// How far right of the vehicle the opening last seen is now, m, if seen within
-    /// `OPENING_FRESH_S`: placed in the local frame where it was seen, so that the
-    /// vehicle's motion since (the maps come 0.1-0.3 s apart, and late) is taken out.
+    /// `OPENING_FRESH_S`: placed in the local frame at the estimated pose of the step its
+    /// map arrived in, so that the motion since that step (the maps come 0.1-0.3 s apart)
+    /// is taken out. The motion during the map's own latency, from its capture to that
+    /// step, is not: the mission keeps no pose history.
     fn opening_error(&self, now_s: f64) -> Option<f64> {
         let fix = self.last_opening.filter(|f| now_s - f.time_s <= OPENING_FRESH_S)?;
         Some(match (fix.at, self.pose) {

@@ -4,6 +4,7 @@
 
 use crate::avoidance::{ObstacleReport, ObstacleSide};
 use crate::frames::BodyVelocitySetpoint;
+use std::f64::consts::FRAC_PI_2;
 
 use super::legs::{vertical, yaw};
 use super::*;
@@ -20,6 +21,7 @@ impl Mission {
         let sideways = matches!(hint, SearchHint::Left | SearchHint::Right);
         let way = if sideways { hint } else { self.params.gates[gate].search };
         self.search_dir = if way == SearchHint::Left { -1.0 } else { 1.0 };
+        self.search_heading = self.pose.map(|p| p.yaw_rad);
         self.converge.reset();
         self.transition(now_s, MissionState::Search { gate, phase, since_s: now_s, progress: 0.0 });
     }
@@ -149,6 +151,17 @@ impl Mission {
                     self.event(now_s, format!("tag {tag} not found after a full turn: {what}"));
                     return Some(SearchPhase::TurnToFix);
                 }
+                if let Some(look) = self.look_around(gate) {
+                    let side = if look.heading_rad < 0.0 { SearchHint::Left } else { SearchHint::Right };
+                    self.turn_to_fix = (side, look.heading_rad.abs());
+                    self.relocate_m = self.params.search_look_around_m;
+                    self.search_dir = look.turn_back;
+                    let (deg, d) = (look.occluder_bearing_rad.to_degrees(), look.occluder_m);
+                    let (to, m) = (look.heading_rad.to_degrees(), self.relocate_m);
+                    let what = format!("something {d:.1} m away at {deg:.0}° may hide it: flying {m:.1} m at {to:.0}°");
+                    self.event(now_s, format!("tag {tag} not found after a full turn: {what}"));
+                    return Some(SearchPhase::TurnToFix);
+                }
                 self.event(now_s, format!("tag {tag} not found after a full turn: moving {m:.1} m for another view"));
                 self.start_relocation(now_s, gate, since_s, 0);
                 None
@@ -210,6 +223,39 @@ impl Mission {
         (d > FIX_MIN_M).then(|| (y.atan2(x), d))
     }
 
+    /// The leg that looks past the nearest thing the memory holds ahead of where the search
+    /// for `gate` began, on its hint's side (see `MissionParams::search_look_around_m`),
+    /// unless it is off, there is no such thing, or no pose.
+    fn look_around(&self, gate: usize) -> Option<LookAround> {
+        let (pose, start) = (self.pose?, self.search_heading?);
+        if self.params.search_look_around_m <= 0.0 || !self.avoidance_enabled {
+            return None;
+        }
+        let memory = self.avoidance.memory();
+        let ahead = |bearing: f64| wrap_pi(bearing + pose.yaw_rad - start);
+        // Ahead of where the search began, on the hinted side (or either, without one).
+        let (lo, hi) = match self.params.gates[gate].search {
+            SearchHint::Left => (-LOOK_AROUND_SECTOR_RAD, LOOK_AROUND_OFF_HINT_RAD),
+            SearchHint::Right => (-LOOK_AROUND_OFF_HINT_RAD, LOOK_AROUND_SECTOR_RAD),
+            _ => (-LOOK_AROUND_SECTOR_RAD, LOOK_AROUND_SECTOR_RAD),
+        };
+        let (occluder_m, occluder_bearing_rad) = memory
+            .body_points()
+            .into_iter()
+            .map(|(x, y)| (x.hypot(y), y.atan2(x)))
+            .filter(|&(d, b)| d > 0.0 && (lo..=hi).contains(&ahead(b)))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
+        // Square across the line to it, either way: the clear side first, then the one
+        // nearer the search's first heading.
+        let leg = self.params.search_look_around_m + memory.params().half_width_m;
+        let rank = |h: f64| (memory.blocked_within(h, leg).is_some(), ahead(h).abs());
+        let (right, left) = (wrap_pi(occluder_bearing_rad + FRAC_PI_2), wrap_pi(occluder_bearing_rad - FRAC_PI_2));
+        let heading_rad = if rank(right) <= rank(left) { right } else { left };
+        // Flown to its right, the thing is then on the left: the second turn goes left.
+        let turn_back = if heading_rad == right { -1.0 } else { 1.0 };
+        Some(LookAround { occluder_m, occluder_bearing_rad, heading_rad, turn_back })
+    }
+
     fn start_relocation(&mut self, now_s: f64, gate: usize, since_s: f64, sidesteps: u8) {
         self.relocation = RelocationLeg { since_s: now_s, clear_ahead: false, length_m: self.relocate_m };
         let phase = SearchPhase::Relocate { sidesteps };
@@ -218,8 +264,9 @@ impl Mission {
 
     /// The relocation leg: `search_relocate_m` forward, then the second full turn. With
     /// avoidance on, it flies only on a depth map captured since the leg began that decided
-    /// nothing ahead (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it
-    /// stands); an obstacle ahead turns it `search_sidestep_rad` away, at most
+    /// nothing ahead, or only something left or right that the memory does not hold on the
+    /// leg (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it stands); an
+    /// obstacle ahead turns it `search_sidestep_rad` away, at most
     /// `MAX_SIDESTEPS` times, and the leg starts again from there. Without avoidance it
     /// flies blind, as the rest of that variant does.
     #[allow(clippy::too_many_arguments)]
@@ -240,9 +287,13 @@ impl Mission {
         // vehicle that the turn brought in front of it, too near for the map to show).
         let remaining = (leg.length_m - progress).max(0.0);
         let memory = self.avoidance.memory();
+        let on_leg = memory.blocking(0.0, remaining + memory.params().half_width_m);
+        // What the map shows left or right, when the memory (fed by the same map) holds
+        // nothing on the leg, stands beside it: the leg passes it.
+        let passes_beside = memory.params().enabled && on_leg.is_none();
         if self.avoidance_enabled
             && leg.clear_ahead
-            && let Some((d, across)) = memory.blocking(0.0, remaining + memory.params().half_width_m)
+            && let Some((d, across)) = on_leg
         {
             self.event(now_s, format!("memory: something {d:.1} m ahead on the relocation leg"));
             self.relocation.clear_ahead = false;
@@ -255,7 +306,8 @@ impl Mission {
             end = Some("something remembered on the relocation leg again: turning here".to_string());
         }
         if let Some(report) = fresh.filter(|_| end.is_none()) {
-            if report.side == ObstacleSide::Clear {
+            let beside = matches!(report.side, ObstacleSide::Left | ObstacleSide::Right) && passes_beside;
+            if report.side == ObstacleSide::Clear || beside {
                 self.relocation.clear_ahead = true;
             } else if sidesteps < MAX_SIDESTEPS {
                 let away = away_from(report, self.params.gates[gate].search);
@@ -321,6 +373,28 @@ fn away_from(report: &ObstacleReport, hint: SearchHint) -> SearchHint {
             }
         }
     }
+}
+
+/// A relocation leg that looks past something near (`Mission::look_around`): the thing
+/// (distance, m; bearing, rad, positive right) and the leg's heading, all from the nose at
+/// the full turn's end, and which way the second turn goes (-1 left, +1 right).
+struct LookAround {
+    occluder_m: f64,
+    occluder_bearing_rad: f64,
+    heading_rad: f64,
+    turn_back: f64,
+}
+
+/// How far either side of the search's first heading something near counts as what may
+/// hide the tag, rad (100°: the next gate is ahead or beside, not behind).
+const LOOK_AROUND_SECTOR_RAD: f64 = 1.745;
+/// With a left or right hint, how far to the other side, rad (15°).
+const LOOK_AROUND_OFF_HINT_RAD: f64 = 0.26;
+
+/// An angle in (-π, π].
+fn wrap_pi(a: f64) -> f64 {
+    let a = a.rem_euclid(std::f64::consts::TAU);
+    if a > std::f64::consts::PI { a - std::f64::consts::TAU } else { a }
 }
 
 /// Where the vehicle would stand square in front of a gate's tag (see `note_tag_fix`).

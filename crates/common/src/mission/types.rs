@@ -181,6 +181,14 @@ pub struct MissionParams {
     /// How far the relocation leg turns away from an obstacle it meets before flying on,
     /// radians (at most two such turns; then the second full turn starts where it stands).
     pub search_sidestep_rad: f64,
+    /// After a full turn that did not find the tag, with no square-on view of it to fly
+    /// back to: when the obstacle memory holds something within its reach ahead of where
+    /// the search began (up to 100° to the hinted side, 15° to the other; ±100° without a
+    /// left or right hint), the nearest such thing may hide the tag, and the
+    /// relocation leg flies this far square across the line to it instead (the side nearer
+    /// the search's first heading, unless the memory holds something on that leg), and the
+    /// second turn starts toward it, metres (0: the leg toward the hinted side always).
+    pub search_look_around_m: f64,
     #[serde(default)]
     pub failsafe: FailsafeAction,
     /// The gates, in order.
@@ -211,6 +219,7 @@ impl Default for MissionParams {
             blind_side_m: 1.5,
             search_relocate_m: 0.8,
             search_sidestep_rad: std::f64::consts::FRAC_PI_4,
+            search_look_around_m: 1.2,
             failsafe: FailsafeAction::Land,
             gates: Vec::new(),
         }
@@ -275,12 +284,15 @@ pub enum SearchPhase {
     FullTurn,
     /// After a full turn without the tag, when the tag was seen nearly square on earlier in
     /// this approach: turning toward the point in front of it (`Mission::note_tag_fix`);
-    /// the relocation leg then flies there.
+    /// the relocation leg then flies there. Without such a view, turning to the heading of
+    /// the leg that looks past something near (`search_look_around_m`).
     TurnToFix,
     /// Flying for another view (an obstacle can hide the tag from where the first turn
     /// stood, or a manoeuvre carried the vehicle beside the gate, where its tag is seen
     /// edge on): back to where the tag was seen square on, up to 3 m, after `TurnToFix`; with
-    /// no such view, `search_relocate_m` forward, toward the hinted side. With avoidance
+    /// no such view, `search_look_around_m` across the line to something near that may hide
+    /// it (also after `TurnToFix`), or else `search_relocate_m` forward, toward the hinted
+    /// side. With avoidance
     /// on, the leg flies only on depth maps captured since it began that decided nothing;
     /// an obstacle ahead turns it aside (`Sidestep`). `sidesteps`: the turns made so far.
     Relocate { sidesteps: u8 },

@@ -2,6 +2,7 @@
 //! turning away from what it meets.
 
 use super::*;
+use crate::avoidance::MemoryParams;
 
 /// Steps a mission every 0.1 s from `t` to `until` with nothing in view (and `obstacle`
 /// reported at every step); the time reached and the outputs.
@@ -190,4 +191,103 @@ fn a_view_of_the_tag_far_from_square_on_gives_no_fix() {
     m.pose = None;
     m.note_tag_fix(0, &square);
     assert_eq!(m.tag_fix, None, "no pose from the link: none");
+}
+
+#[test]
+fn a_failed_search_looks_past_the_nearest_thing_ahead_then_turns_back_toward_it() {
+    use crate::avoidance::LocalPose;
+    let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::default()), &to_search());
+    m.search_heading = Some(0.0);
+    let pose = Some(LocalPose::default());
+    let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose };
+    let fly = |m: &mut Mission, t: f64, report: Option<ObstacleReport>| {
+        m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() })
+    };
+    // Near the full turn's end, one map shows something 29° right of where the search
+    // began, on the hint's side (band 14 of 16 across 1.2 rad; 1350 / 900 = 1.5 m deep,
+    // 1.7 m away).
+    let mut scan = Scan::default();
+    scan.bands[14] = Some(900.0);
+    let (mut t, mut said) = (2.0, vec![]);
+    while !matches!(m.state(), MissionState::Search { phase: SearchPhase::TurnToFix, .. }) {
+        t += 0.1;
+        let report =
+            (t > 20.95 && t < 21.05).then(|| ObstacleReport { scan, ..report_at(t, ObstacleSide::Clear, None) });
+        said.extend(fly(&mut m, t, report).events.into_iter().map(|e| e.message));
+        assert!(t < 30.0, "the full turn ends: {:?}", m.state());
+    }
+    let why = said.iter().find(|s| s.contains("may hide it")).expect("said why it flies");
+    assert!(why.contains("1.7 m away at 29° may hide it: flying 1.2 m at -61°"), "{why}");
+    // Square across the line to it, on the side nearer the first heading: 61° left, then
+    // 1.2 m (not the blind relocation's 0.8 m).
+    let (mut turned, mut flown) = (0.0, 0.0);
+    while !matches!(m.state(), MissionState::Search { phase: SearchPhase::SecondTurn, .. }) {
+        t += 0.1;
+        let sp = fly(&mut m, t, Some(report_at(t, ObstacleSide::Clear, None))).setpoint.expect("flying");
+        turned += sp.yaw_rate_rad_s * 0.1;
+        flown += sp.forward_m_s * 0.1;
+        assert!(t < 40.0, "the leg ends: {:?}", m.state());
+    }
+    assert!((turned + 61f64.to_radians()).abs() < 0.05, "turned {turned} rad");
+    assert!((flown - 1.2).abs() < 0.06, "flew {flown} m");
+    // The thing is now on the right: the second turn starts that way.
+    let sp = fly(&mut m, t + 0.1, None).setpoint.expect("flying");
+    assert!(sp.yaw_rate_rad_s > 0.0, "turns back toward it: {sp:?}");
+}
+
+#[test]
+fn with_nothing_near_on_the_hints_side_or_the_look_off_the_relocation_leg_goes_toward_the_hint() {
+    use crate::avoidance::LocalPose;
+    // Off-hint (gate 0's is right): band 1, 29° left; on the hint's side, band 14.
+    for (look_m, band) in [(1.2, None), (1.2, Some(1)), (0.0, Some(14))] {
+        let p = MissionParams { search_look_around_m: look_m, ..params() };
+        let (mut m, _) = run(mission_with(p, true).with_memory(MemoryParams::default()), &to_search());
+        m.search_heading = Some(0.0);
+        let vehicle = VehicleState { pose: Some(LocalPose::default()), ..to_search_vehicle() };
+        let mut scan = Scan::default();
+        if let Some(k) = band {
+            scan.bands[k] = Some(900.0);
+        }
+        let mut t = 2.0;
+        while t < 21.8 {
+            t += 0.1;
+            let report =
+                (t > 20.95 && t < 21.05).then(|| ObstacleReport { scan, ..report_at(t, ObstacleSide::Clear, None) });
+            m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() });
+        }
+        assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }), "look {look_m} m: {:?}", m.state());
+    }
+}
+
+fn to_search_vehicle() -> VehicleState {
+    VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose: None }
+}
+
+#[test]
+fn the_relocation_leg_passes_what_the_map_shows_beside_it_and_turns_from_what_is_on_it() {
+    use crate::avoidance::LocalPose;
+    let vehicle = VehicleState { pose: Some(LocalPose::default()), ..to_search_vehicle() };
+    // Left of the view (band 1, 29° left) 1 m deep: 0.55 m beside the leg. Band 7, just
+    // left of the axis: on it.
+    for (band, flies) in [(1, true), (7, false)] {
+        let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::default()), &to_search());
+        let mut t = 2.0;
+        while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 0 }) {
+            t += 0.1;
+            m.step(t, &StepInput { vehicle, tags: &[], obstacle: None });
+            assert!(t < 25.0, "the full turn ends: {:?}", m.state());
+        }
+        let mut scan = Scan::default();
+        scan.bands[band] = Some(1350.0);
+        t += 0.1;
+        let report = ObstacleReport { scan, ..report_at(t, ObstacleSide::Left, Some(40.0)) };
+        let sp = m.step(t, &StepInput { vehicle, tags: &[], obstacle: Some(&report) }).setpoint.expect("flying");
+        if flies {
+            assert!(sp.forward_m_s > 0.0, "beside the leg: it flies on ({sp:?})");
+            assert_eq!(phase(&m), Some(SearchPhase::Relocate { sidesteps: 0 }));
+        } else {
+            assert_eq!(sp, BodyVelocitySetpoint::HOLD);
+            assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away: SearchHint::Right, sidesteps: 1 }));
+        }
+    }
 }
