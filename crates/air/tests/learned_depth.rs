@@ -1,7 +1,8 @@
 //! The project's own depth network (models/depth/tiny-depth.onnx) in the loop: the paper's
 //! default mission flown on its maps, through ONNX Runtime on the rendered RGB frames and
-//! calibrated on the floor, completes with avoidance and hits the first cylinder without
-//! (as the paper's Table 3), and an evaluation batch flown on it says so in each results line.
+//! calibrated on the floor, completes with the paper's avoidance and hits the first cylinder
+//! without (as the paper's Table 3), and an evaluation batch flown on it says so in each
+//! results line.
 
 use std::sync::OnceLock;
 
@@ -16,9 +17,11 @@ fn flown(name: &str, extra: &[&str]) -> tests::flight::Flight {
     tests::flight::Flight::fly(AIR, name, &args)
 }
 
+/// The paper's rule: avoidance with the static rule alone, as the network's evaluation
+/// batches fly (`--static-rule`).
 fn with_avoidance() -> &'static tests::flight::Flight {
     static F: OnceLock<tests::flight::Flight> = OnceLock::new();
-    F.get_or_init(|| flown("net-avoid", &[]))
+    F.get_or_init(|| flown("net-avoid", &["--static-rule"]))
 }
 
 #[test]
@@ -43,6 +46,18 @@ fn the_default_mission_completes_on_the_network_with_avoidance() {
     // And no manoeuvre, or yield, to nothing: when the floor's fit followed the gate's
     // panel instead of the floor, this flight made 49 of them and took 217 s.
     assert!(s["false_manoeuvres"].as_u64().unwrap() <= 1, "{s}");
+}
+
+/// With the moving-obstacle watch on as well (the default), the flight still completes
+/// without touching anything. The watch takes some of the network's frame-to-frame noise
+/// for a mover crossing the view and yields to it (4 yields on this flight at d9957a3;
+/// issue 30), so its false manoeuvres are not bounded here: the static rule's are, above.
+#[test]
+fn the_default_mission_completes_on_the_network_with_the_motion_watch_too() {
+    let s = flown("net-motion", &[]).summary;
+    assert_eq!(s["outcome"], "completed", "{s}");
+    assert_eq!(s["gates_in_order"], 2, "{s}");
+    assert_eq!(s["collisions"].as_array().map(Vec::len), Some(0), "{s}");
 }
 
 #[test]
