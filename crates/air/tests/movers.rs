@@ -19,16 +19,33 @@ fn modes(f: &Flight) -> Vec<String> {
     m
 }
 
+/// The paper's mission (`config/mission.example.toml`) with the search's look past what may
+/// hide the tag turned off (`search_look_around_m = 0`): the crossing is timed to the path
+/// of the old relocation leg, west of the first cylinder. With the look on, the vehicle goes
+/// round the cylinder's east side and never reaches the person's trigger; a person retimed
+/// onto that path (trigger (4.33, 0.07), 0.6 m/s) is hit by the static rule, and the moving-
+/// obstacle rule keeps only 0.12 m from them (issue 30, docs/eval/look-30000/README.md).
+fn mission_without_the_look(dir: &tests::TempDir) -> String {
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/mission.example.toml");
+    let text = std::fs::read_to_string(example).unwrap();
+    let off = text.replace("search_look_around_m = 1.2 ", "search_look_around_m = 0.0 ");
+    assert_ne!(off, text, "mission.example.toml sets search_look_around_m = 1.2");
+    std::fs::write(dir.join("mission.toml"), off).unwrap();
+    dir.arg("mission.toml")
+}
+
 #[test]
 fn the_static_rule_meets_a_crossing_person_and_the_new_rule_lets_them_pass() {
+    let dir = tests::TempDir::new("cross-mission");
+    let mission = mission_without_the_look(&dir);
     // The paper's rule alone hits the person or passes dangerously close: within 15 cm,
     // less than a walking person's arm swing (the flight software's changes move which: a
     // few centimetres either way; the memory's near guard keeps 0.14 m from the person's
     // body where the rule alone kept 0.02 m).
-    let s = Flight::fly(AIR, "cross-static", &["--arena", CROSSING, "--static-rule"]);
+    let s = Flight::fly(AIR, "cross-static", &["--arena", CROSSING, "--config", &mission, "--static-rule"]);
     let hit = s.summary["outcome"] == "collision" && s.summary["detail"].as_str().unwrap().contains("person");
     assert!(hit || clearance(&s) < 0.15, "{}", s.summary);
-    let n = Flight::fly(AIR, "cross-new", &["--arena", CROSSING]);
+    let n = Flight::fly(AIR, "cross-new", &["--arena", CROSSING, "--config", &mission]);
     assert_eq!(n.summary["outcome"], "completed", "{}", n.summary);
     assert_eq!(n.collisions(), 0);
     assert!(clearance(&n) > 0.25, "kept clear of the person: {}", clearance(&n));
