@@ -27,10 +27,10 @@ fn modes(f: &Flight) -> Vec<String> {
 /// obstacle rule keeps only 0.12 m from them (issue 30, docs/eval/look-30000/README.md).
 fn mission_without_the_look(dir: &tests::TempDir) -> String {
     let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/mission.example.toml");
-    let text = std::fs::read_to_string(example).unwrap();
+    let text = std::fs::read_to_string(example).expect("config/mission.example.toml");
     let off = text.replace("search_look_around_m = 1.2 ", "search_look_around_m = 0.0 ");
     assert_ne!(off, text, "mission.example.toml sets search_look_around_m = 1.2");
-    std::fs::write(dir.join("mission.toml"), off).unwrap();
+    std::fs::write(dir.join("mission.toml"), off).expect("a mission file in the test folder");
     dir.arg("mission.toml")
 }
 
