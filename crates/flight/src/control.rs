@@ -5,7 +5,7 @@
 
 use anyhow::Result;
 
-use common::avoidance::{MemoryParams, MotionParams, ObstacleReport, Region};
+use common::avoidance::{ObstacleReport, Region};
 use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::frames::{CameraMount, Derotation, Tilt};
@@ -206,16 +206,8 @@ impl Perception {
     }
 }
 
-/// The mission of a config under a supervisor, started at `now_s`, for the camera of
-/// `intrinsics` (the avoidance's field of view is the camera's).
-pub fn supervised_mission(
-    cfg: &Config,
-    intrinsics: &CameraIntrinsics,
-    params: SupervisorParams,
-    avoidance: bool,
-    now_s: f64,
-) -> Result<Supervisor> {
-    let hfov_rad = intrinsics.hfov_rad();
+/// The mission of a config under a supervisor, started at `now_s`.
+pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: bool, now_s: f64) -> Result<Supervisor> {
     let mission = Mission::new(
         cfg.mission.clone(),
         cfg.ibvs,
@@ -224,8 +216,8 @@ pub fn supervised_mission(
         avoidance && cfg.avoidance.enabled,
     )
     .map_err(|e| anyhow::anyhow!("mission: {e}"))?
-    .with_motion(MotionParams { hfov_rad, ..cfg.avoidance.motion })
-    .with_memory(MemoryParams { hfov_rad, ..cfg.avoidance.memory });
+    .with_motion(cfg.avoidance.motion)
+    .with_memory(cfg.avoidance.memory);
     Ok(Supervisor::new(params, mission, now_s))
 }
 

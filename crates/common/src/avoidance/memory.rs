@@ -68,9 +68,7 @@ pub struct MemoryParams {
     pub half_width_m: f64,
     /// Something remembered this near ahead in the corridor stops a forward leg, m.
     pub stop_m: f64,
-    /// The camera's horizontal field of view, rad (places a band's bearing). Not a
-    /// setting: the camera's, from its intrinsics, set when the mission is built.
-    #[serde(skip)]
+    /// The camera's horizontal field of view, rad.
     pub hfov_rad: f64,
     /// Depth = this / inverse depth (the map's units, as the mask's threshold).
     pub inverse_depth_scale: f64,
@@ -96,7 +94,7 @@ impl Default for MemoryParams {
             keep_s: 15.0,
             half_width_m: 0.3,
             stop_m: 0.6,
-            hfov_rad: crate::camera::CameraIntrinsics::d435i_640x480().hfov_rad(),
+            hfov_rad: 1.2,
             inverse_depth_scale: 1350.0,
             guard_m: 0.45,
             guard_push_m_s: 0.25,
@@ -106,12 +104,6 @@ impl Default for MemoryParams {
 }
 
 impl MemoryParams {
-    /// The bearing of the image column at fraction `f` of the width from the left, rad
-    /// (positive: right), for a centred pinhole camera.
-    pub fn bearing_of(&self, f: f64) -> f64 {
-        ((2.0 * f - 1.0) * (self.hfov_rad / 2.0).tan()).atan()
-    }
-
     /// The scan's cut in the map's units: the inverse depth at `reach_m`.
     pub fn cut(&self) -> f32 {
         (self.inverse_depth_scale / self.reach_m) as f32
@@ -195,7 +187,8 @@ impl ObstacleMemory {
 
     /// The bearing of band `k`'s centre, rad (positive: right).
     fn band_bearing(&self, k: usize) -> f64 {
-        self.params.bearing_of((k as f64 + 0.5) / SCAN_BANDS as f64)
+        let f = (k as f64 + 0.5) / SCAN_BANDS as f64;
+        ((2.0 * f - 1.0) * (self.params.hfov_rad / 2.0).tan()).atan()
     }
 
     /// Takes in the scan of a frame captured at `frame_time_s`: what the frame looks at is
