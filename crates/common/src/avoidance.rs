@@ -107,6 +107,15 @@ pub struct Region {
     /// image); 0 for a gate seen square on.
     #[serde(default)]
     pub inverse_depth_slope: f64,
+    /// The columns the gate's own frame fills (its posts and what is between them),
+    /// fractions of the width, `[u0, u1)`, placed from the tag's width in the image and the
+    /// gate's known opening ([`Region::with_gate`]); `None`: not known. The obstacle
+    /// memory takes nothing from them while the tag is tracked ([`scan_toward`]): a
+    /// network reads a gate's thin dark posts nearer than the panel the tag is on, by far
+    /// more than the gate plane's margin, and the remembered posts then held the servo back
+    /// from the gate it flies to.
+    #[serde(default)]
+    pub gate_columns: Option<(f64, f64)>,
 }
 
 impl Region {
@@ -134,7 +143,20 @@ impl Region {
             }
             _ => 0.0,
         };
-        Region { u0: min(us), v0: min(vs), u1: max(us), v1: max(vs), inverse_depth_slope: slope }
+        Region { u0: min(us), v0: min(vs), u1: max(us), v1: max(vs), inverse_depth_slope: slope, gate_columns: None }
+    }
+
+    /// The region with the columns of its gate's frame: the tag is `tag_size_m` wide and
+    /// centred below an opening `opening_width_m` wide between the posts' inner edges. The
+    /// tag's width in the image gives the scale at the gate's plane, foreshortening
+    /// included; the posts' own width and the perspective of an oblique gate are covered
+    /// by [`GATE_COLUMNS_MARGIN_M`] on each side.
+    pub fn with_gate(self, tag_size_m: f64, opening_width_m: f64) -> Region {
+        let per_m = (self.u1 - self.u0) / tag_size_m;
+        let half = per_m * (opening_width_m / 2.0 + GATE_COLUMNS_MARGIN_M);
+        let centre = (self.u0 + self.u1) / 2.0;
+        let gate_columns = (per_m.is_finite() && half > 0.0).then_some((centre - half, centre + half));
+        Region { gate_columns, ..self }
     }
 
     /// The gate plane's inverse depth at column `u` (fraction of the width) relative to
@@ -144,6 +166,11 @@ impl Region {
         (1.0 + self.inverse_depth_slope * (u - (self.u0 + self.u1) / 2.0)).clamp(0.0, MAX_PLANE_RATIO)
     }
 }
+
+/// Beyond the opening's half width, on each side, the columns of [`Region::with_gate`]
+/// take this much more, m: a post (0.06 m in the simulator) and a margin for the far
+/// post's perspective and the tag's corner noise.
+pub const GATE_COLUMNS_MARGIN_M: f64 = 0.15;
 
 /// The most the gate plane's inverse depth is taken to exceed the tag's: a gate seen at
 /// 60° from 1.6 m has its near post about 1.4 times nearer.

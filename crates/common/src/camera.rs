@@ -109,8 +109,9 @@ pub struct CameraIntrinsics {
 }
 
 impl CameraIntrinsics {
-    /// A RealSense D435i-like colour camera at 640x480 (69 deg horizontal field of view)
-    /// with mild barrel distortion: the simulator's default.
+    /// A RealSense D435i-like colour camera at 640x480 (55 deg horizontal field of view:
+    /// the colour stream's published 69 deg is for its 16:9 modes) with mild barrel
+    /// distortion: the simulator's default.
     pub fn d435i_640x480() -> CameraIntrinsics {
         CameraIntrinsics {
             width: 640,
@@ -121,6 +122,11 @@ impl CameraIntrinsics {
             cy: 240.0,
             distortion: Distortion { k1: 0.08, k2: -0.16, p1: 0.0005, p2: -0.0004, k3: 0.05 },
         }
+    }
+
+    /// The horizontal field of view of the pinhole model, rad: 2 atan(width / 2 fx).
+    pub fn hfov_rad(&self) -> f64 {
+        2.0 * (f64::from(self.width) / (2.0 * self.fx)).atan()
     }
 
     /// Checks what a calibration file can get wrong.
@@ -305,6 +311,16 @@ mod tests {
             assert!((a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12, "({u}, {v}): {a:?} vs {b:?}");
         }
         assert_eq!(k.resized(640, 480), k);
+    }
+
+    /// The field of view is the pinhole's: the edge columns' rays are half of it off the
+    /// axis (the simulated camera's is 55°, not the colour stream's 16:9 figure of 69°).
+    #[test]
+    fn the_field_of_view_is_the_edge_columns_rays() {
+        let k = CameraIntrinsics { distortion: Distortion::default(), ..CameraIntrinsics::d435i_640x480() };
+        let (x, _) = k.pixel_to_normalized(0.0, k.cy);
+        assert!((k.hfov_rad() / 2.0 - x.abs().atan()).abs() < 1e-9);
+        assert!((k.hfov_rad().to_degrees() - 54.98).abs() < 0.01, "{}", k.hfov_rad().to_degrees());
     }
 
     #[test]

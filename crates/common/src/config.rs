@@ -332,20 +332,34 @@ fn parse_error(file: &str, text: &str, e: &toml::de::Error) -> ConfigError {
 
 /// Settings that moved, with where they went: a mission file written for an older version
 /// gets the fix, not only "unknown field".
-const MOVED: [(&str, &str, &str); 2] = [
-    ("link", "heartbeat_timeout_s", "runtime.heartbeat_timeout_s (the one heartbeat watchdog; a failsafe row)"),
-    ("link", "stale_after_s", "runtime.setpoint_stale_s (a failsafe row)"),
+const MOVED: [(&str, &str, &str); 4] = [
+    (
+        "link",
+        "heartbeat_timeout_s",
+        "set runtime.heartbeat_timeout_s instead (the one heartbeat watchdog; a failsafe row)",
+    ),
+    ("link", "stale_after_s", "set runtime.setpoint_stale_s instead (a failsafe row)"),
+    ("avoidance.motion", "hfov_rad", FOV_FROM_INTRINSICS),
+    ("avoidance.memory", "hfov_rad", FOV_FROM_INTRINSICS),
 ];
+
+/// The field of view is the camera's: a second copy of it could (and did) disagree.
+const FOV_FROM_INTRINSICS: &str =
+    "delete the line: the field of view now comes from the camera's intrinsics (2 atan(width / 2 fx))";
 
 fn moved_settings(file: &str, text: &str) -> Result<(), ConfigError> {
     let Ok(table) = text.parse::<toml::Table>() else { return Ok(()) };
-    for (section, key, to) in MOVED {
-        if table.get(section).and_then(|s| s.get(key)).is_some() {
+    for (section, key, fix) in MOVED {
+        let mut at = Some(&table);
+        for part in section.split('.') {
+            at = at.and_then(|t| t.get(part)).and_then(|v| v.as_table());
+        }
+        if at.and_then(|s| s.get(key)).is_some() {
             return Err(ConfigError::Invalid {
                 file: file.into(),
                 field: format!("{section}.{key}"),
                 reason: "is no longer a setting".into(),
-                fix: format!("set {to} instead"),
+                fix: fix.into(),
             });
         }
     }
@@ -496,7 +510,6 @@ impl Config {
         c.range(f64::from(mo.min_reports), 3.0, 50.0, name("min_reports"), "")?;
         c.positive(mo.crossing_rate, 5.0, name("crossing_rate"), "widths/s")?;
         c.range(mo.approach_ttc_s, 0.0, 30.0, name("approach_ttc_s"), "s")?;
-        c.positive(mo.hfov_rad, 3.0, name("hfov_rad"), "rad")?;
         c.positive(mo.inverse_depth_scale, 1e9, name("inverse_depth_scale"), "")?;
         c.range(f64::from(mo.clear_reports), 1.0, 50.0, name("clear_reports"), "")?;
         c.range(mo.max_yield_s, 0.0, 120.0, name("max_yield_s"), "s")?;
@@ -509,11 +522,11 @@ impl Config {
         c.range(me.keep_s, 0.0, 120.0, name("keep_s"), "s")?;
         c.range(me.half_width_m, 0.0, 2.0, name("half_width_m"), "m")?;
         c.range(me.stop_m, 0.0, 5.0, name("stop_m"), "m")?;
-        c.positive(me.hfov_rad, 3.0, name("hfov_rad"), "rad")?;
         c.positive(me.inverse_depth_scale, 1e9, name("inverse_depth_scale"), "")?;
         c.range(me.guard_m, 0.0, 2.0, name("guard_m"), "m")?;
         c.range(me.guard_push_m_s, 0.0, 1.0, name("guard_push_m_s"), "m/s")?;
         c.range(me.guard_brake_s, 0.0, 10.0, name("guard_brake_s"), "s")?;
+        c.range(me.confirm_m, 0.0, 2.0, name("confirm_m"), "m")?;
         let w = a.mask.watch_threshold;
         c.that(
             w.is_finite() && w > 0.0,
@@ -613,6 +626,10 @@ mod tests {
             (format!("[avoidance.decision]\npersistence = 0\n{gates}"), "`avoidance.decision.persistence` = 0"),
             (format!("[avoidance.memory]\nreach_m = 0.0\n{gates}"), "`avoidance.memory.reach_m` = 0 must be positive"),
             (format!("[ibvs]\nlamda = 1.0\n{gates}"), "m.toml:2: unknown field `lamda`"),
+            (
+                format!("[avoidance.memory]\nhfov_rad = 1.2\n{gates}"),
+                "`avoidance.memory.hfov_rad` is no longer a setting; fix: delete the line: the field of view now comes from the camera's intrinsics",
+            ),
             (
                 gates.replace("z_star_m = 1.5", "z_star_m = \"far\""),
                 "m.toml:4: invalid type: string \"far\", expected f64 (in `z_star_m = \"far\"`)",

@@ -61,6 +61,9 @@ pub struct Mission {
     /// The turn the relocation leg makes first toward where the tag was last seen square on
     /// (`tag_fix`), or to the heading that looks past something near: `Left` or `Right`, rad.
     turn_to_fix: (SearchHint, f64),
+    /// The turn a sidestep of the relocation leg makes, rad (`search_sidestep_rad`, or more
+    /// where the memory shows that heading's leg blocked and a wider one clear).
+    sidestep_rad: f64,
     /// The length of the next relocation leg, m.
     relocate_m: f64,
     /// The point in front of a tracked tag, on its axis at `z*`, from the last view of it
@@ -115,9 +118,6 @@ struct BlindSide {
     seen_s: f64,
 }
 
-/// Horizontal field of view the edge bearing is estimated with, rad (a D435i's 69°; only
-/// the side and "behind" need it).
-const BLIND_SIDE_HFOV_RAD: f64 = 1.2;
 /// Set pixels (share of the analysed map) that count as a sighting at the edge.
 const BLIND_SIDE_MIN_WHITE: f64 = 0.01;
 /// A blind side is forgotten after this long whatever was flown, s (a servo that barely
@@ -158,6 +158,7 @@ impl Mission {
             search_dir: 1.0,
             search_heading: None,
             turn_to_fix: (SearchHint::Unknown, 0.0),
+            sidestep_rad: 0.0,
             relocate_m: 0.0,
             tag_fix: None,
             pose: None,
@@ -510,7 +511,11 @@ impl Mission {
         if f >= band && f <= 1.0 - band {
             return;
         }
-        let b = BlindSide { bearing_rad: (f - 0.5) * BLIND_SIDE_HFOV_RAD, forward_left_m: distance, seen_s: now_s };
+        let b = BlindSide {
+            bearing_rad: self.avoidance.memory().params().bearing_of(f),
+            forward_left_m: distance,
+            seen_s: now_s,
+        };
         let left = b.bearing_rad < 0.0;
         match self.blind_sides.iter_mut().find(|o| (o.bearing_rad < 0.0) == left) {
             Some(old) => *old = b,

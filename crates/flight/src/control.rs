@@ -5,7 +5,7 @@
 
 use anyhow::Result;
 
-use common::avoidance::{ObstacleReport, Region};
+use common::avoidance::{MemoryParams, MotionParams, ObstacleReport, Region};
 use common::camera::CameraIntrinsics;
 use common::config::Config;
 use common::frames::{CameraMount, Derotation, Tilt};
@@ -101,6 +101,9 @@ pub struct Perception {
     intrinsics: CameraIntrinsics,
     mount: CameraMount,
     plan_ids: Vec<u32>,
+    /// Per gate of the plan: its tag's id, the tag's size and the opening's width, m (the
+    /// columns of the gate's frame in [`Perception::gate_region`]).
+    gates: Vec<(u32, f64, f64)>,
     /// The tracked tag's detection in the last frame that was looked at.
     last_target: Option<Detection>,
 }
@@ -112,6 +115,7 @@ impl Perception {
             intrinsics,
             mount: cfg.camera.mount(),
             plan_ids: cfg.mission.gates.iter().map(|g| g.tag_id).collect(),
+            gates: cfg.mission.gates.iter().map(|g| (g.tag_id, g.tag_size_m, g.opening_width_m)).collect(),
             last_target: None,
         })
     }
@@ -145,10 +149,15 @@ impl Perception {
     }
 
     /// Where the tracked tag was last seen, as fractions of a `width` x `height` frame: the
-    /// depth map's gate plane (`ObstacleDetector::report_toward`); `None` while no tag is
-    /// tracked.
+    /// depth map's gate plane (`ObstacleDetector::report_toward`), with the columns of the
+    /// gate's frame when the tag is one of the plan's; `None` while no tag is tracked.
     pub fn gate_region(&self, width: usize, height: usize) -> Option<Region> {
-        self.last_target.as_ref().map(|d| Region::of_tag(&d.corners_px, width, height))
+        let d = self.last_target.as_ref()?;
+        let region = Region::of_tag(&d.corners_px, width, height);
+        Some(match self.gates.iter().find(|g| g.0 == d.id) {
+            Some(&(_, size, opening)) => region.with_gate(size, opening),
+            None => region,
+        })
     }
 
     /// Where tag `target` will be looked for first in the next `width` x `height` frame:
@@ -206,8 +215,16 @@ impl Perception {
     }
 }
 
-/// The mission of a config under a supervisor, started at `now_s`.
-pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: bool, now_s: f64) -> Result<Supervisor> {
+/// The mission of a config under a supervisor, started at `now_s`, for the camera of
+/// `intrinsics` (the avoidance's field of view is the camera's).
+pub fn supervised_mission(
+    cfg: &Config,
+    intrinsics: &CameraIntrinsics,
+    params: SupervisorParams,
+    avoidance: bool,
+    now_s: f64,
+) -> Result<Supervisor> {
+    let hfov_rad = intrinsics.hfov_rad();
     let mission = Mission::new(
         cfg.mission.clone(),
         cfg.ibvs,
@@ -216,8 +233,8 @@ pub fn supervised_mission(cfg: &Config, params: SupervisorParams, avoidance: boo
         avoidance && cfg.avoidance.enabled,
     )
     .map_err(|e| anyhow::anyhow!("mission: {e}"))?
-    .with_motion(cfg.avoidance.motion)
-    .with_memory(cfg.avoidance.memory);
+    .with_motion(MotionParams { hfov_rad, ..cfg.avoidance.motion })
+    .with_memory(MemoryParams { hfov_rad, ..cfg.avoidance.memory });
     Ok(Supervisor::new(params, mission, now_s))
 }
 

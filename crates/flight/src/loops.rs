@@ -51,7 +51,7 @@ impl Flight<'_> {
 
     /// The supervised mission, started at `now_s` on the loop's clock.
     pub fn supervisor(&self, now_s: f64) -> Result<Supervisor> {
-        control::supervised_mission(self.config, self.supervisor_params(), self.avoidance, now_s)
+        control::supervised_mission(self.config, self.intrinsics, self.supervisor_params(), self.avoidance, now_s)
     }
 
     /// The replay tape's first line.

@@ -72,7 +72,7 @@ pub fn replay(run_dir: &Path, config: &Config, mut on_difference: impl FnMut(&Di
         max_time_s: header.max_time_s,
         depth_expected: header.depth_expected,
     };
-    let mut sup = control::supervised_mission(config, params, header.avoidance, header.start_s)?;
+    let mut sup = control::supervised_mission(config, &header.intrinsics, params, header.avoidance, header.start_s)?;
     let mut perception = Perception::new(config, header.intrinsics.clone())?;
     let obstacles = ObstacleDetector::for_avoidance(&config.avoidance, &header.intrinsics);
     let (width, height) = (header.intrinsics.width as usize, header.intrinsics.height as usize);

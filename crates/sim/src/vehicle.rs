@@ -457,8 +457,9 @@ impl Vehicle {
 }
 
 /// The forward camera's horizontal field of view the referee counts a mover in view with,
-/// rad (a D435i's 69°).
-pub const MOVER_VIEW_HFOV_RAD: f64 = 1.2;
+/// rad: the simulated camera's 2 atan(320 / 615) (the referee used 1.2, the colour stream's
+/// 69° for 16:9 modes, before 2026-12-24).
+pub const MOVER_VIEW_HFOV_RAD: f64 = 0.958;
 /// How near a mover must be to count as in view, m (the moving-obstacle watch's 3 m).
 pub const MOVER_VIEW_M: f64 = 3.0;
 

@@ -27,7 +27,8 @@ pub struct Scan {
 }
 
 /// The scan of one map: pixels of the mask's rows above `cut` (in the map's units), raised
-/// to the gate's plane while flying to the gate in `tag`, as the mask is.
+/// to the gate's plane while flying to the gate in `tag`, as the mask is, and none from
+/// the columns of the gate's own frame when `tag` places them.
 pub fn scan_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, cut: f32, tag: Option<Region>) -> Scan {
     let mut scan = Scan::default();
     if width < SCAN_BANDS || height == 0 || map.len() < width * height || !cut.is_finite() {
@@ -35,7 +36,16 @@ pub fn scan_toward(map: &[f32], width: usize, height: usize, p: &MaskParams, cut
     }
     let near = MaskParams { threshold: Threshold::Raw(cut), ..*p };
     let rows = roi_rows(height, &near);
-    let cuts = cuts_toward(map, width, height, &near, tag);
+    let mut cuts = cuts_toward(map, width, height, &near, tag);
+    // Nothing from the tracked gate's own frame (see `Region::gate_columns`).
+    if let Some((g0, g1)) = tag.and_then(|t| t.gate_columns) {
+        for (u, c) in cuts.iter_mut().enumerate() {
+            let f = (u as f64 + 0.5) / width as f64;
+            if f >= g0 && f < g1 {
+                *c = f32::INFINITY;
+            }
+        }
+    }
     for (k, band) in scan.bands.iter_mut().enumerate() {
         let (u0, u1) = (k * width / SCAN_BANDS, (k + 1) * width / SCAN_BANDS);
         let mut set: Vec<f32> = (rows.0..rows.1)
@@ -68,7 +78,9 @@ pub struct MemoryParams {
     pub half_width_m: f64,
     /// Something remembered this near ahead in the corridor stops a forward leg, m.
     pub stop_m: f64,
-    /// The camera's horizontal field of view, rad.
+    /// The camera's horizontal field of view, rad (places a band's bearing). Not a
+    /// setting: the camera's, from its intrinsics, set when the mission is built.
+    #[serde(skip)]
     pub hfov_rad: f64,
     /// Depth = this / inverse depth (the map's units, as the mask's threshold).
     pub inverse_depth_scale: f64,
@@ -84,6 +96,13 @@ pub struct MemoryParams {
     /// `guard_m` over this, s (the time the vehicle takes to stop, its latency included;
     /// 0: no limit outside `guard_m`).
     pub guard_brake_s: f64,
+    /// A point counts (for the corridor, the guard and the blind side) only once a second
+    /// map, within [`CONFIRM_WINDOW_S`], places one within this of it, m; 0: every point
+    /// counts from its first map. A network's map has near blobs of its own that move from
+    /// frame to frame; an obstacle stays where it stands. A point a map looks at again and
+    /// does not show stops counting, and a map within the window that shows it again
+    /// restores it, so a real obstacle missed in one map is not lost for two.
+    pub confirm_m: f64,
 }
 
 impl Default for MemoryParams {
@@ -94,16 +113,30 @@ impl Default for MemoryParams {
             keep_s: 15.0,
             half_width_m: 0.3,
             stop_m: 0.6,
-            hfov_rad: 1.2,
+            hfov_rad: crate::camera::CameraIntrinsics::d435i_640x480().hfov_rad(),
             inverse_depth_scale: 1350.0,
             guard_m: 0.45,
             guard_push_m_s: 0.25,
             guard_brake_s: 1.0,
+            confirm_m: 0.3,
         }
     }
 }
 
 impl MemoryParams {
+    /// The defaults with every point counting from its first map (`confirm_m` 0): for tests
+    /// of what the memory does with a point, one map each.
+    #[cfg(test)]
+    pub(crate) fn first_map_counts() -> MemoryParams {
+        MemoryParams { confirm_m: 0.0, ..MemoryParams::default() }
+    }
+
+    /// The bearing of the image column at fraction `f` of the width from the left, rad
+    /// (positive: right), for a centred pinhole camera.
+    pub fn bearing_of(&self, f: f64) -> f64 {
+        ((2.0 * f - 1.0) * (self.hfov_rad / 2.0).tan()).atan()
+    }
+
     /// The scan's cut in the map's units: the inverse depth at `reach_m`.
     pub fn cut(&self) -> f32 {
         (self.inverse_depth_scale / self.reach_m) as f32
@@ -138,6 +171,8 @@ struct Point {
     north_m: f64,
     east_m: f64,
     seen_s: f64,
+    /// Seen in two maps (see [`MemoryParams::confirm_m`]); only these count.
+    confirmed: bool,
 }
 
 /// How long a pose is kept to look a frame's capture time up in, s.
@@ -145,6 +180,9 @@ const POSE_HISTORY_S: f64 = 1.0;
 /// Points within this of the view's edge are not forgotten by a map that does not show
 /// them (the band at the edge is half out of view), rad.
 const EDGE_MARGIN_RAD: f64 = 0.1;
+/// How long a point seen in one map only (or looked at again and not seen) waits for a
+/// map that confirms it, s: a few depth maps at 4-10 Hz.
+pub const CONFIRM_WINDOW_S: f64 = 1.0;
 /// The most points kept (a wall seen from everywhere would otherwise grow without end).
 const MAX_POINTS: usize = 256;
 
@@ -172,7 +210,7 @@ impl ObstacleMemory {
             self.poses.pop_front();
         }
         let keep = self.params.keep_s;
-        self.points.retain(|p| now_s - p.seen_s <= keep);
+        self.points.retain(|p| now_s - p.seen_s <= if p.confirmed { keep } else { CONFIRM_WINDOW_S });
     }
 
     /// The newest pose, if any.
@@ -187,8 +225,7 @@ impl ObstacleMemory {
 
     /// The bearing of band `k`'s centre, rad (positive: right).
     fn band_bearing(&self, k: usize) -> f64 {
-        let f = (k as f64 + 0.5) / SCAN_BANDS as f64;
-        ((2.0 * f - 1.0) * (self.params.hfov_rad / 2.0).tan()).atan()
+        self.params.bearing_of((k as f64 + 0.5) / SCAN_BANDS as f64)
     }
 
     /// Takes in the scan of a frame captured at `frame_time_s`: what the frame looks at is
@@ -199,18 +236,39 @@ impl ObstacleMemory {
         }
         let Some(pose) = self.pose_at(frame_time_s) else { return };
         let (half, reach) = (self.params.hfov_rad / 2.0 - EDGE_MARGIN_RAD, self.params.reach_m);
-        self.points.retain(|p| {
+        let seen: Vec<(f64, f64)> = scan
+            .bands
+            .iter()
+            .enumerate()
+            .filter_map(|(k, band)| {
+                let inverse_depth = band.filter(|d| *d > 0.0)?;
+                let depth = self.params.inverse_depth_scale / f64::from(inverse_depth);
+                (depth < reach).then(|| pose.to_local(depth, depth * self.band_bearing(k).tan()))
+            })
+            .collect();
+        // Confirmed by an earlier map's point near it (before this map's view is cleared).
+        let confirm = self.params.confirm_m;
+        let confirmed: Vec<bool> = seen
+            .iter()
+            .map(|&(n, e)| {
+                confirm <= 0.0
+                    || self
+                        .points
+                        .iter()
+                        .any(|p| p.seen_s < frame_time_s && (p.north_m - n).hypot(p.east_m - e) < confirm)
+            })
+            .collect();
+        // What this map looks at and does not show stops counting; within the window a
+        // later map can still confirm it again.
+        for p in &mut self.points {
             let (x, y) = pose.to_body(p.north_m, p.east_m);
-            !(x > 0.0 && x < reach && y.atan2(x).abs() < half)
-        });
-        for (k, band) in scan.bands.iter().enumerate() {
-            let Some(inverse_depth) = band.filter(|d| *d > 0.0) else { continue };
-            let depth = self.params.inverse_depth_scale / f64::from(inverse_depth);
-            if depth >= reach {
-                continue;
+            if x > 0.0 && x < reach && y.atan2(x).abs() < half {
+                p.confirmed = false;
             }
-            let (north_m, east_m) = pose.to_local(depth, depth * self.band_bearing(k).tan());
-            self.points.push(Point { north_m, east_m, seen_s: frame_time_s });
+        }
+        self.points.retain(|p| p.confirmed || frame_time_s - p.seen_s <= CONFIRM_WINDOW_S);
+        for (&(north_m, east_m), confirmed) in seen.iter().zip(confirmed) {
+            self.points.push(Point { north_m, east_m, seen_s: frame_time_s, confirmed });
         }
         if self.points.len() > MAX_POINTS {
             let excess = self.points.len() - MAX_POINTS;
@@ -218,10 +276,11 @@ impl ObstacleMemory {
         }
     }
 
-    /// The remembered points in the body frame now: (forward, right), m.
+    /// The remembered points that count (confirmed), in the body frame now: (forward,
+    /// right), m.
     pub fn body_points(&self) -> Vec<(f64, f64)> {
         let Some(pose) = self.pose() else { return Vec::new() };
-        self.points.iter().map(|p| pose.to_body(p.north_m, p.east_m)).collect()
+        self.points.iter().filter(|p| p.confirmed).map(|p| pose.to_body(p.north_m, p.east_m)).collect()
     }
 
     /// The distance along a straight motion `heading_rad` off the nose (positive: right) to
@@ -307,12 +366,13 @@ impl ObstacleMemory {
         (f, r, changed.then_some((d, uy.atan2(ux))))
     }
 
+    /// The points that count (confirmed).
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.points.iter().filter(|p| p.confirmed).count()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
+        self.len() == 0
     }
 
     /// Forgets everything (a new flight).
@@ -341,7 +401,7 @@ mod tests {
     }
 
     fn memory() -> ObstacleMemory {
-        ObstacleMemory::new(MemoryParams::default())
+        ObstacleMemory::new(MemoryParams::first_map_counts())
     }
 
     #[test]
@@ -355,6 +415,32 @@ mod tests {
         // Farther than the reach: nothing.
         let far = scan_toward(&map_with(28, 36, 2.5), W, H, &p, cut, None);
         assert!(far.bands.iter().all(Option::is_none));
+    }
+
+    #[test]
+    fn the_tracked_gates_own_frame_is_not_remembered() {
+        // A 0.16 m tag 4 columns wide in the middle of a 64-column map: the gate's 1 m
+        // opening and the margins beyond its posts span columns 16-48. Its
+        // posts, read nearer than the panel (as a network reads them), at columns 17-19
+        // and 45-47; a cylinder at columns 4-8.
+        let mut map = map_with(17, 19, 0.6);
+        for v in 0..H {
+            for u in (45..47).chain(4..8) {
+                map[v * W + u] = 1350.0 / 0.6;
+            }
+        }
+        let tag = Region::of_tag(&[[30.0, 20.0], [34.0, 20.0], [34.0, 24.0], [30.0, 24.0]], W, H);
+        let p = MaskParams::default();
+        let cut = MemoryParams::default().cut();
+        let bands = |t: Option<Region>| -> Vec<usize> {
+            let scan = scan_toward(&map, W, H, &p, cut, t);
+            (0..SCAN_BANDS).filter(|&k| scan.bands[k].is_some()).collect()
+        };
+        assert_eq!(bands(Some(tag)), vec![1, 4, 11], "without the gate's columns: the posts too");
+        let gate = tag.with_gate(0.16, 1.0);
+        let (g0, g1) = gate.gate_columns.expect("placed");
+        assert!((g0 - 0.5 + 0.65 * 0.0625 / 0.16).abs() < 1e-9 && (g1 - 0.5 - 0.65 * 0.0625 / 0.16).abs() < 1e-9);
+        assert_eq!(bands(Some(gate)), vec![1], "the cylinder only");
     }
 
     #[test]
@@ -406,11 +492,51 @@ mod tests {
         assert!((d - 0.5).abs() < 0.05, "{d}");
     }
 
+    #[test]
+    fn a_point_counts_once_a_second_map_confirms_it_and_a_blob_that_moves_never_does() {
+        let p = MaskParams::default();
+        let mut m = ObstacleMemory::new(MemoryParams::default());
+        let cut = MemoryParams::default().cut();
+        let scan = |u0, u1, d| scan_toward(&map_with(u0, u1, d), W, H, &p, cut, None);
+        let (ahead, ahead_near, left) = (scan(28, 36, 1.0), scan(28, 36, 0.9), scan(4, 10, 1.2));
+        let origin = LocalPose::default();
+        m.track_pose(0.0, origin);
+        m.remember(0.0, &ahead);
+        assert!(m.is_empty() && m.blocked_within(0.0, 2.0).is_none(), "one map: not yet");
+        // The next map shows it again, 0.1 m nearer as the vehicle flew on: it counts.
+        m.track_pose(0.25, origin);
+        m.remember(0.25, &ahead_near);
+        assert_eq!(m.blocked_within(0.0, 2.0).map(|d| (d * 10.0).round()), Some(9.0));
+        // A map that looks at it and misses it: it stops counting, and the next map that
+        // shows it within the window brings it back at once.
+        m.track_pose(0.5, origin);
+        m.remember(0.5, &Scan::default());
+        assert!(m.blocked_within(0.0, 2.0).is_none());
+        m.track_pose(0.75, origin);
+        m.remember(0.75, &ahead_near);
+        assert!(m.blocked_within(0.0, 2.0).is_some());
+        // A blob that is somewhere else in every map is never confirmed.
+        let mut n = ObstacleMemory::new(MemoryParams::default());
+        let wandering = [ahead, left, scan(50, 58, 1.4), scan(12, 20, 0.6), scan(40, 46, 1.7)];
+        for (k, s) in wandering.iter().enumerate() {
+            n.track_pose(0.25 * k as f64, origin);
+            n.remember(0.25 * k as f64, s);
+            assert!(n.is_empty(), "map {k}: {:?}", n.body_points());
+        }
+        // Unconfirmed points wait a second, no more.
+        let mut o = ObstacleMemory::new(MemoryParams::default());
+        o.track_pose(0.0, origin);
+        o.remember(0.0, &left);
+        o.track_pose(CONFIRM_WINDOW_S + 0.1, origin);
+        o.remember(CONFIRM_WINDOW_S + 0.1, &left);
+        assert!(o.is_empty(), "the first sighting had expired");
+    }
+
     /// A memory holding one point at body (x, y), m.
     fn memory_with_point(x: f64, y: f64) -> ObstacleMemory {
         let mut m = memory();
         m.track_pose(0.0, LocalPose::default());
-        m.points.push(Point { north_m: x, east_m: y, seen_s: 0.0 });
+        m.points.push(Point { north_m: x, east_m: y, seen_s: 0.0, confirmed: true });
         m
     }
 
@@ -452,7 +578,7 @@ mod tests {
         assert_eq!(m.guard(0.5, 0.1), (0.5, 0.1, None));
         let mut off = ObstacleMemory::new(MemoryParams { guard_m: 0.0, ..MemoryParams::default() });
         off.track_pose(0.0, LocalPose::default());
-        off.points.push(Point { north_m: 0.0, east_m: 0.2, seen_s: 0.0 });
+        off.points.push(Point { north_m: 0.0, east_m: 0.2, seen_s: 0.0, confirmed: true });
         assert_eq!(off.guard(0.5, 0.2), (0.5, 0.2, None));
         // Moving away from a near point is not changed but for the push.
         let m = memory_with_point(0.0, 0.3);
@@ -463,7 +589,7 @@ mod tests {
     #[test]
     fn the_guard_between_two_points_does_not_close_on_either() {
         let mut m = memory_with_point(0.0, 0.3);
-        m.points.push(Point { north_m: 0.0, east_m: -0.35, seen_s: 0.0 });
+        m.points.push(Point { north_m: 0.0, east_m: -0.35, seen_s: 0.0, confirmed: true });
         for (f0, r0) in [(0.0, 0.3), (0.0, -0.3), (0.4, 0.0), (0.0, 0.0)] {
             let (f, r, _) = m.guard(f0, r0);
             assert!(r.abs() < 1e-9, "{f0} {r0} -> {f} {r}");

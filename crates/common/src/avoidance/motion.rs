@@ -41,6 +41,8 @@ pub struct MotionParams {
     /// is coming at the vehicle, s.
     pub approach_ttc_s: f64,
     /// Horizontal field of view, rad: converts the vehicle's yaw rate into image motion.
+    /// Not a setting: the camera's, from its intrinsics, set when the mission is built.
+    #[serde(skip)]
     pub hfov_rad: f64,
     /// Depth = `inverse_depth_scale` / inverse depth, in the units the mask uses (the
     /// simulator's source, or a floor-calibrated network: [`super::CALIBRATED_SCALE`]).
@@ -67,7 +69,7 @@ impl Default for MotionParams {
             min_reports: 3,
             crossing_rate: 0.12,
             approach_ttc_s: 2.0,
-            hfov_rad: 1.2,
+            hfov_rad: crate::camera::CameraIntrinsics::d435i_640x480().hfov_rad(),
             inverse_depth_scale: super::CALIBRATED_SCALE,
             clear_reports: 3,
             max_yield_s: 8.0,

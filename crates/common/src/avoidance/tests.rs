@@ -261,6 +261,7 @@ fn gate_view(cylinder: f32) -> (Vec<f32>, Region) {
         u1: 36.0 / W as f64,
         v1: 26.0 / H as f64,
         inverse_depth_slope: 0.0,
+        gate_columns: None,
     };
     (m, tag)
 }
@@ -299,7 +300,7 @@ fn a_cylinder_short_of_the_gate_still_is() {
 fn the_gate_depth_is_the_median_of_the_tag_s_middle() {
     let (m, tag) = gate_view(0.0);
     assert_eq!(gate_inverse_depth(&m, W, H, tag), Some(1000.0));
-    let off_map = Region { u0: 1.2, v0: 1.2, u1: 1.5, v1: 1.5, inverse_depth_slope: 0.0 };
+    let off_map = Region { u0: 1.2, v0: 1.2, u1: 1.5, v1: 1.5, inverse_depth_slope: 0.0, gate_columns: None };
     assert_eq!(gate_inverse_depth(&m, W, H, off_map), None);
     let mut nan = m.clone();
     nan[22 * W + 32] = f32::NAN;
@@ -386,7 +387,7 @@ fn scan_at(band: usize, depth_m: f64) -> Scan {
 
 fn remembering() -> AvoidancePolicy {
     AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, ManoeuvreParams::default())
-        .with_memory(MemoryParams::default())
+        .with_memory(MemoryParams::first_map_counts())
 }
 
 #[test]
@@ -473,7 +474,7 @@ fn a_forward_leg_ends_once_what_it_turned_from_is_behind_it() {
     };
     let start = |params: ManoeuvreParams| {
         let mut p = AvoidancePolicy::new(DecisionParams { persistence: 2, ..DecisionParams::default() }, params)
-            .with_memory(MemoryParams::default());
+            .with_memory(MemoryParams::first_map_counts());
         turn_right_at_origin(&mut p);
         p.track_pose(leg_s, origin);
         p.remember(&ObstacleReport { scan: scan_at(2, 0.9), ..report(leg_s, ObstacleSide::Clear) });

@@ -64,7 +64,7 @@ impl Mission {
                 return self.relocate(now_s, dt, input, gate, since_s, progress, sidesteps);
             }
             SearchPhase::Sidestep { away, sidesteps } => {
-                let angle = self.params.search_sidestep_rad;
+                let angle = self.sidestep_rad;
                 return self.turn_then_relocate(now_s, dt, (gate, since_s, progress), phase, (away, angle, sidesteps));
             }
             SearchPhase::TurnToFix => {
@@ -256,6 +256,40 @@ impl Mission {
         Some(LookAround { occluder_m, occluder_bearing_rad, heading_rad, turn_back })
     }
 
+    /// A sidestep of the relocation leg: a turn in place of `search_sidestep_rad` toward
+    /// `away`, or of the narrowest wider turn (in steps of half of it, to 90°) whose leg the
+    /// memory shows clear, first toward `away` and then the other way; where none is, the
+    /// plain turn toward `away`. After a full turn the memory holds what stands all round
+    /// within its reach, so a second blocked leg is rarer than a second look would make it.
+    fn sidestep(
+        &mut self,
+        now_s: f64,
+        gate: usize,
+        since_s: f64,
+        away: SearchHint,
+        sidesteps: u8,
+    ) -> BodyVelocitySetpoint {
+        let base = self.params.search_sidestep_rad;
+        let memory = self.avoidance.memory();
+        let length = self.relocate_m + memory.params().half_width_m;
+        let other = if away == SearchHint::Left { SearchHint::Right } else { SearchHint::Left };
+        let steps = ((std::f64::consts::FRAC_PI_2 - base) / (base / 2.0)).floor().max(0.0) as usize;
+        let clear = |side: SearchHint, angle: f64| {
+            let heading = if side == SearchHint::Left { -angle } else { angle };
+            memory.params().enabled && memory.pose().is_some() && memory.blocking(heading, length).is_none()
+        };
+        let (side, angle) = [away, other]
+            .into_iter()
+            .flat_map(|side| (0..=steps).map(move |k| (side, base * (1.0 + 0.5 * k as f64))))
+            .find(|&(side, angle)| clear(side, angle))
+            .unwrap_or((away, base));
+        self.sidestep_rad = angle;
+        self.event(now_s, format!("relocation leg: turning {:.0}° {side:?}", angle.to_degrees()));
+        let phase = SearchPhase::Sidestep { away: side, sidesteps };
+        self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
+        BodyVelocitySetpoint::HOLD
+    }
+
     fn start_relocation(&mut self, now_s: f64, gate: usize, since_s: f64, sidesteps: u8) {
         self.relocation = RelocationLeg { since_s: now_s, clear_ahead: false, length_m: self.relocate_m };
         let phase = SearchPhase::Relocate { sidesteps };
@@ -266,7 +300,7 @@ impl Mission {
     /// avoidance on, it flies only on a depth map captured since the leg began that decided
     /// nothing ahead, or only something left or right that the memory does not hold on the
     /// leg (it waits `RELOCATION_DEPTH_WAIT_S` for one, then turns where it stands); an
-    /// obstacle ahead turns it `search_sidestep_rad` away, at most
+    /// obstacle ahead turns it aside ([`Mission::sidestep`]), at most
     /// `MAX_SIDESTEPS` times, and the leg starts again from there. Without avoidance it
     /// flies blind, as the rest of that variant does.
     #[allow(clippy::too_many_arguments)]
@@ -299,9 +333,7 @@ impl Mission {
             self.relocation.clear_ahead = false;
             if sidesteps < MAX_SIDESTEPS {
                 let away = if across > 0.0 { SearchHint::Left } else { SearchHint::Right };
-                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
-                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
-                return BodyVelocitySetpoint::HOLD;
+                return self.sidestep(now_s, gate, since_s, away, sidesteps + 1);
             }
             end = Some("something remembered on the relocation leg again: turning here".to_string());
         }
@@ -311,14 +343,8 @@ impl Mission {
                 self.relocation.clear_ahead = true;
             } else if sidesteps < MAX_SIDESTEPS {
                 let away = away_from(report, self.params.gates[gate].search);
-                let deg = self.params.search_sidestep_rad.to_degrees();
-                self.event(
-                    now_s,
-                    format!("obstacle {} on the relocation leg: turning {deg:.0}° {away:?}", report.side),
-                );
-                let phase = SearchPhase::Sidestep { away, sidesteps: sidesteps + 1 };
-                self.transition(now_s, MissionState::Search { gate, phase, since_s, progress: 0.0 });
-                return BodyVelocitySetpoint::HOLD;
+                self.event(now_s, format!("obstacle {} on the relocation leg", report.side));
+                return self.sidestep(now_s, gate, since_s, away, sidesteps + 1);
             } else {
                 end = Some(format!("obstacle {} on the relocation leg again: turning here", report.side));
             }

@@ -153,7 +153,7 @@ fn mover_section(results: &[ResultLine]) -> String {
     let rows: Vec<&ResultLine> = results.iter().filter(|r| r.within_assumptions).collect();
     let mut md = String::from("\n## Moving obstacles, within the assumptions\n\n");
     md.push_str(&table_by(&rows, "variant, mover |", |r| format!("{}, {}", r.variant, mover_group(r))));
-    md.push_str("\nBy how long the mover was in the camera's view (69°, within 3 m) before the vehicle's closest approach to it, by the simulator's truth: a mover on a collision course at constant bearing outside the view is never seen by a forward camera.\n\n");
+    md.push_str("\nBy how long the mover was in the camera's view (55°, within 3 m) before the vehicle's closest approach to it, by the simulator's truth: a mover on a collision course at constant bearing outside the view is never seen by a forward camera.\n\n");
     let movers: Vec<&ResultLine> = rows.iter().copied().filter(|r| r.mover.is_some()).collect();
     md.push_str(&table_by(&movers, "variant, mover in view |", |r| {
         let seen = match r.mover_in_view_s {

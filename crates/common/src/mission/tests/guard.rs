@@ -28,7 +28,7 @@ fn step_at(m: &mut Mission, t: f64, alt: f64, report: Option<&ObstacleReport>) -
 
 /// A mission taken off, with a near map shown during its takeoff; it is searching at t = 2.
 fn searching_after_a_near_takeoff_map() -> Mission {
-    let mut m = mission_with(params(), true).with_memory(MemoryParams::default());
+    let mut m = mission_with(params(), true).with_memory(MemoryParams::first_map_counts());
     m.command(0.0, OperatorCommand::Start).expect("start");
     step_at(&mut m, 0.5, 0.0, None);
     assert_eq!(m.state().name(), "takeoff");
@@ -60,7 +60,7 @@ fn something_near_ahead_pushes_a_search_back_and_says_so() {
 
 #[test]
 fn without_avoidance_there_is_no_guard() {
-    let mut m = mission_with(params(), false).with_memory(MemoryParams::default());
+    let mut m = mission_with(params(), false).with_memory(MemoryParams::first_map_counts());
     m.command(0.0, OperatorCommand::Start).expect("start");
     step_at(&mut m, 0.5, 0.0, None);
     step_at(&mut m, 2.0, 1.0, None);

@@ -196,16 +196,16 @@ fn a_view_of_the_tag_far_from_square_on_gives_no_fix() {
 #[test]
 fn a_failed_search_looks_past_the_nearest_thing_ahead_then_turns_back_toward_it() {
     use crate::avoidance::LocalPose;
-    let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::default()), &to_search());
+    let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::first_map_counts()), &to_search());
     m.search_heading = Some(0.0);
     let pose = Some(LocalPose::default());
     let vehicle = VehicleState { armed: true, offboard: true, landed: false, altitude_m: 1.0, pose };
     let fly = |m: &mut Mission, t: f64, report: Option<ObstacleReport>| {
         m.step(t, &StepInput { vehicle, tags: &[], obstacle: report.as_ref() })
     };
-    // Near the full turn's end, one map shows something 29° right of where the search
-    // began, on the hint's side (band 14 of 16 across 1.2 rad; 1350 / 900 = 1.5 m deep,
-    // 1.7 m away).
+    // Near the full turn's end, one map shows something 23° right of where the search
+    // began, on the hint's side (band 14 of 16 across the camera's 55°; 1350 / 900 = 1.5 m
+    // deep, 1.6 m away).
     let mut scan = Scan::default();
     scan.bands[14] = Some(900.0);
     let (mut t, mut said) = (2.0, vec![]);
@@ -217,8 +217,8 @@ fn a_failed_search_looks_past_the_nearest_thing_ahead_then_turns_back_toward_it(
         assert!(t < 30.0, "the full turn ends: {:?}", m.state());
     }
     let why = said.iter().find(|s| s.contains("may hide it")).expect("said why it flies");
-    assert!(why.contains("1.7 m away at 29° may hide it: flying 1.2 m at -61°"), "{why}");
-    // Square across the line to it, on the side nearer the first heading: 61° left, then
+    assert!(why.contains("1.6 m away at 23° may hide it: flying 1.2 m at -67°"), "{why}");
+    // Square across the line to it, on the side nearer the first heading: 67° left, then
     // 1.2 m (not the blind relocation's 0.8 m).
     let (mut turned, mut flown) = (0.0, 0.0);
     while !matches!(m.state(), MissionState::Search { phase: SearchPhase::SecondTurn, .. }) {
@@ -228,7 +228,7 @@ fn a_failed_search_looks_past_the_nearest_thing_ahead_then_turns_back_toward_it(
         flown += sp.forward_m_s * 0.1;
         assert!(t < 40.0, "the leg ends: {:?}", m.state());
     }
-    assert!((turned + 61f64.to_radians()).abs() < 0.05, "turned {turned} rad");
+    assert!((turned + 67.08f64.to_radians()).abs() < 0.05, "turned {turned} rad");
     assert!((flown - 1.2).abs() < 0.06, "flew {flown} m");
     // The thing is now on the right: the second turn starts that way.
     let sp = fly(&mut m, t + 0.1, None).setpoint.expect("flying");
@@ -238,10 +238,10 @@ fn a_failed_search_looks_past_the_nearest_thing_ahead_then_turns_back_toward_it(
 #[test]
 fn with_nothing_near_on_the_hints_side_or_the_look_off_the_relocation_leg_goes_toward_the_hint() {
     use crate::avoidance::LocalPose;
-    // Off-hint (gate 0's is right): band 1, 29° left; on the hint's side, band 14.
+    // Off-hint (gate 0's is right): band 1, 23° left; on the hint's side, band 14.
     for (look_m, band) in [(1.2, None), (1.2, Some(1)), (0.0, Some(14))] {
         let p = MissionParams { search_look_around_m: look_m, ..params() };
-        let (mut m, _) = run(mission_with(p, true).with_memory(MemoryParams::default()), &to_search());
+        let (mut m, _) = run(mission_with(p, true).with_memory(MemoryParams::first_map_counts()), &to_search());
         m.search_heading = Some(0.0);
         let vehicle = VehicleState { pose: Some(LocalPose::default()), ..to_search_vehicle() };
         let mut scan = Scan::default();
@@ -267,10 +267,10 @@ fn to_search_vehicle() -> VehicleState {
 fn the_relocation_leg_passes_what_the_map_shows_beside_it_and_turns_from_what_is_on_it() {
     use crate::avoidance::LocalPose;
     let vehicle = VehicleState { pose: Some(LocalPose::default()), ..to_search_vehicle() };
-    // Left of the view (band 1, 29° left) 1 m deep: 0.55 m beside the leg. Band 7, just
+    // Left of the view (band 1, 23° left) 1 m deep: 0.42 m beside the leg. Band 7, just
     // left of the axis: on it.
     for (band, flies) in [(1, true), (7, false)] {
-        let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::default()), &to_search());
+        let (mut m, _) = run(mission_with(params(), true).with_memory(MemoryParams::first_map_counts()), &to_search());
         let mut t = 2.0;
         while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 0 }) {
             t += 0.1;
@@ -289,5 +289,55 @@ fn the_relocation_leg_passes_what_the_map_shows_beside_it_and_turns_from_what_is
             assert_eq!(sp, BodyVelocitySetpoint::HOLD);
             assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away: SearchHint::Right, sidesteps: 1 }));
         }
+    }
+}
+
+#[test]
+fn a_sidestep_turns_wider_or_the_other_way_where_the_memory_holds_the_first_heading_blocked() {
+    use crate::avoidance::LocalPose;
+    let ahead = Scan { bands: std::array::from_fn(|k| (k == 7 || k == 8).then_some(1350.0 / 0.7)) };
+    // Something 0.7 m out 45° right of the leg (and, second, also 90° right): seen near the
+    // full turn's end, facing it (the memory keeps a point 15 s). The look is off, so the relocation leg follows.
+    for (right_of_leg_deg, expect) in
+        [(vec![45.0], (SearchHint::Right, 90.0)), (vec![45.0, 90.0], (SearchHint::Left, 45.0))]
+    {
+        let p = MissionParams { search_look_around_m: 0.0, ..params() };
+        let (mut m, _) = run(mission_with(p, true).with_memory(MemoryParams::first_map_counts()), &to_search());
+        let vehicle = VehicleState { pose: Some(LocalPose::default()), ..to_search_vehicle() };
+        let mut t = 2.0;
+        while t < 20.0 {
+            t += 0.1;
+            m.step(t, &StepInput { vehicle, tags: &[], obstacle: None });
+        }
+        for deg in &right_of_leg_deg {
+            t += 0.1;
+            let pose = Some(LocalPose { yaw_rad: f64::to_radians(*deg), ..LocalPose::default() });
+            let report = ObstacleReport { scan: ahead, ..report_at(t, ObstacleSide::Clear, None) };
+            let vehicle = VehicleState { pose, ..to_search_vehicle() };
+            m.step(t, &StepInput { vehicle, tags: &[], obstacle: Some(&report) });
+        }
+        while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 0 }) {
+            t += 0.1;
+            m.step(t, &StepInput { vehicle, tags: &[], obstacle: None });
+            assert!(t < 25.0, "the full turn ends: {:?}", m.state());
+        }
+        // The map shows something ahead, left of centre: the plain sidestep turns 45° right,
+        // onto the remembered point.
+        t += 0.1;
+        let report = report_at(t, ObstacleSide::Center, Some(40.0));
+        let out = m.step(t, &StepInput { vehicle, tags: &[], obstacle: Some(&report) });
+        let (away, deg) = expect;
+        assert_eq!(phase(&m), Some(SearchPhase::Sidestep { away, sidesteps: 1 }), "{right_of_leg_deg:?}");
+        let said = format!("relocation leg: turning {deg:.0}° {away:?}");
+        assert!(out.events.iter().any(|e| e.message == said), "{said}: {:?}", out.events);
+        let mut turned = 0.0;
+        while phase(&m) != Some(SearchPhase::Relocate { sidesteps: 1 }) {
+            t += 0.1;
+            turned +=
+                m.step(t, &StepInput { vehicle, tags: &[], obstacle: None }).setpoint.expect("sp").yaw_rate_rad_s * 0.1;
+            assert!(t < 40.0, "the sidestep ends");
+        }
+        let want = if away == SearchHint::Left { -deg } else { deg };
+        assert!((turned - f64::to_radians(want)).abs() < 0.05, "turned {turned} rad, {want}°");
     }
 }

@@ -26,8 +26,8 @@ pub(super) fn load_network(config: &vision::depth::DepthConfig) -> Result<Box<dy
     )
 }
 
-/// Half-width of the view in which a cylinder justifies an avoidance manoeuvre, rad (the
-/// simulated camera's 69° field of view, and some margin).
+/// Half-width of the view in which a cylinder justifies an avoidance manoeuvre, rad (half
+/// the simulated camera's 55° field of view, and a margin of 0.22 rad).
 const FALSE_MANOEUVRE_HALF_VIEW_RAD: f64 = 0.7;
 /// The distance within which it does, m (from the vehicle to the cylinder's surface).
 const FALSE_MANOEUVRE_RANGE_M: f64 = 2.0;
